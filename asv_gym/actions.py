@@ -1,0 +1,52 @@
+"""The mapping between the env's normalised actions and thruster commands.
+
+An action a in [-1, 1]^4 is (a_mu1, a_mu2, a_alpha1, a_alpha2). Force commands map
+piecewise-linearly so that a = 0 is zero thrust: mu = a mu_max for a >= 0 and
+mu = -a mu_min for a < 0 (N). Azimuth commands map linearly: alpha = pi a (rad).
+Finite out-of-range actions are clipped to [-1, 1]; non-finite or wrongly shaped actions raise
+:class:`~asv_gym.errors.ActionError`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from asv_gym.errors import ActionError
+
+__all__ = ["action_to_command", "check_action", "command_to_action"]
+
+
+def check_action(action: object) -> np.ndarray:
+    """The action as a float64 (4,) array, clipped to [-1, 1]; raises on bad input."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != (4,):
+        raise ActionError(f"action must have shape (4,), got shape {a.shape}: {action!r}")
+    if not np.isfinite(a).all():
+        raise ActionError(f"action must be finite, got {a.tolist()}")
+    return np.clip(a, -1.0, 1.0)
+
+
+@njit(cache=True)
+def action_to_command(a: np.ndarray, thr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(mu_cmd (N), alpha_cmd (rad)) from an action already in [-1, 1]^4."""
+    mu = np.empty(2)
+    alpha = np.empty(2)
+    for i in range(2):
+        mu[i] = a[i] * thr[5] if a[i] >= 0.0 else -a[i] * thr[4]
+        alpha[i] = math.pi * a[2 + i]
+    return mu, alpha
+
+
+@njit(cache=True)
+def command_to_action(mu: np.ndarray, alpha: np.ndarray, thr: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`action_to_command` (alpha wrapped to (-pi, pi], mu clipped)."""
+    a = np.empty(4)
+    for i in range(2):
+        m = min(max(mu[i], thr[4]), thr[5])
+        a[i] = m / thr[5] if m >= 0.0 else -m / thr[4]
+        w = alpha[i] - 2.0 * math.pi * math.ceil((alpha[i] - math.pi) / (2.0 * math.pi))
+        a[2 + i] = w / math.pi
+    return a

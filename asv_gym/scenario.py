@@ -1,0 +1,170 @@
+"""Scenarios: path, obstacles, current, speed assignment, start state, and randomisation.
+
+:func:`benchmark_scenario` is the paper's obstacle scenario as fixed in ``MODEL.md``: a
+straight leg at -60 deg, the current beta_c = -60 deg at U_c = 1 m/s (a following current),
+one 13 m obstacle 185 m along the path and 4.8 m to starboard, 420 s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from asv_gym.errors import ConfigError
+from asv_gym.obstacles import Circle
+from asv_gym.path import Path, SpeedProfile
+
+__all__ = ["Randomization", "Scenario", "StartState", "benchmark_scenario"]
+
+
+def _check_finite_vec(name: str, v: np.ndarray, n: int) -> np.ndarray:
+    a = np.array(v, dtype=float)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} must be a finite vector of length {n}, got {v!r}")
+    return a
+
+
+@dataclass(frozen=True)
+class StartState:
+    """Initial plant and thruster state. ``eta=None`` starts on the first waypoint on the path
+    heading. eta = (x_N m, y_E m, psi rad), nu = (u m/s, v m/s, r rad/s), mu (N), alpha (rad)."""
+
+    eta: tuple[float, float, float] | None = None
+    nu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mu: tuple[float, float] = (0.0, 0.0)
+    alpha: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if self.eta is not None:
+            _check_finite_vec("start eta", self.eta, 3)
+        _check_finite_vec("start nu", self.nu, 3)
+        _check_finite_vec("start mu", self.mu, 2)
+        _check_finite_vec("start alpha", self.alpha, 2)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete, validated scenario. Angles in rad, lengths in m, speeds in m/s, times in s."""
+
+    waypoints: np.ndarray
+    obstacles: tuple[Circle, ...] = ()
+    U_c: float = 1.0  # m/s, current speed
+    beta_c: float = math.radians(-60.0)  # rad, direction the current flows towards (NED)
+    speed: SpeedProfile = field(default_factory=SpeedProfile)
+    duration: float = 420.0  # s
+    start: StartState = field(default_factory=StartState)
+    max_cross_track: float = 100.0  # m, leaving the operating area ends the episode
+    path: Path = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        for o in self.obstacles:
+            if not isinstance(o, Circle):
+                raise ConfigError(f"obstacles must be Circle instances, got {o!r}")
+        for name in ("U_c", "beta_c", "duration", "max_cross_track"):
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise ConfigError(f"{name} must be finite, got {v!r}")
+        if self.U_c < 0.0:
+            raise ConfigError(f"current speed U_c must be >= 0 m/s, got {self.U_c}")
+        if self.duration <= 0.0:
+            raise ConfigError(f"duration must be positive, got {self.duration} s")
+        if self.max_cross_track <= 0.0:
+            raise ConfigError(f"max_cross_track must be positive, got {self.max_cross_track} m")
+        path = Path(self.waypoints)
+        object.__setattr__(self, "waypoints", path.waypoints)
+        object.__setattr__(self, "path", path)
+
+    @property
+    def V_c(self) -> np.ndarray:
+        """Current velocity in NED, (2,) (m/s), Assumption 1."""
+        return np.array([self.U_c * math.cos(self.beta_c), self.U_c * math.sin(self.beta_c)])
+
+    def initial_eta(self) -> np.ndarray:
+        if self.start.eta is not None:
+            return np.array(self.start.eta, dtype=float)
+        p0 = self.path.point(0.0)
+        return np.array([p0[0], p0[1], self.path.heading(0.0)])
+
+    def replace(self, **changes: object) -> Scenario:
+        """A validated copy with some fields changed."""
+        return replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Ranges that ``reset`` draws from ``env.np_random`` (uniformly). ``None`` keeps the
+    scenario's value. Angles in rad, lengths in m, speeds in m/s.
+
+    - beta_c: (low, high) current direction; U_c: (low, high) current speed.
+    - obstacle_s: (low, high) position along the path of every obstacle (theta, m);
+      obstacle_offset: (low, high) lateral offset, positive to starboard.
+    - start_position: max |offset| of the start position in North and East (m);
+      start_heading: max |offset| of the start heading (rad).
+    """
+
+    beta_c: tuple[float, float] | None = None
+    U_c: tuple[float, float] | None = None
+    obstacle_s: tuple[float, float] | None = None
+    obstacle_offset: tuple[float, float] | None = None
+    start_position: float = 0.0
+    start_heading: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("beta_c", "U_c", "obstacle_s", "obstacle_offset"):
+            rng = getattr(self, name)
+            if rng is None:
+                continue
+            if len(rng) != 2 or not all(math.isfinite(x) for x in rng) or rng[0] > rng[1]:
+                raise ConfigError(f"randomization {name} must be a finite (low, high), got {rng!r}")
+        if self.U_c is not None and self.U_c[0] < 0.0:
+            raise ConfigError(f"randomization U_c must be >= 0 m/s, got {self.U_c}")
+        for name in ("start_position", "start_heading"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or v < 0.0:
+                raise ConfigError(f"randomization {name} must be finite and >= 0, got {v!r}")
+
+    def sample(self, base: Scenario, rng: np.random.Generator) -> Scenario:
+        """A scenario drawn around ``base`` with ``rng`` (the env's ``np_random``)."""
+        changes: dict[str, object] = {}
+        if self.beta_c is not None:
+            changes["beta_c"] = float(rng.uniform(*self.beta_c))
+        if self.U_c is not None:
+            changes["U_c"] = float(rng.uniform(*self.U_c))
+        if base.obstacles and (self.obstacle_s is not None or self.obstacle_offset is not None):
+            obs = []
+            for o in base.obstacles:
+                theta0 = base.path.project(np.array([o.x, o.y]))
+                s = float(rng.uniform(*self.obstacle_s)) if self.obstacle_s else theta0
+                off = float(rng.uniform(*self.obstacle_offset)) if self.obstacle_offset else 0.0
+                p = base.path.point(s)
+                psi = base.path.heading(s)
+                n = np.array([-math.sin(psi), math.cos(psi)])  # starboard normal
+                obs.append(Circle(float(p[0] + off * n[0]), float(p[1] + off * n[1]), o.radius))
+            changes["obstacles"] = tuple(obs)
+        if self.start_position > 0.0 or self.start_heading > 0.0:
+            eta0 = base.initial_eta()
+            dp = rng.uniform(-self.start_position, self.start_position, size=2)
+            dpsi = rng.uniform(-self.start_heading, self.start_heading)
+            eta = (float(eta0[0] + dp[0]), float(eta0[1] + dp[1]), float(eta0[2] + dpsi))
+            changes["start"] = replace(base.start, eta=eta)
+        return base.replace(**changes) if changes else base
+
+
+#: Waypoints of the benchmark scenario (x_N, y_E) in m: a straight leg heading -60 deg.
+BENCHMARK_WAYPOINTS = np.array([[0.0, 0.0], [112.5, -194.86], [225.0, -389.71]])
+
+
+def benchmark_scenario(**changes: object) -> Scenario:
+    """The paper's obstacle scenario as fixed in ``MODEL.md`` (optionally with changes)."""
+    base = Scenario(
+        waypoints=BENCHMARK_WAYPOINTS,
+        obstacles=(Circle(96.657, -157.815, 13.0),),
+        U_c=1.0,
+        beta_c=math.radians(-60.0),
+        speed=SpeedProfile(U_r=1.0, zeta=1.0, omega_n=0.3),
+        duration=420.0,
+    )
+    return base.replace(**changes) if changes else base

@@ -1,0 +1,90 @@
+"""The simulation state vector and its typed, read-only view.
+
+The environment keeps one float64 vector ``s`` of length :data:`STATE_SIZE`:
+
+===========  =======  ===============================================
+slice        name     content (units)
+===========  =======  ===============================================
+s[0:3]       eta      x_N (m), y_E (m), psi (rad, wrapped)
+s[3:6]       nu       u (m/s), v (m/s), r (rad/s), body frame
+s[6:8]       mu       actual thruster forces (N)
+s[8:10]      alpha    actual azimuth angles (rad, wrapped)
+s[10:13]     ref      theta (m), u_d (m/s), u_d_dot (m/s^2)
+===========  =======  ===============================================
+
+:func:`physics_step` advances it by one sample T in place: thrusters (rate and magnitude
+limits), plant RK4 with the produced tau held, then the reference (37)-(38).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from asv_gym.integrator import rk4_step
+from asv_gym.model import tau_thrusters
+from asv_gym.path import reference, reference_step
+from asv_gym.thrusters import thruster_step
+
+__all__ = ["ALPHA", "ETA", "MU", "NU", "REF", "STATE_SIZE", "PlantState", "physics_step"]
+
+ETA, NU, MU, ALPHA, REF = slice(0, 3), slice(3, 6), slice(6, 8), slice(8, 10), slice(10, 13)
+STATE_SIZE = 13
+
+
+class PlantState(NamedTuple):
+    """A snapshot of everything a controller or filter may read (copies, SI units).
+
+    ``eta_d`` is the (3, 3) reference: rows eta_d (36), eta_d_dot (39), eta_d_ddot (40).
+    ``tau`` is the generalised force the thrusters produced over the last sample.
+    """
+
+    t: float
+    eta: np.ndarray
+    nu: np.ndarray
+    mu: np.ndarray
+    alpha: np.ndarray
+    theta: float
+    u_d: float
+    u_d_dot: float
+    eta_d: np.ndarray
+    tau: np.ndarray
+
+    @classmethod
+    def from_vector(cls, t: float, s: np.ndarray, eta_d: np.ndarray, tau: np.ndarray) -> PlantState:
+        return cls(
+            t, s[ETA].copy(), s[NU].copy(), s[MU].copy(), s[ALPHA].copy(),
+            float(s[10]), float(s[11]), float(s[12]), eta_d.copy(), tau.copy(),
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def physics_step(
+    s: np.ndarray,
+    cmd: np.ndarray,
+    V_c: np.ndarray,
+    dt: float,
+    M: np.ndarray,
+    M_inv: np.ndarray,
+    D_l: np.ndarray,
+    d: np.ndarray,
+    thr: np.ndarray,
+    breaks: np.ndarray,
+    coef: np.ndarray,
+    spd: np.ndarray,
+    eta_d: np.ndarray,
+    tau: np.ndarray,
+) -> None:
+    """Advance ``s`` by dt in place under the command cmd = (mu1, mu2, alpha1, alpha2).
+
+    Writes the new reference rows into ``eta_d`` and the produced force into ``tau``.
+    """
+    mu, alpha = thruster_step(s[6:8], s[8:10], cmd[0:2], cmd[2:4], thr, dt)
+    s[6:8] = mu
+    s[8:10] = alpha
+    tau[:] = tau_thrusters(thr, mu, alpha)
+    s[0:6] = rk4_step(s[0:6], tau, V_c, dt, M, M_inv, D_l, d)
+    s[10:13] = reference_step(breaks, coef, s[10:13], spd, dt)
+    eta_d[:, :] = reference(breaks, coef, s[10:13])
