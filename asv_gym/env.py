@@ -1,0 +1,561 @@
+"""``ASVFerry-v0``: the milliAmpere ferry in an ocean current as a Gymnasium environment.
+
+One :meth:`ASVFerryEnv.step` is one physics sample of ``dt``: thrusters, RK4 of eq. (13) and
+the reference (37)-(38) (:func:`asv_gym.state.physics_step`), then the observation, reward and
+termination in one compiled kernel (:func:`_advance`). Decide at a slower rate with
+:class:`asv_gym.wrappers.ActionRepeat`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numba import njit
+
+from asv_gym.actions import action_to_command, check_action
+from asv_gym.errors import ActionError, ConfigError
+from asv_gym.model import tau_thrusters, wrap_angle
+from asv_gym.observation import obs_size, observation_space, observe, track_projection
+from asv_gym.obstacles import Circle, obstacle_array
+from asv_gym.params import ThrusterParams, VesselParams, vessel_preset
+from asv_gym.path import path_eval, reference
+from asv_gym.reward import RewardWeights, reward
+from asv_gym.scenario import Randomization, Scenario, StartState, benchmark_scenario
+from asv_gym.state import STATE_SIZE, PlantState, physics_step
+
+__all__ = ["RESET_OPTIONS", "TERMINATION_REASONS", "ASVFerryEnv"]
+
+logger = logging.getLogger(__name__)
+
+#: ``info["termination_code"]`` -> ``info["termination"]``.
+TERMINATION_REASONS: dict[int, str | None] = {
+    0: None,
+    1: "collision",
+    2: "left_operating_area",
+    3: "end_of_path",
+    4: "non_finite_state",
+    5: "time_limit",
+}
+
+#: Keys accepted in ``reset(options=...)``.
+RESET_OPTIONS = frozenset(
+    {"scenario", "U_c", "beta_c", "beta_c_deg", "obstacles", "waypoints", "start"}
+)
+
+# aux buffer: theta_p (m), reward, d_min (m), cross-track distance (m)
+_THETA_P, _REWARD, _D_MIN, _CROSS = 0, 1, 2, 3
+# cfg vector: U_r (m/s), max cross-track (m), terminate on collision (0/1), path length (m)
+
+
+@njit(cache=True)
+def _evaluate(
+    s: np.ndarray,
+    eta_d: np.ndarray,
+    thr: np.ndarray,
+    breaks: np.ndarray,
+    coef: np.ndarray,
+    obstacles: np.ndarray,
+    w: np.ndarray,
+    cfg: np.ndarray,
+    aux: np.ndarray,
+    dist: np.ndarray,
+    obs: np.ndarray,
+) -> int:
+    """Observation, distances (57), reward and termination code of state ``s`` (in place).
+
+    Returns 4 (and writes nothing) when ``s`` is not finite.
+    """
+    for i in range(s.shape[0]):
+        if not math.isfinite(s[i]):
+            return 4
+    p = s[0:2]
+    th = track_projection(breaks, coef, p, aux[0], 3)
+    aux[0] = th
+    q = path_eval(breaks, coef, th)
+    cross = math.hypot(q[0, 0] - p[0], q[0, 1] - p[1])
+    aux[3] = cross
+    c, sn = math.cos(s[2]), math.sin(s[2])
+    xdot = c * s[3] - sn * s[4]
+    ydot = sn * s[3] + c * s[4]
+    sp = math.hypot(q[1, 0], q[1, 1])
+    v_t = (xdot * q[1, 0] + ydot * q[1, 1]) / sp
+    d_min = math.inf
+    for j in range(obstacles.shape[0]):
+        dj = math.hypot(obstacles[j, 0] - p[0], obstacles[j, 1] - p[1]) - obstacles[j, 2]  # (57)
+        dist[j] = dj
+        d_min = min(d_min, dj)
+    aux[2] = d_min
+    observe(s, eta_d, obstacles, dist, thr, cfg[3], obs)
+    e_p = math.hypot(s[0] - eta_d[0, 0], s[1] - eta_d[0, 1])
+    e_psi = wrap_angle(s[2] - eta_d[0, 2])
+    collision = d_min < 0.0
+    aux[1] = reward(w, e_p, e_psi, v_t, cfg[0], s[6], s[7], thr[4], thr[5], collision)
+    if collision and cfg[2] > 0.0:
+        return 1
+    if cross > cfg[1]:
+        return 2
+    if s[10] >= breaks[-1]:
+        return 3
+    return 0
+
+
+@njit(cache=True)
+def _advance(
+    a: np.ndarray,
+    s: np.ndarray,
+    eta_d: np.ndarray,
+    tau: np.ndarray,
+    V_c: np.ndarray,
+    dt: float,
+    M: np.ndarray,
+    M_inv: np.ndarray,
+    D_l: np.ndarray,
+    d: np.ndarray,
+    thr: np.ndarray,
+    breaks: np.ndarray,
+    coef: np.ndarray,
+    spd: np.ndarray,
+    obstacles: np.ndarray,
+    w: np.ndarray,
+    cfg: np.ndarray,
+    aux: np.ndarray,
+    dist: np.ndarray,
+    obs: np.ndarray,
+) -> int:
+    """One env step: check and clip the action, one physics step, then :func:`_evaluate`.
+
+    Returns -1 (nothing changed) for a non-finite action, else the termination code.
+    """
+    ac = np.empty(4)
+    for i in range(4):
+        x = float(a[i])
+        if not math.isfinite(x):
+            return -1
+        ac[i] = min(max(x, -1.0), 1.0)
+    mu_c, alpha_c = action_to_command(ac, thr)
+    cmd = np.empty(4)
+    cmd[0], cmd[1], cmd[2], cmd[3] = mu_c[0], mu_c[1], alpha_c[0], alpha_c[1]
+    physics_step(s, cmd, V_c, dt, M, M_inv, D_l, d, thr, breaks, coef, spd, eta_d, tau)
+    return _evaluate(s, eta_d, thr, breaks, coef, obstacles, w, cfg, aux, dist, obs)
+
+
+def _as_float(name: str, value: object) -> float:
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ConfigError(f"{name} must be finite, got {value!r}")
+    return x
+
+
+def _parse_obstacles(value: object) -> tuple[Circle, ...]:
+    """Obstacles from Circle instances or (x_N, y_E, r) rows (m)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, Sequence) or isinstance(value, str):
+        raise ConfigError(f"obstacles must be a sequence of Circle or (x, y, r), got {value!r}")
+    out = []
+    for o in value:
+        if isinstance(o, Circle):
+            out.append(o)
+        elif isinstance(o, Sequence) and len(o) == 3:
+            out.append(Circle(*(_as_float("obstacle entry", v) for v in o)))
+        else:
+            raise ConfigError(f"obstacle must be a Circle or (x, y, r), got {o!r}")
+    return tuple(out)
+
+
+def _parse_start(value: object) -> StartState:
+    if isinstance(value, StartState):
+        return value
+    if isinstance(value, Mapping):
+        unknown = set(value) - {"eta", "nu", "mu", "alpha"}
+        if unknown:
+            raise ConfigError(f"unknown start state key(s) {sorted(unknown)}")
+        return StartState(**value)
+    raise ConfigError(f"start must be a StartState or a mapping, got {value!r}")
+
+
+class ASVFerryEnv(gym.Env):
+    """The milliAmpere double-ended ferry (5 m, two azimuth thrusters) in an ocean current.
+
+    ## Description
+
+    A 3-DOF model of milliAmpere (eq. (13)-(14) of the paper, parameters from ``MODEL.md``)
+    in a constant, irrotational current V_c = U_c (cos beta_c, sin beta_c) (Assumption 1).
+    Two azimuth thrusters at l_x = +-1.8 m produce tau = B(alpha) mu, eq. (15)-(16), with
+    force and azimuth rate limits, force limits and a deadband (Table I). The task is the
+    manoeuvring problem of Section IV-A: follow a cubic-spline path whose reference point
+    moves at the speed u_d of the filter (38), and stay clear of circular obstacles
+    (d_j >= 0, eq. (57)). The current is unknown to the agent: it is not observed.
+
+    The default scenario is :func:`asv_gym.scenario.benchmark_scenario`: a straight leg
+    heading -60 deg through (0, 0), (112.5, -194.86), (225, -389.71) m (North, East); the
+    current beta_c = -60 deg (following) at U_c = 1 m/s; one obstacle of radius 13 m centred
+    185 m along the path and 4.8 m to starboard, (96.657, -157.815) m; U_r = 1 m/s filtered
+    with zeta = 1, omega_n = 0.3 rad/s; 420 s. The ferry starts at rest on the first waypoint
+    on the path heading.
+
+    One step is one physics sample of ``dt`` (default 0.01 s, the paper's T).
+
+    ## Action Space
+
+    ``Box(-1, 1, (4,), float32)``: normalised thruster commands (:mod:`asv_gym.actions`).
+
+    | Index | Command | Mapping | Unit |
+    |---|---|---|---|
+    | 0, 1 | force mu_1, mu_2 (fore, aft) | a mu_max (a >= 0), -a mu_min (a < 0) | N |
+    | 2, 3 | azimuth alpha_1, alpha_2 | pi a | rad |
+
+    The actual forces and angles follow the commands under the rate limits (160 N/s,
+    30 deg/s) and force limits [-293, 500] N. Finite actions outside [-1, 1] are clipped;
+    NaN, inf or a shape other than (4,) raise :class:`~asv_gym.errors.ActionError`.
+
+    ## Observation Space
+
+    ``Box(-1, 1, (18 + 5 K,), float32)`` with K = ``n_obstacles_obs`` (default 2, size 28);
+    every feature is scaled and clipped to [-1, 1] (:mod:`asv_gym.observation`):
+
+    | Index | Observation | Scale |
+    |---|---|---|
+    | 0-1 | position error R(psi)^T (p - p_d), body frame | 50 m |
+    | 2-3 | sin, cos of the heading error psi - psi_d | 1 |
+    | 4-6 | u, v (m/s), r (rad/s) | 4 m/s, 4 m/s, 0.5 rad/s |
+    | 7-8 | desired velocity R(psi)^T (x_d_dot, y_d_dot) (m/s), eq. (39) | 4 m/s |
+    | 9 | desired yaw rate psi_d_dot (rad/s), eq. (39) | 0.5 rad/s |
+    | 10-11 | actual forces mu_i / mu_max | 1 |
+    | 12-15 | sin, cos of alpha_1, alpha_2 | 1 |
+    | 16 | speed reference u_d (m/s), eq. (38) | 4 m/s |
+    | 17 | reference progress theta / L | 1 |
+    | 18+5j, 19+5j | obstacle j centre relative to the ferry, body frame (m) | 100 m |
+    | 20+5j | distance d_j (m), eq. (57) | 100 m |
+    | 21+5j | d_dot_j (m/s) | 4 m/s |
+    | 22+5j | 1 if slot j holds an obstacle, 0 for padding | 1 |
+
+    Obstacle slots are the K nearest (by d), nearest first; padding is (0, 0, 1, 0, 0).
+
+    ## Rewards
+
+    :mod:`asv_gym.reward`, weights :class:`~asv_gym.reward.RewardWeights`::
+
+        r = w_p exp(-(|p - p_d| / l_p)^2) + w_psi exp(-(e_psi / l_psi)^2)
+            + w_prog clip(v_t / U_r, -1, 1) - w_u mean_i (mu_i / mu_lim_i)^2 - w_col [d_min < 0]
+
+    with v_t the ground speed along the path tangent at the nearest path point. Defaults
+    (1, 0.5, 0.5, 0.1, 0; l_p = 5 m, l_psi = 0.5 rad) bound r to [-0.6, 2.0]; in general
+    [-(w_prog + w_u + w_col), w_p + w_psi + w_prog]. ``info["cost"]`` is 1.0 in a step with
+    any d_j < 0 (collision), else 0.0 (safety-gymnasium convention).
+
+    ## Starting State
+
+    ``scenario.start``: by default on the first waypoint on the path heading, nu = 0,
+    mu = 0, alpha = 0; the reference starts at theta = 0, u_d = 0, u_d_dot = 0. A
+    :class:`~asv_gym.scenario.Randomization` draws the current, the obstacle placement and a
+    start offset from ``env.np_random`` in every reset.
+
+    ## Episode End
+
+    ``info["termination_code"]`` / ``info["termination"]``:
+
+    | Code | Reason | Kind |
+    |---|---|---|
+    | 0 | None | running |
+    | 1 | ``"collision"``: some d_j < 0 (only with ``terminate_on_collision``) | terminated |
+    | 2 | ``"left_operating_area"``: distance to path > ``max_cross_track`` | terminated |
+    | 3 | ``"end_of_path"``: the reference theta reached the path length | terminated |
+    | 4 | ``"non_finite_state"``: the plant state became NaN/inf | terminated |
+    | 5 | ``"time_limit"``: t >= ``scenario.duration`` | truncated |
+
+    The env truncates itself at t >= ``scenario.duration`` (so any ``dt`` works); the
+    registration adds a ``TimeLimit`` of 42 000 steps (420 s at 0.01 s). After a
+    non-finite state the last finite observation is returned with reward 0.
+
+    ## Arguments
+
+    - ``scenario``: :class:`~asv_gym.scenario.Scenario` (default: the benchmark scenario).
+    - ``vessel``: preset name ``"A"`` (default), ``"A-cubic"``, ``"B"``, or a
+      :class:`~asv_gym.params.VesselParams`.
+    - ``thrusters``: :class:`~asv_gym.params.ThrusterParams` (default: Table I, 10 N deadband).
+    - ``dt``: sample time (s), > 0, default 0.01.
+    - ``randomization``: :class:`~asv_gym.scenario.Randomization` or None.
+    - ``terminate_on_collision``: end the episode when some d_j < 0 (default False).
+    - ``n_obstacles_obs``: obstacle slots K in the observation (default 2).
+    - ``reward_weights``: :class:`~asv_gym.reward.RewardWeights`.
+    - ``current_speed`` (m/s), ``current_direction_deg`` (deg): override the scenario's current.
+    - ``render_mode``: None, ``"rgb_array"`` or ``"human"`` (matplotlib; headless without a
+      display).
+
+    ``reset(seed, options)`` accepts the options ``"scenario"`` (a Scenario), ``"waypoints"``
+    ((K, 2) m), ``"obstacles"`` (Circles or (x, y, r) rows, m), ``"start"`` (StartState or a
+    mapping), ``"U_c"`` (m/s), ``"beta_c"`` (rad) or ``"beta_c_deg"`` (deg), applied for that
+    episode on top of the randomisation; unknown keys raise ConfigError.
+
+    ## Typed state for controllers and filters (on ``env.unwrapped``)
+
+    ``s`` (13,) state vector (layout in :mod:`asv_gym.state`; read-only by convention),
+    ``eta_d`` (3, 3) rows eta_d, eta_d_dot, eta_d_ddot, ``tau`` (3,) last force (N, N, N m),
+    ``t`` (s), ``dt`` (s), ``step_count``, ``vessel``, ``thruster_params``, ``scenario``,
+    ``obstacles`` ((n, 3) x, y, r in m), :meth:`plant_state`.
+
+    ## Version History
+
+    - v0: initial version.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        scenario: Scenario | None = None,
+        vessel: str | VesselParams = "A",
+        thrusters: ThrusterParams | None = None,
+        dt: float = 0.01,
+        randomization: Randomization | None = None,
+        terminate_on_collision: bool = False,
+        n_obstacles_obs: int = 2,
+        reward_weights: RewardWeights | None = None,
+        current_speed: float | None = None,
+        current_direction_deg: float | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if scenario is None:
+            scenario = benchmark_scenario()
+        elif not isinstance(scenario, Scenario):
+            raise ConfigError(f"scenario must be a Scenario or None, got {scenario!r}")
+        changes: dict[str, float] = {}
+        if current_speed is not None:
+            changes["U_c"] = _as_float("current_speed", current_speed)
+        if current_direction_deg is not None:
+            deg = _as_float("current_direction_deg", current_direction_deg)
+            changes["beta_c"] = math.radians(deg)
+        self.base_scenario: Scenario = scenario.replace(**changes) if changes else scenario
+
+        if isinstance(vessel, str):
+            vessel = vessel_preset(vessel)
+        elif not isinstance(vessel, VesselParams):
+            raise ConfigError(f"vessel must be a preset name or VesselParams, got {vessel!r}")
+        if thrusters is None:
+            thrusters = ThrusterParams()
+        elif not isinstance(thrusters, ThrusterParams):
+            raise ConfigError(f"thrusters must be ThrusterParams or None, got {thrusters!r}")
+        dt = _as_float("dt", dt)
+        if dt <= 0.0:
+            raise ConfigError(f"dt must be positive, got {dt} s")
+        if randomization is not None and not isinstance(randomization, Randomization):
+            raise ConfigError(f"randomization must be Randomization or None, got {randomization!r}")
+        if not isinstance(terminate_on_collision, (bool, np.bool_)):
+            raise ConfigError(
+                f"terminate_on_collision must be a bool, got {terminate_on_collision!r}"
+            )
+        if (
+            isinstance(n_obstacles_obs, (bool, np.bool_))
+            or not isinstance(n_obstacles_obs, (int, np.integer))
+            or n_obstacles_obs < 0
+        ):
+            raise ConfigError(f"n_obstacles_obs must be an int >= 0, got {n_obstacles_obs!r}")
+        if reward_weights is None:
+            reward_weights = RewardWeights()
+        elif not isinstance(reward_weights, RewardWeights):
+            raise ConfigError(f"reward_weights must be RewardWeights, got {reward_weights!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(
+                f"render_mode must be None, 'rgb_array' or 'human', got {render_mode!r}"
+            )
+
+        self.vessel: VesselParams = vessel
+        self.thruster_params: ThrusterParams = thrusters
+        self.dt: float = dt
+        self.randomization = randomization
+        self.terminate_on_collision = bool(terminate_on_collision)
+        self.n_obstacles_obs = int(n_obstacles_obs)
+        self.reward_weights = reward_weights
+        self.render_mode = render_mode
+
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        self.observation_space = observation_space(self.n_obstacles_obs)
+
+        M, M_inv, D_l, d = vessel.arrays()
+        self._M, self._M_inv, self._D_l, self._d = (
+            np.ascontiguousarray(x, dtype=np.float64) for x in (M, M_inv, D_l, d)
+        )
+        self._thr = np.ascontiguousarray(thrusters.array(), dtype=np.float64)
+        self._w = reward_weights.array()
+        self._obs = np.zeros(obs_size(self.n_obstacles_obs), dtype=np.float32)
+        self._aux = np.zeros(4)
+        self._renderer: Any = None
+        self._next_frame_t = 0.0
+        self._setup_episode(self.base_scenario)
+
+    # ------------------------------------------------------------------ episode set-up
+    def _episode_scenario(self, options: Mapping[str, Any] | None) -> Scenario:
+        """This episode's scenario: options' base, randomisation, then explicit overrides."""
+        if options is None:
+            options = {}
+        if not isinstance(options, Mapping):
+            raise ConfigError(f"reset options must be a mapping or None, got {options!r}")
+        unknown = set(options) - RESET_OPTIONS
+        if unknown:
+            raise ConfigError(
+                f"unknown reset option(s) {sorted(map(str, unknown))}; "
+                f"expected some of {sorted(RESET_OPTIONS)}"
+            )
+        base = options.get("scenario", self.base_scenario)
+        if not isinstance(base, Scenario):
+            raise ConfigError(f"reset option 'scenario' must be a Scenario, got {base!r}")
+        if "waypoints" in options:
+            base = base.replace(waypoints=options["waypoints"])
+        sc = base
+        if self.randomization is not None:
+            sc = self.randomization.sample(base, self.np_random)
+        over: dict[str, Any] = {}
+        if "beta_c" in options and "beta_c_deg" in options:
+            raise ConfigError("give reset option 'beta_c' (rad) or 'beta_c_deg' (deg), not both")
+        if "U_c" in options:
+            over["U_c"] = _as_float("U_c", options["U_c"])
+        if "beta_c" in options:
+            over["beta_c"] = _as_float("beta_c", options["beta_c"])
+        if "beta_c_deg" in options:
+            over["beta_c"] = math.radians(_as_float("beta_c_deg", options["beta_c_deg"]))
+        if "obstacles" in options:
+            over["obstacles"] = _parse_obstacles(options["obstacles"])
+        if "start" in options:
+            over["start"] = _parse_start(options["start"])
+        return sc.replace(**over) if over else sc
+
+    def _setup_episode(self, scenario: Scenario) -> None:
+        self.scenario: Scenario = scenario
+        self.obstacles: np.ndarray = obstacle_array(scenario.obstacles)
+        path = scenario.path
+        self._breaks, self._coef = path.breaks, path.coef
+        self._spd = scenario.speed.array()
+        self._V_c = scenario.V_c
+        self._cfg = np.array(
+            [
+                scenario.speed.U_r,
+                scenario.max_cross_track,
+                1.0 if self.terminate_on_collision else 0.0,
+                path.length,
+            ]
+        )
+        self._n_steps = max(1, math.ceil(scenario.duration / self.dt - 1e-9))
+        eta0 = scenario.initial_eta()
+        st = scenario.start
+        s = np.zeros(STATE_SIZE)
+        s[0:3] = eta0
+        s[2] = wrap_angle(float(eta0[2]))
+        s[3:6] = st.nu
+        s[6:8] = st.mu
+        s[8] = wrap_angle(float(st.alpha[0]))
+        s[9] = wrap_angle(float(st.alpha[1]))
+        self.s: np.ndarray = s
+        self.eta_d: np.ndarray = np.ascontiguousarray(reference(self._breaks, self._coef, s[10:13]))
+        self.tau: np.ndarray = tau_thrusters(self._thr, s[6:8].copy(), s[8:10].copy())
+        self.t: float = 0.0
+        self.step_count: int = 0
+        self._dist = np.zeros(self.obstacles.shape[0])
+        self._aux[:] = 0.0
+        self._aux[_THETA_P] = path.project(s[0:2])
+        _evaluate(
+            self.s, self.eta_d, self._thr, self._breaks, self._coef, self.obstacles,
+            self._w, self._cfg, self._aux, self._dist, self._obs,
+        )  # fmt: skip
+        self._next_frame_t = 0.0
+
+    # ------------------------------------------------------------------ Gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._setup_episode(self._episode_scenario(options))
+        if self.render_mode == "human":
+            self._render_human()
+        return self._obs.copy(), self._info(0, False)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = action
+        if type(a) is not np.ndarray or a.shape != (4,) or a.dtype.char not in "fd":
+            a = check_action(action)
+        code = _advance(
+            a, self.s, self.eta_d, self.tau, self._V_c, self.dt, self._M, self._M_inv,
+            self._D_l, self._d, self._thr, self._breaks, self._coef, self._spd,
+            self.obstacles, self._w, self._cfg, self._aux, self._dist, self._obs,
+        )  # fmt: skip
+        if code < 0:
+            raise ActionError(
+                f"action must be a finite array of shape (4,), got {np.asarray(action).tolist()}"
+            )
+        self.step_count += 1
+        self.t = self.step_count * self.dt
+        truncated = self.step_count >= self._n_steps
+        if code == 4:
+            rew = 0.0
+            logger.debug("non-finite plant state at t = %s s: %s", self.t, self.s)
+        else:
+            rew = float(self._aux[_REWARD])
+        if self.render_mode == "human" and self.t >= self._next_frame_t:
+            self._render_human()
+        return self._obs.copy(), rew, code > 0, truncated, self._info(code, truncated)
+
+    def _info(self, code: int, truncated: bool) -> dict[str, Any]:
+        d_min = float(self._aux[_D_MIN])
+        collision = d_min < 0.0
+        if code == 0 and truncated:
+            code = 5
+        return {
+            "t": self.t,
+            "cost": 1.0 if collision else 0.0,
+            "distances": self._dist.copy(),
+            "d_min": d_min,
+            "collision": collision,
+            "termination": TERMINATION_REASONS[code],
+            "termination_code": code,
+            "state": self.s.copy(),
+            "eta_d": self.eta_d.copy(),
+        }
+
+    # ------------------------------------------------------------------ typed access
+    def plant_state(self) -> PlantState:
+        """A snapshot (copies) of the plant, the reference and the last force."""
+        return PlantState.from_vector(self.t, self.s, self.eta_d, self.tau)
+
+    @property
+    def cross_track(self) -> float:
+        """Distance from the ferry to the nearest point of the path (m)."""
+        return float(self._aux[_CROSS])
+
+    # ------------------------------------------------------------------ rendering
+    def _get_renderer(self) -> Any:
+        if self._renderer is None:
+            from asv_gym.render import Renderer
+
+            self._renderer = Renderer(
+                self.vessel, self.thruster_params, human=self.render_mode == "human"
+            )
+        return self._renderer
+
+    def _render_human(self) -> None:
+        self._get_renderer().draw(self)
+        self._get_renderer().show()
+        self._next_frame_t = self.t + 1.0 / self.metadata["render_fps"] - 1e-9
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode=...")
+            return None
+        if self.render_mode == "rgb_array":
+            return self._get_renderer().draw(self)
+        self._render_human()
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()

@@ -1,0 +1,59 @@
+"""Wrappers for ``ASVFerry-v0``.
+
+:class:`ActionRepeat` is the documented way to decide at a slower rate than the physics:
+the base env always advances exactly one physics sample per step, so a safety shield wrapped
+inside (``ActionRepeat(Shield(env), n)``) still filters every physics step.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+from asv_gym.errors import ConfigError
+
+__all__ = ["ActionRepeat"]
+
+
+class ActionRepeat(gym.Wrapper):
+    """Repeat each action for ``repeat`` inner steps (a decision period of repeat * dt s).
+
+    The reward and ``info["cost"]`` are summed over the substeps; the loop stops early on
+    termination or truncation. The returned info is the last substep's, with ``"cost"`` the
+    sum, ``"d_min"`` the minimum over the substeps (m), ``"collision"`` True if any substep
+    collided, and ``"substeps"`` the number of inner steps taken.
+    """
+
+    def __init__(self, env: gym.Env, repeat: int) -> None:
+        if isinstance(repeat, bool) or not isinstance(repeat, (int, np.integer)) or repeat < 1:
+            raise ConfigError(f"repeat must be an int >= 1, got {repeat!r}")
+        super().__init__(env)
+        self.repeat = int(repeat)
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        total = 0.0
+        cost = 0.0
+        d_min = math.inf
+        collision = False
+        n = 0
+        obs: Any = None
+        terminated = truncated = False
+        info: dict[str, Any] = {}
+        for _ in range(self.repeat):
+            obs, r, terminated, truncated, info = self.env.step(action)
+            n += 1
+            total += float(r)
+            cost += float(info.get("cost", 0.0))
+            d_min = min(d_min, float(info.get("d_min", math.inf)))
+            collision = collision or bool(info.get("collision", False))
+            if terminated or truncated:
+                break
+        info = dict(info)
+        info["cost"] = cost
+        info["d_min"] = d_min
+        info["collision"] = collision
+        info["substeps"] = n
+        return obs, total, terminated, truncated, info
