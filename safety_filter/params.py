@@ -1,0 +1,136 @@
+"""Frozen, validated parameter sets of the controllers and the filter (Table I defaults).
+
+SI units and radians inside; units are given per field. Invalid values raise
+:class:`~safety_filter.errors.ParameterError` at construction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from safety_filter.errors import ParameterError
+
+__all__ = ["CBFParams", "CLFParams", "QPWeights", "RobustParams", "ShieldParams"]
+
+
+def _check_finite(name: str, value: float) -> None:
+    if not isinstance(value, int | float | np.floating | np.integer) or not math.isfinite(value):
+        raise ParameterError(f"{name} must be a finite number, got {value!r}")
+
+
+def _check_positive(name: str, value: float) -> None:
+    _check_finite(name, value)
+    if value <= 0.0:
+        raise ParameterError(f"{name} must be > 0, got {value!r}")
+
+
+def _check_diag(name: str, values: tuple[float, ...], n: int) -> None:
+    if len(values) != n:
+        raise ParameterError(f"{name} needs {n} diagonal entries, got {len(values)}")
+    for i, v in enumerate(values):
+        _check_positive(f"{name}[{i}]", v)
+
+
+@dataclass(frozen=True)
+class CLFParams:
+    """Integral ES-CLFs V_i = xi_i^T P_i xi_i, (43)-(55); P_i from the CARE (49) with R = I.
+
+    Q_1 weighs xi_1 = (z_1 [m s], y_1 [m], y_1_dot [m/s]) and Q_2 weighs
+    xi_2 = (z_2 [rad s], y_2 [rad], y_2_dot [rad/s]); the diagonals are Section V's values.
+    """
+
+    Q1: tuple[float, ...] = (0.01, 0.01, 200.0, 200.0, 400.0, 400.0)  # diag Q_1, 1/(unit)^2
+    Q2: tuple[float, ...] = (0.1, 400.0, 800.0)  # diag Q_2, 1/(unit)^2
+
+    def __post_init__(self) -> None:
+        _check_diag("Q1", tuple(self.Q1), 6)
+        _check_diag("Q2", tuple(self.Q2), 3)
+
+
+@dataclass(frozen=True)
+class CBFParams:
+    """The collision barrier h = d + k d_dot (57)-(58) and sigma(h) = phi h (Table I)."""
+
+    k: float = 20.0 / 3.0  # s, look-ahead gain of (58)
+    phi: float = 0.1  # 1/s, slope of the linear extended class-K function sigma
+
+    def __post_init__(self) -> None:
+        _check_positive("k", self.k)
+        _check_positive("phi", self.phi)
+
+
+@dataclass(frozen=True)
+class RobustParams:
+    """The robust term of (61d): which strategy and its current estimates (32)-(33).
+
+    ``name`` selects a registered strategy (:func:`safety_filter.robust.make_robust`):
+    ``"paper"`` (the P estimates of (27)), ``"none"`` (phi_i = 0), or any registered name.
+    """
+
+    name: str = "paper"
+    P: int = 12  # number of evenly spaced current estimates (32)
+    U_c_hat: float = 1.1  # m/s, upper bound on the current speed
+    beta_c_hat: float = math.radians(15.0)  # rad, direction of the first estimate (32)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ParameterError(f"robust name must be a non-empty string, got {self.name!r}")
+        if isinstance(self.P, bool) or not isinstance(self.P, int | np.integer) or self.P < 1:
+            raise ParameterError(f"P must be an integer >= 1, got {self.P!r}")
+        _check_finite("U_c_hat", self.U_c_hat)
+        if self.U_c_hat < 0.0:
+            raise ParameterError(f"U_c_hat must be >= 0 m/s, got {self.U_c_hat!r}")
+        _check_finite("beta_c_hat", self.beta_c_hat)
+
+
+@dataclass(frozen=True)
+class QPWeights:
+    """Weights of the unified QP objective (61a) (Table I). Costs are dimensionless.
+
+    H = diag(H1 I_2, 0) on the new force magnitudes, Omega = diag(Omega_mu I_2,
+    Omega_alpha I_2) on the rates Delta_u, and W = W I_2 on the CLF slacks.
+    """
+
+    H1: float = 0.5  # 1/N^2, force magnitude weight H_1 = H1 I_2
+    Omega_mu: float = 1e-4  # 1/N^2, force-change weight Omega_1 = Omega_mu I_2
+    Omega_alpha: float = 2500.0  # 1/rad^2, azimuth-change weight Omega_2 = Omega_alpha I_2
+    W: float = 1.5e4  # slack weight, W = W I_2 (units of V_i's rate)^-2
+
+    def __post_init__(self) -> None:
+        _check_finite("H1", self.H1)
+        if self.H1 < 0.0:
+            raise ParameterError(f"H1 must be >= 0, got {self.H1!r}")
+        _check_positive("Omega_mu", self.Omega_mu)
+        _check_positive("Omega_alpha", self.Omega_alpha)
+        _check_positive("W", self.W)
+
+
+@dataclass(frozen=True)
+class ShieldParams:
+    """The safety filter's closest-command norm and switches.
+
+    The filter minimises (Delta_u - Delta_u_nom)^T diag(w_mu, w_mu, w_alpha, w_alpha)
+    (Delta_u - Delta_u_nom). ``None`` weights normalise each channel by its largest change
+    in one sample, w = 1 / (T rate)^2, so a full-rate step costs 1 in every channel.
+    ``always_solve`` solves the QP even when the (box-projected) nominal command already
+    satisfies every barrier row (for timing); otherwise such steps skip the solver.
+    """
+
+    w_mu: float | None = None  # 1/N^2, weight of force changes (None: 1/(T mu_rate)^2)
+    w_alpha: float | None = None  # 1/rad^2, weight of azimuth changes (None: 1/(T alpha_rate)^2)
+    always_solve: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("w_mu", "w_alpha"):
+            v = getattr(self, name)
+            if v is not None:
+                _check_positive(name, v)
+
+    def weights(self, T: float, mu_rate: float, alpha_rate: float) -> np.ndarray:
+        """diag of the closest-command weight, (4,) for (mu1, mu2, alpha1, alpha2)."""
+        w_mu = self.w_mu if self.w_mu is not None else 1.0 / (T * mu_rate) ** 2
+        w_al = self.w_alpha if self.w_alpha is not None else 1.0 / (T * alpha_rate) ** 2
+        return np.array([w_mu, w_mu, w_al, w_al])

@@ -1,0 +1,187 @@
+"""Building the QPs: pure functions from a state to the QP data (no solver involved).
+
+:func:`build_qp` returns the unified CLF-CBF-QP (61a)-(61f) and :func:`build_filter_qp` the
+safety filter's QP, each as a :class:`qpsolvers.Problem`; :func:`unified_arrays` and
+:func:`filter_arrays` return the same data in DAQP's dense form (see
+:mod:`safety_filter.qp_arrays`). Both run the compiled kernels on fresh buffers; the
+controllers and the filter run them on reused :class:`QPBuffers`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import qpsolvers
+
+from safety_filter.clf import IntegralCLF
+from safety_filter.design_model import DesignModel
+from safety_filter.params import CBFParams, QPWeights
+from safety_filter.qp_arrays import shield_qp_arrays, unified_qp_arrays
+from safety_filter.robust import RobustTerm
+from safety_filter.solvers.qpsolvers_backend import to_problem
+
+__all__ = [
+    "N_CLF_ROWS",
+    "QPArrays",
+    "QPBuffers",
+    "apply_python_margins",
+    "build_filter_qp",
+    "build_qp",
+    "filter_arrays",
+    "unified_arrays",
+]
+
+N_CLF_ROWS = 2  # (61b), (61c)
+_NO_ESTIMATES = np.zeros((0, 2))
+
+
+class QPArrays(NamedTuple):
+    """The dense QP (Hq, f, A, bu, bl) and per-barrier data (h, binding, c, feas)."""
+
+    Hq: np.ndarray
+    f: np.ndarray
+    A: np.ndarray
+    bu: np.ndarray
+    bl: np.ndarray
+    h: np.ndarray
+    binding: np.ndarray
+    c: np.ndarray
+    feas: np.ndarray
+
+
+class QPBuffers:
+    """Preallocated arrays for a QP with ``n_var`` variables, ``n_clf`` CLF rows, ``n_obs``
+    barrier rows and four simple bounds on Delta_u."""
+
+    def __init__(self, n_var: int, n_clf: int, n_obs: int) -> None:
+        m = n_clf + n_obs
+        self.n_var, self.n_clf, self.n_obs = n_var, n_clf, n_obs
+        self.Hq = np.zeros((n_var, n_var))
+        self.f = np.zeros(n_var)
+        self.A = np.zeros((m, n_var))
+        self.bu = np.zeros(4 + m)
+        self.bl = np.zeros(4 + m)
+        self.h = np.zeros(n_obs)
+        self.binding = np.full(n_obs, -1, dtype=np.int64)
+        self.c = np.zeros((n_obs, 3))
+        self.feas = np.zeros(n_obs)
+        self.aux = np.zeros(8)
+        self.du_nom = np.zeros(4)
+
+    def arrays(self) -> QPArrays:
+        return QPArrays(self.Hq, self.f, self.A, self.bu, self.bl, self.h, self.binding,
+                        self.c, self.feas)  # fmt: skip
+
+
+def kernel_estimates(robust: RobustTerm) -> np.ndarray:
+    """The estimates the compiled kernel evaluates, or none for a Python-margin strategy."""
+    est = getattr(robust, "kernel_estimates", None)
+    return _NO_ESTIMATES if est is None else est
+
+
+def apply_python_margins(robust: RobustTerm, s: np.ndarray, buf: QPBuffers) -> None:
+    """Subtract m = robust.margin(psi, nu, c) from each barrier row's bound (61d).
+
+    Only for strategies without ``kernel_estimates`` (the kernel added none).
+    """
+    row0 = 4 + buf.n_clf
+    for j in range(buf.n_obs):
+        m, idx = robust.margin(float(s[2]), s[3:6], buf.c[j])
+        buf.bl[row0 + j] -= m
+        buf.feas[j] += m
+        buf.binding[j] = idx
+
+
+def _obstacles(obstacles: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(obstacles, dtype=float).reshape(-1, 3))
+
+
+def unified_arrays(
+    s: np.ndarray,
+    eta_d: np.ndarray,
+    z: np.ndarray,
+    model: DesignModel,
+    clf1: IntegralCLF,
+    clf2: IntegralCLF,
+    cbf: CBFParams,
+    robust: RobustTerm,
+    weights: QPWeights,
+    T: float,
+    obstacles: np.ndarray,
+) -> QPArrays:
+    """The unified QP (61) at plant state s (13,), reference eta_d (3, 3), integral z (3,)."""
+    obs = _obstacles(obstacles)
+    buf = QPBuffers(6, N_CLF_ROWS, obs.shape[0])
+    unified_qp_arrays(
+        np.asarray(s, dtype=float), np.asarray(eta_d, dtype=float), np.asarray(z, dtype=float),
+        model.M, model.M_inv, model.D_l, model.thr, float(T), obs, cbf.k, cbf.phi,
+        kernel_estimates(robust), clf1.P, clf1.FP, clf2.P, clf2.FP, clf1.gamma, clf2.gamma,
+        np.array([weights.H1, weights.Omega_mu, weights.Omega_alpha, weights.W]),
+        buf.Hq, buf.f, buf.A, buf.bu, buf.bl, buf.h, buf.binding, buf.c, buf.feas, buf.aux,
+    )  # fmt: skip
+    if getattr(robust, "kernel_estimates", None) is None:
+        apply_python_margins(robust, np.asarray(s, dtype=float), buf)
+    return buf.arrays()
+
+
+def build_qp(
+    s: np.ndarray,
+    eta_d: np.ndarray,
+    z: np.ndarray,
+    model: DesignModel,
+    clf1: IntegralCLF,
+    clf2: IntegralCLF,
+    cbf: CBFParams,
+    robust: RobustTerm,
+    weights: QPWeights,
+    T: float,
+    obstacles: np.ndarray,
+) -> qpsolvers.Problem:
+    """The unified CLF-CBF-QP (61a)-(61f) as a :class:`qpsolvers.Problem` in
+    x = (Delta_u, delta): 1/2 x^T P x + q^T x with P = 2 diag(H + Omega, W),
+    q = (2 H u0, 0); G x <= h holds (61b)-(61d); lb/ub hold (61e)-(61f)."""
+    arr = unified_arrays(s, eta_d, z, model, clf1, clf2, cbf, robust, weights, T, obstacles)
+    return to_problem(arr.Hq, arr.f, arr.A, arr.bu, arr.bl)
+
+
+def filter_arrays(
+    s: np.ndarray,
+    cmd_nom: np.ndarray,
+    model: DesignModel,
+    cbf: CBFParams,
+    robust: RobustTerm,
+    wdiag: np.ndarray,
+    T: float,
+    obstacles: np.ndarray,
+) -> tuple[QPArrays, np.ndarray]:
+    """The filter QP at s for the nominal command (mu1, mu2, alpha1, alpha2) and the
+    box-projected nominal change Delta_u_nom (4,)."""
+    obs = _obstacles(obstacles)
+    buf = QPBuffers(4, 0, obs.shape[0])
+    s = np.asarray(s, dtype=float)
+    shield_qp_arrays(
+        s, np.asarray(cmd_nom, dtype=float), model.M, model.M_inv, model.D_l, model.thr,
+        float(T), obs, cbf.k, cbf.phi, kernel_estimates(robust),
+        np.asarray(wdiag, dtype=float), buf.Hq, buf.f, buf.A, buf.bu, buf.bl, buf.h,
+        buf.binding, buf.c, buf.feas, buf.du_nom,
+    )  # fmt: skip
+    if getattr(robust, "kernel_estimates", None) is None:
+        apply_python_margins(robust, s, buf)
+    return buf.arrays(), buf.du_nom
+
+
+def build_filter_qp(
+    s: np.ndarray,
+    cmd_nom: np.ndarray,
+    model: DesignModel,
+    cbf: CBFParams,
+    robust: RobustTerm,
+    wdiag: np.ndarray,
+    T: float,
+    obstacles: np.ndarray,
+) -> qpsolvers.Problem:
+    """The filter QP: min (Delta_u - Delta_u_nom)^T diag(w) (Delta_u - Delta_u_nom) s.t.
+    (61d) per obstacle and (61e)-(61f), as a :class:`qpsolvers.Problem`."""
+    arr, _ = filter_arrays(s, cmd_nom, model, cbf, robust, wdiag, T, obstacles)
+    return to_problem(arr.Hq, arr.f, arr.A, arr.bu, arr.bl)

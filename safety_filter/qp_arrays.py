@@ -1,0 +1,163 @@
+"""The dense QP arrays of the unified CLF-CBF-QP (61) and of the safety filter, in numba.
+
+One compiled call per sample evaluates the design model, the error dynamics, the CLFs, every
+barrier and the robust term, and writes the QP into preallocated buffers in DAQP's form
+
+    minimise 1/2 x^T Hq x + f^T x   s.t.  bl[:4] <= x[:4] <= bu[:4],  bl[4:] <= A x <= bu[4:]
+
+with x = (Delta_u, delta) for the unified QP (6 variables) and x = Delta_u for the filter
+(4 variables). Infinite bounds are +-INF = 1e30 (DAQP's infinity).
+
+Row layout of the unified QP: row 0 is (61b), row 1 is (61c), rows 2.. are (61d), one per
+obstacle; the first four bounds are (61e)-(61f) combined. The filter has rows (61d) only.
+``feas[j]`` is max over the actuator box of the barrier row's left side minus its bound:
+negative means the row cannot be met inside the box (the fallback case).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from safety_filter.cbf import barrier_terms
+from safety_filter.clf import clf_terms
+from safety_filter.design_model import design_nu_dot, error_dynamics
+from safety_filter.robust import estimates_margin
+
+__all__ = ["INF", "actuator_box", "shield_qp_arrays", "unified_qp_arrays"]
+
+INF = 1e30
+
+
+@njit(cache=True)
+def actuator_box(mu0: np.ndarray, thr: np.ndarray, T: float, lo: np.ndarray, hi: np.ndarray):
+    """Bounds on Delta_u from (61e) magnitudes and (61f) rates, written into lo, hi (4,)."""
+    mu_min, mu_max, dmu, dal = thr[4], thr[5], T * thr[6], T * thr[7]
+    for i in range(2):
+        lo[i] = max(mu_min - mu0[i], -dmu)  # (61e), (61f)
+        hi[i] = min(mu_max - mu0[i], dmu)
+        if hi[i] < lo[i]:
+            hi[i] = lo[i]
+        lo[2 + i] = -dal  # (61f)
+        hi[2 + i] = dal
+
+
+@njit(cache=True)
+def _barrier_rows(
+    eta, nu, obs, k, phi, V_hat, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, row0, nb,
+    h_out, bind_out, c_out, feas_out,
+):  # fmt: skip
+    """Fill one (61d) row per obstacle: L_gh Delta_u >= -L_fh - phi h - min_i k J phi_i."""
+    for j in range(obs.shape[0]):
+        h, _d, J, _J_dot, Lfh, Lgh = barrier_terms(eta, nu, obs[j], k, a, G)
+        c = k * J  # dh/dnu
+        m, arg = estimates_margin(eta[2], nu, c, V_hat, M, M_inv, D_l)
+        row = row0 + j
+        for col in range(A.shape[1]):
+            A[row, col] = 0.0
+        best = 0.0
+        for col in range(4):
+            A[row, col] = Lgh[col]
+            best += max(Lgh[col] * lo[col], Lgh[col] * hi[col])
+        lower = -Lfh - phi * h - m  # (61d)
+        bl[nb + row] = lower
+        bu[nb + row] = INF
+        h_out[j] = h
+        bind_out[j] = arg
+        c_out[j, 0], c_out[j, 1], c_out[j, 2] = c[0], c[1], c[2]
+        feas_out[j] = best - lower
+
+
+@njit(cache=True)
+def unified_qp_arrays(
+    s, eta_d, z, M, M_inv, D_l, thr, T, obs, k, phi, V_hat, P1, FP1, P2, FP2, gamma1, gamma2,
+    wts, Hq, f, A, bu, bl, h_out, bind_out, c_out, feas_out, aux,
+):  # fmt: skip
+    """Write the unified QP (61a)-(61f) at the plant state s (13,) into the buffers.
+
+    z = (z_1, z_2) (3,) integral states; wts = (H1, Omega_mu, Omega_alpha, W);
+    aux receives (y (3), V_1, V_2, L_fV_1, L_fV_2).
+    """
+    eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
+    a, G = design_nu_dot(nu, mu0, alpha0, M, M_inv, D_l, thr)
+    y, y_dot, Ae, be = error_dynamics(eta, nu, eta_d, a, G)
+    # (61a): Delta_u^T (H + Omega) Delta_u + 2 u0^T H Delta_u + delta^T W delta
+    for i in range(6):
+        for j in range(6):
+            Hq[i, j] = 0.0
+    H1, Om_mu, Om_al, W = wts[0], wts[1], wts[2], wts[3]
+    for i in range(2):
+        Hq[i, i] = 2.0 * (H1 + Om_mu)
+        Hq[2 + i, 2 + i] = 2.0 * Om_al
+        Hq[4 + i, 4 + i] = 2.0 * W
+        f[i] = 2.0 * H1 * mu0[i]
+        f[2 + i] = 0.0
+        f[4 + i] = 0.0
+    # CLF blocks: xi_1 = (z_1, y_1, y_1_dot), xi_2 = (z_2, y_2, y_2_dot)
+    xi1 = np.empty(6)
+    xi1[0:2] = z[0:2]
+    xi1[2:4] = y[0:2]
+    xi1[4:6] = y_dot[0:2]
+    xi2 = np.empty(3)
+    xi2[0], xi2[1], xi2[2] = z[2], y[2], y_dot[2]
+    V1, LfV1, LgV1 = clf_terms(xi1, P1, FP1, Ae[0:2, :], be[0:2])
+    V2, LfV2, LgV2 = clf_terms(xi2, P2, FP2, Ae[2:3, :], be[2:3])
+    lo = bl[0:4]
+    hi = bu[0:4]
+    actuator_box(mu0, thr, T, lo, hi)
+    nb = 4
+    for col in range(6):
+        A[0, col] = 0.0
+        A[1, col] = 0.0
+    for col in range(4):
+        A[0, col] = LgV1[col]
+        A[1, col] = LgV2[col]
+    A[0, 4] = -1.0  # (61b): L_fV1 + L_gV1 Delta_u <= -gamma_1 V_1 + delta_1
+    A[1, 5] = -1.0  # (61c)
+    bu[nb + 0] = -gamma1 * V1 - LfV1
+    bl[nb + 0] = -INF
+    bu[nb + 1] = -gamma2 * V2 - LfV2
+    bl[nb + 1] = -INF
+    _barrier_rows(eta, nu, obs, k, phi, V_hat, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, 2, nb,
+                  h_out, bind_out, c_out, feas_out)  # fmt: skip
+    aux[0:3] = y
+    aux[3], aux[4], aux[5], aux[6] = V1, V2, LfV1, LfV2
+
+
+@njit(cache=True)
+def shield_qp_arrays(
+    s, cmd_nom, M, M_inv, D_l, thr, T, obs, k, phi, V_hat, wdiag, Hq, f, A, bu, bl,
+    h_out, bind_out, c_out, feas_out, du_nom,
+):  # fmt: skip
+    """Write the filter QP at the plant state s for the nominal command cmd_nom (4,).
+
+    minimise (Delta_u - Delta_u_nom)^T diag(wdiag) (Delta_u - Delta_u_nom) subject to the
+    box (61e)-(61f) and (61d) per obstacle, where Delta_u_nom is the nominal change projected
+    on the box (what the thrusters would do with it; azimuth the short way round).
+    du_nom receives that projected change. Returns the smallest barrier residual at du_nom.
+    """
+    eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
+    a, G = design_nu_dot(nu, mu0, alpha0, M, M_inv, D_l, thr)
+    lo = bl[0:4]
+    hi = bu[0:4]
+    actuator_box(mu0, thr, T, lo, hi)
+    for i in range(2):
+        target = min(max(cmd_nom[i], thr[4]), thr[5])
+        du_nom[i] = min(max(target - mu0[i], lo[i]), hi[i])
+        e = cmd_nom[2 + i] - alpha0[i]
+        e = e - 2.0 * np.pi * np.ceil((e - np.pi) / (2.0 * np.pi))
+        du_nom[2 + i] = min(max(e, lo[2 + i]), hi[2 + i])
+    for i in range(4):
+        for j in range(4):
+            Hq[i, j] = 0.0
+        Hq[i, i] = 2.0 * wdiag[i]
+        f[i] = -2.0 * wdiag[i] * du_nom[i]
+    _barrier_rows(eta, nu, obs, k, phi, V_hat, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, 0, 4,
+                  h_out, bind_out, c_out, feas_out)  # fmt: skip
+    worst = INF
+    for j in range(obs.shape[0]):
+        res = -bl[4 + j]
+        for col in range(4):
+            res += A[j, col] * du_nom[col]
+        worst = min(worst, res)
+    return worst

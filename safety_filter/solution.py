@@ -1,0 +1,39 @@
+"""The result of one QP step of the controller or the filter (a small frozen record)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["STATUS_FALLBACK", "STATUS_INACTIVE", "QPSolution"]
+
+#: No QP was solved: the (box-projected) nominal command met every barrier row.
+STATUS_INACTIVE = "inactive"
+#: The barrier rows could not be met inside the actuator box: the fallback was applied.
+STATUS_FALLBACK = "fallback"
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    """One QP step. ``Delta_u`` is what was applied (the solver's x only when ``found``).
+
+    - Delta_u: (4,) change of (mu1 N, mu2 N, alpha1 rad, alpha2 rad) from u0;
+    - slack: (2,) CLF slacks delta of (61b)-(61c) (zeros for the filter and the fallback);
+    - h: (n_obs,) barrier values (m); binding_estimate: (n_obs,) index of the binding
+      current estimate per barrier row (-1: none);
+    - status: the solver's word ("optimal", "infeasible", ...), "inactive" or "fallback";
+    - found: the solver returned a solution; fallback: the max-effort fallback was applied;
+    - solve_time: wall time of the solver call (s); violation: max row violation at the
+      applied Delta_u (>0 only under the fallback; in the rows' units, m/s).
+    """
+
+    Delta_u: np.ndarray
+    slack: np.ndarray
+    h: np.ndarray
+    binding_estimate: np.ndarray
+    status: str
+    found: bool
+    fallback: bool
+    solve_time: float
+    violation: float

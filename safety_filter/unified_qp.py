@@ -1,0 +1,123 @@
+"""The unified robust CLF-CBF-QP (61) of one sample, with reused buffers (the hot path).
+
+Per sample: the compiled kernel writes (61a)-(61f) into preallocated arrays, the backend
+solves, :mod:`safety_filter.solve` applies the fallback rules. The integral states z and
+the plant-state bookkeeping belong to the controller (:mod:`baselines.clf_cbf_qp`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from asv_gym.params import ThrusterParams, VesselParams
+from safety_filter._config import check_T, obstacle_rows, resolve_robust
+from safety_filter.clf import IntegralCLF
+from safety_filter.design_model import DesignModel
+from safety_filter.errors import ParameterError
+from safety_filter.params import CBFParams, CLFParams, QPWeights, RobustParams
+from safety_filter.qp import N_CLF_ROWS, QPBuffers, apply_python_margins, kernel_estimates
+from safety_filter.qp_arrays import unified_qp_arrays
+from safety_filter.robust import RobustTerm
+from safety_filter.solution import STATUS_FALLBACK, QPSolution
+from safety_filter.solve import solve_arrays
+from safety_filter.solvers import DEFAULT_SOLVER, QPBackend, make_backend
+from safety_filter.solvers.base import STATUS_INFEASIBLE
+
+__all__ = ["UnifiedQP"]
+
+
+class UnifiedQP:
+    """The QP (61a)-(61f) for a vessel, thrusters and static obstacles ((n, 3) rows).
+
+    ``use_barrier=False`` drops the barrier rows (61d): the CLF-QP nominal controller.
+    ``robust`` is a strategy name ("paper", "none", ...), :class:`RobustParams` or object.
+    """
+
+    def __init__(
+        self,
+        vessel: VesselParams,
+        thrusters: ThrusterParams,
+        obstacles: object = None,
+        *,
+        T: float = 0.01,
+        clf: CLFParams | None = None,
+        cbf: CBFParams | None = None,
+        robust: RobustParams | RobustTerm | str = "paper",
+        weights: QPWeights | None = None,
+        solver: str | QPBackend = DEFAULT_SOLVER,
+        use_barrier: bool = True,
+    ) -> None:
+        self.model = DesignModel(vessel, thrusters)
+        self.T = check_T(T)
+        self.clf_params = clf if clf is not None else CLFParams()
+        self.cbf = cbf if cbf is not None else CBFParams()
+        self.weights = weights if weights is not None else QPWeights()
+        for name, val, cls in (("clf", self.clf_params, CLFParams), ("cbf", self.cbf, CBFParams),
+                               ("weights", self.weights, QPWeights)):  # fmt: skip
+            if not isinstance(val, cls):
+                raise ParameterError(f"{name} must be a {cls.__name__}, got {val!r}")
+        self.clf1 = IntegralCLF(tuple(self.clf_params.Q1), 2)
+        self.clf2 = IntegralCLF(tuple(self.clf_params.Q2), 1)
+        self.robust = resolve_robust(robust, vessel)
+        self.backend = make_backend(solver)
+        self.use_barrier = bool(use_barrier)
+        self._wts = np.array(
+            [self.weights.H1, self.weights.Omega_mu, self.weights.Omega_alpha, self.weights.W]
+        )
+        self.n_steps = 0
+        self.n_fallback = 0  # samples where the fallback was applied
+        self.n_infeasible = 0  # samples whose barrier rows were infeasible in the box
+        self.n_failed = 0  # samples where the solver failed otherwise
+        self.set_obstacles(obstacles)
+
+    def set_obstacles(self, obstacles: object) -> None:
+        """Replace the obstacle rows (x m, y m, r_obs m) (ignored without barrier)."""
+        obs = obstacle_rows(obstacles) if self.use_barrier else np.zeros((0, 3))
+        self.obstacles = obs
+        self.buf = QPBuffers(6, N_CLF_ROWS, obs.shape[0])
+        self._estimates = kernel_estimates(self.robust)
+        self._python_margin = getattr(self.robust, "kernel_estimates", None) is None
+        self.Delta_u = np.zeros(4)
+        self.slack = np.zeros(2)
+        self.status, self.found, self.fallback = "none", False, False
+        self.solve_time, self.violation = 0.0, 0.0
+
+    @property
+    def y(self) -> np.ndarray:
+        """The configuration error y (41) of the last sample (m, m, rad)."""
+        return self.buf.aux[0:3]
+
+    def step(self, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Delta_u (4,) for plant state s (13,), reference eta_d (3, 3), integral z (3,)."""
+        b = self.buf
+        m = self.model
+        unified_qp_arrays(
+            s, eta_d, z, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
+            self.cbf.phi, self._estimates, self.clf1.P, self.clf1.FP, self.clf2.P, self.clf2.FP,
+            self.clf1.gamma, self.clf2.gamma, self._wts, b.Hq, b.f, b.A, b.bu, b.bl, b.h,
+            b.binding, b.c, b.feas, b.aux,
+        )  # fmt: skip
+        if self._python_margin and b.n_obs:
+            apply_python_margins(self.robust, s, b)
+        du, rest, status, found, fb, dt, viol = solve_arrays(
+            b.Hq, b.f, b.A, b.bu, b.bl, b.feas, N_CLF_ROWS, self.backend
+        )
+        self.Delta_u, self.slack = du, rest
+        self.status, self.found, self.fallback = status, found, fb
+        self.solve_time, self.violation = dt, viol
+        self.n_steps += 1
+        self.n_fallback += fb
+        if not found:
+            if status in (STATUS_FALLBACK, STATUS_INFEASIBLE):
+                self.n_infeasible += 1
+            else:
+                self.n_failed += 1
+        return du
+
+    def solution(self) -> QPSolution:
+        """The last sample's result as a record (allocates; not for the hot path)."""
+        return QPSolution(
+            Delta_u=self.Delta_u.copy(), slack=self.slack.copy(), h=self.buf.h.copy(),
+            binding_estimate=self.buf.binding.copy(), status=self.status, found=self.found,
+            fallback=self.fallback, solve_time=self.solve_time, violation=self.violation,
+        )  # fmt: skip
