@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -33,6 +33,8 @@ from safety_filter.mismatch_kernels import (
     sample_data_bound,
     vartheta_full,
 )
+from safety_filter.params import RobustParams
+from safety_filter.robust import register_robust
 
 __all__ = ["FullMismatchBound", "MarginTerms", "polar_cells"]
 
@@ -114,6 +116,9 @@ class FullMismatchBound:
     deadband_margin: bool = True
     phi: float = 0.1  # 1/s, sigma(h) = phi h (Table I)
     rho_min: float = 13.0  # m, lower bound of the distance to the obstacle centre
+    #: registry name and the compiled fast path's estimates (none: call ``margin``)
+    name: ClassVar[str] = "full"
+    kernel_estimates: ClassVar[None] = None
     _p: np.ndarray = field(init=False, repr=False, compare=False)
     _M_inv: np.ndarray = field(init=False, repr=False, compare=False)
     _cos_b: np.ndarray = field(init=False, repr=False, compare=False)
@@ -224,3 +229,18 @@ class FullMismatchBound:
     def n_points(self) -> int:
         """Number of grid points (1 + n_directions n_speeds)."""
         return 1 + self.n_directions * self.n_speeds
+
+
+def _factory(
+    vessel: VesselParams, params: RobustParams, thrusters: ThrusterParams | None, T: float
+) -> FullMismatchBound:
+    """Registry factory: U_c_hat from ``params``, the sample time T (s) and the thrusters."""
+    return FullMismatchBound(
+        vessel=vessel,
+        thrusters=thrusters if thrusters is not None else ThrusterParams(),
+        U_c_hat=params.U_c_hat,
+        dt=T,
+    )
+
+
+register_robust("full", _factory)
