@@ -21,11 +21,14 @@ __all__ = ["action_to_command", "check_action", "command_to_action"]
 
 def check_action(action: object) -> np.ndarray:
     """The action as a float64 (4,) array, clipped to [-1, 1]; raises on bad input."""
-    a = np.asarray(action, dtype=np.float64)
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ActionError(f"action must be a numeric array of shape (4,), got {action!r}") from None
     if a.shape != (4,):
         raise ActionError(f"action must have shape (4,), got shape {a.shape}: {action!r}")
     if not np.isfinite(a).all():
-        raise ActionError(f"action must be finite, got {a.tolist()}")
+        raise ActionError(f"action must be finite with shape (4,), got {a.tolist()}")
     return np.clip(a, -1.0, 1.0)
 
 
