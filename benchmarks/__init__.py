@@ -1,0 +1,1 @@
+"""Speed benchmarks of the project (run as scripts; not part of the test suite)."""
