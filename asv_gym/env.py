@@ -289,7 +289,8 @@ class ASVFerryEnv(gym.Env):
     - ``n_obstacles_obs``: obstacle slots K in the observation (default 2).
     - ``reward_weights``: :class:`~asv_gym.reward.RewardWeights`.
     - ``current_speed`` (m/s), ``current_direction_deg`` (deg): override the scenario's current.
-    - ``render_mode``: None, ``"rgb_array"`` or ``"human"`` (matplotlib; headless without a
+    - ``render_mode``: None, ``"rgb_array"`` or ``"human"`` (matplotlib, :mod:`asv_gym.render`;
+      ``"human"`` draws every 1 / render_fps s of simulated time, off-screen without a
       display).
 
     ``reset(seed, options)`` accepts the options ``"scenario"`` (a Scenario), ``"waypoints"``
