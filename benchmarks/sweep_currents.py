@@ -1,0 +1,266 @@
+"""Sweep of the current direction and speed: the paper's controller with robust term "paper"
+vs "full", the shield around random and adversarial nominal policies, and braking curves.
+
+Usage::
+
+    python -m benchmarks.sweep_currents                 # 72 directions x {0.5, 1.0, 1.1} m/s
+    python -m benchmarks.sweep_currents --quick         # 12 directions x {1.0, 1.1} m/s
+    python -m benchmarks.sweep_currents --part shield   # shield runs and braking curves
+    python -m benchmarks.sweep_currents --directions 36 --speeds 1.1 --workers 2
+
+Controller sweep: :func:`asv_gym.scenario.benchmark_scenario` (U_c, beta_c) closed loop with
+:class:`baselines.clf_cbf_qp.CLFCBFQP` (robust term by name), 420 s. Figures per robust
+term: collisions (min d < 0), min d and min h (worst, median), infeasible-barrier samples
+(max-effort fallback), position error |p - p_d| while d < 20 m (the avoidance), and the
+mean error over the last 30 s.
+
+Shield study: an obstacle of radius 13 m at the origin, the ferry on the -x axis heading
+straight at it (psi = 0) at speed V0 with both thrusters at mu0 = 500 N (alpha = 0), a current
+U_c towards the obstacle; nominal policy "adversarial" (full thrust ahead, always) or
+"random" (uniform command in the box, redrawn every 2 s). The braking curve is the distance
+the ferry needs to stop (ground speed 0) from V0 with the best of three braking manoeuvres
+under the force and rate limits; start states beyond it can avoid collision.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing as mp
+import time
+
+import numpy as np
+
+from asv_gym.obstacles import obstacle_array
+from asv_gym.params import ThrusterParams, VesselParams
+from asv_gym.path import reference
+from asv_gym.scenario import benchmark_scenario
+from asv_gym.state import STATE_SIZE, physics_step
+
+K_BARRIER = 20.0 / 3.0  # s, k of (58)
+R_OBS = 13.0  # m
+
+
+# ----------------------------------------------------------------------------- controller
+def run_controller(job: tuple[str, float, float]) -> dict[str, float | str]:
+    """One closed-loop run of the paper's CLF-CBF-QP with robust term ``name``."""
+    from baselines.clf_cbf_qp import CLFCBFQP
+    from baselines.rollout import barrier_values, rollout
+
+    name, U_c, beta_deg = job
+    sc = benchmark_scenario(U_c=U_c, beta_c=math.radians(beta_deg))
+    vessel, thr = VesselParams(), ThrusterParams()
+    obs = obstacle_array(sc.obstacles)
+    pol = CLFCBFQP(vessel=vessel, thrusters=thr, obstacles=obs, robust=name)
+    tr = rollout(pol, sc, vessel, thr)
+    h, d = barrier_values(tr.s, obs[0], K_BARRIER)
+    err = np.hypot(tr.s[:, 0] - tr.eta_d[:, 0], tr.s[:, 1] - tr.eta_d[:, 1])
+    near = d < 20.0
+    last = tr.t >= tr.t[-1] - 30.0
+    cnt = pol.counters
+    return {
+        "name": name, "U_c": U_c, "beta": beta_deg, "min_d": float(d.min()),
+        "min_h": float(h.min()), "infeasible": cnt["infeasible"], "fallback": cnt["fallback"],
+        "err_avoid_max": float(err[near].max()) if near.any() else 0.0,
+        "err_avoid_mean": float(err[near].mean()) if near.any() else 0.0,
+        "err_final": float(err[last].mean()), "wall": tr.wall_time,
+    }  # fmt: skip
+
+
+def controller_table(rows: list[dict], names: list[str], speeds: list[float]) -> str:
+    """The side-by-side summary table."""
+    lines = [
+        f"{'U_c':>5} {'robust':>6} {'runs':>4} {'coll':>4} {'min d worst':>11} "
+        f"{'min d med':>9} {'min h worst':>11} {'min h med':>9} {'infeas tot':>10} "
+        f"{'infeas max':>10} {'err avoid max':>13} {'err avoid med':>13} {'err end med':>11}"
+    ]
+    for U in speeds:
+        for n in names:
+            r = [x for x in rows if x["name"] == n and x["U_c"] == U]
+            if not r:
+                continue
+            md = np.array([x["min_d"] for x in r])
+            mh = np.array([x["min_h"] for x in r])
+            inf = np.array([x["infeasible"] for x in r])
+            ea = np.array([x["err_avoid_max"] for x in r])
+            ef = np.array([x["err_final"] for x in r])
+            lines.append(
+                f"{U:5.2f} {n:>6} {len(r):4d} {int((md < 0).sum()):4d} {md.min():11.2f} "
+                f"{np.median(md):9.2f} {mh.min():11.2f} {np.median(mh):9.2f} {int(inf.sum()):10d} "
+                f"{int(inf.max()):10d} {ea.max():13.1f} {np.median(ea):13.1f} {np.median(ef):11.2f}"
+            )
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- braking
+def stopping_distance(
+    V0: float, U_c: float, mu0: float, strategy: str, vessel: VesselParams, thr: ThrusterParams,
+    dt: float = 0.01,
+) -> float:  # fmt: skip
+    """Ground distance (m) to stop from surge speed V0 (m/s) heading into a following current
+    U_c (m/s) with both thrusters at mu0 (N), alpha = 0, under the rate limits.
+
+    Straight surge motion with v = r = 0 and the current along the heading is exact for the
+    3-DOF model (13) (sway and yaw are not excited). Strategies: "reverse" ramps mu to mu_min,
+    "rotate" slews alpha to pi and then ramps mu to mu_max, "greedy" picks each sample the
+    rate-feasible (mu, alpha) change that minimises the surge force mu cos(alpha).
+    """
+    m11, Xu, Xuu, Xuuu = vessel.m11, vessel.X_u, vessel.X_uu, vessel.X_uuu
+    dmu, dal = thr.mu_rate * dt, thr.alpha_rate * dt
+    u, x, mu, al = V0, 0.0, mu0, 0.0
+    for _ in range(int(200.0 / dt)):
+        if u <= 0.0:
+            return x
+        if strategy == "reverse":
+            mu = max(mu - dmu, thr.mu_min)
+        elif strategy == "rotate":
+            if al < math.pi:
+                al = min(al + dal, math.pi)
+            else:
+                mu = min(mu + dmu, thr.mu_max)
+        else:
+            best = (math.inf, mu, al)
+            for m in (max(mu - dmu, thr.mu_min), mu, min(mu + dmu, thr.mu_max)):
+                for a in (al - dal, al, al + dal):
+                    f = m * math.cos(a)
+                    if f < best[0] - 1e-12:
+                        best = (f, m, a)
+            _, mu, al = best
+        tau = 2.0 * mu * math.cos(al)
+        ur = u - U_c
+        drag = -(Xu + Xuu * abs(ur) + Xuuu * ur * ur) * ur
+        u += dt * (tau - drag) / m11
+        x += dt * u
+    return math.inf
+
+
+def braking_table(vessel: VesselParams, thr: ThrusterParams) -> tuple[str, dict]:
+    """Stopping distance (m) vs speed for U_c in {0, 0.5, 1.0} m/s and mu0 in {0, 500} N."""
+    speeds = [0.5, 1.0, 1.5, 2.0, 2.5]
+    lines = [f"{'U_c':>4} {'mu0':>5} " + " ".join(f"V0={v:<4}" for v in speeds) + "   (best of 3)"]
+    curves = {}
+    for U_c in (0.0, 0.5, 1.0):
+        for mu0 in (0.0, 500.0):
+            row = []
+            for V0 in speeds:
+                s = min(stopping_distance(V0, U_c, mu0, st, vessel, thr)
+                        for st in ("reverse", "rotate", "greedy"))  # fmt: skip
+                row.append(s)
+            curves[(U_c, mu0)] = (speeds, row)
+            lines.append(f"{U_c:4.1f} {mu0:5.0f} " + " ".join(f"{s:7.1f}" for s in row))
+    lines.append("h >= 0 (d >= k V0):  " + " ".join(f"{K_BARRIER * v:7.1f}" for v in speeds))
+    return "\n".join(lines), curves
+
+
+# ----------------------------------------------------------------------------- shield
+def run_shield(job: tuple[str, str, float, float, float, int]) -> dict[str, float | str]:
+    """One shield run: nominal ``kind`` from distance d0 (m) at speed V0 (m/s), current U_c."""
+    from safety_filter.filter import RobustCBFFilter
+
+    name, kind, d0, V0, U_c, seed = job
+    vessel, thr = VesselParams(), ThrusterParams()
+    M, M_inv, D_l, dd = vessel.arrays()
+    tha = thr.array()
+    obs = np.array([[0.0, 0.0, R_OBS]])
+    filt = RobustCBFFilter(vessel, thr, obs, T=0.01, robust=name)
+    rng = np.random.default_rng(seed)
+    s = np.zeros(STATE_SIZE)
+    s[0] = -(R_OBS + d0)
+    s[3] = V0
+    s[6:8] = thr.mu_max
+    V_c = np.array([U_c, 0.0])
+    # the benchmark path only advances the reference state (unused by the filter)
+    sc = benchmark_scenario()
+    br, coef, spd = sc.path.breaks, sc.path.coef, sc.speed.array()
+    eta_d = reference(br, coef, s[10:13])
+    tau = np.zeros(3)
+    nom = np.array([thr.mu_max, thr.mu_max, 0.0, 0.0])
+    min_d = math.inf
+    for i in range(int(120.0 / 0.01)):
+        if kind == "random" and i % 200 == 0:
+            mu_n = rng.uniform(thr.mu_min, thr.mu_max, 2)
+            nom = np.array([*mu_n, *rng.uniform(-np.pi, np.pi, 2)])
+        cmd = filt.filter(s, nom)
+        physics_step(s, cmd, V_c, 0.01, M, M_inv, D_l, dd, tha, br, coef, spd, eta_d, tau)
+        min_d = min(min_d, math.hypot(s[0], s[1]) - R_OBS)
+    c = filt.counters
+    return {"name": name, "kind": kind, "d0": d0, "V0": V0, "U_c": U_c, "min_d": min_d,
+            "infeasible": c["infeasible"], "interventions": c["interventions"],
+            "steps": c["steps"]}  # fmt: skip
+
+
+def shield_jobs(names: list[str], quick: bool) -> list[tuple]:
+    """Start states: V0 x d0 with h0 = d0 - k V0 >= 0, U_c in {0, 1} m/s."""
+    jobs = []
+    V0s = [0.5, 1.0, 1.5] if quick else [0.5, 1.0, 1.5, 2.0]
+    for name in names:
+        for U_c in (0.0, 1.0):
+            for V0 in V0s:
+                for extra in (0.0, 5.0, 15.0, 30.0):
+                    d0 = K_BARRIER * V0 + extra
+                    jobs.append((name, "adversarial", d0, V0, U_c, 0))
+                    jobs.append((name, "random", d0, V0, U_c, 1))
+    return jobs
+
+
+def shield_table(rows: list[dict], curves: dict) -> str:
+    lines = [f"{'robust':>6} {'nominal':>11} {'U_c':>4} {'V0':>4} {'d0':>6} {'d_stop':>6} "
+             f"{'inside':>6} {'min d':>7} {'coll':>4} {'infeas':>6} {'interv %':>8}"]  # fmt: skip
+    for r in rows:
+        sp, ds = curves[(r["U_c"], 500.0)]
+        d_stop = float(np.interp(r["V0"], sp, ds))
+        lines.append(
+            f"{r['name']:>6} {r['kind']:>11} {r['U_c']:4.1f} {r['V0']:4.1f} {r['d0']:6.1f} "
+            f"{d_stop:6.1f} {('yes' if r['d0'] > d_stop else 'no'):>6} {r['min_d']:7.2f} "
+            f"{int(r['min_d'] < 0):4d} {r['infeasible']:6d} "
+            f"{100.0 * r['interventions'] / r['steps']:8.1f}"
+        )
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- main
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--directions", type=int, default=72, help="current directions beta_c")
+    ap.add_argument("--speeds", type=float, nargs="+", default=[0.5, 1.0, 1.1], help="U_c (m/s)")
+    ap.add_argument("--robust", nargs="+", default=["paper", "full"], help="robust term names")
+    ap.add_argument("--quick", action="store_true", help="12 directions x {1.0, 1.1} m/s")
+    ap.add_argument("--workers", type=int, default=2, help="processes")
+    ap.add_argument("--part", choices=["controller", "shield", "all"], default="controller")
+    ap.add_argument("--csv", type=str, default=None, help="write the controller rows here")
+    a = ap.parse_args(argv)
+    if a.directions < 1 or a.workers < 1:
+        ap.error("--directions and --workers must be >= 1")
+    n_dir, speeds = (12, [1.0, 1.1]) if a.quick else (a.directions, a.speeds)
+    ctx = mp.get_context("fork")
+    if a.part in ("controller", "all"):
+        betas = [-180.0 + 360.0 * i / n_dir for i in range(n_dir)]
+        jobs = [(n, U, b) for U in speeds for b in betas for n in a.robust]
+        t0 = time.perf_counter()
+        with ctx.Pool(a.workers) as pool:
+            rows = pool.map(run_controller, jobs, chunksize=1)
+        print(f"controller sweep: {n_dir} directions x U_c {speeds}, {len(jobs)} runs, "
+              f"{time.perf_counter() - t0:.0f} s wall")  # fmt: skip
+        print(controller_table(rows, a.robust, speeds))
+        for n in a.robust:
+            bad = sorted({x["beta"] for x in rows if x["name"] == n and x["min_d"] < 0})
+            print(f"collision directions ({n}): {bad}")
+        if a.csv:
+            keys = list(rows[0])
+            with open(a.csv, "w") as f:
+                f.write(",".join(keys) + "\n")
+                for r in rows:
+                    f.write(",".join(str(r[k]) for k in keys) + "\n")
+    if a.part in ("shield", "all"):
+        vessel, thr = VesselParams(), ThrusterParams()
+        text, curves = braking_table(vessel, thr)
+        print("stopping distance (m), heading into a following current U_c, from mu0:")
+        print(text)
+        jobs = shield_jobs(a.robust, a.quick)
+        with ctx.Pool(a.workers) as pool:
+            rows = pool.map(run_shield, jobs, chunksize=1)
+        print(shield_table(rows, curves))
+
+
+if __name__ == "__main__":
+    main()
