@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from asv_gym.params import VesselParams
+from asv_gym.params import ThrusterParams, VesselParams
 from safety_filter.errors import ParameterError
 from safety_filter.params import RobustParams
 from safety_filter.robust import RobustTerm, make_robust
@@ -40,10 +40,15 @@ def obstacle_rows(obstacles: object) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
-def resolve_robust(robust: RobustParams | RobustTerm | str, vessel: VesselParams) -> RobustTerm:
+def resolve_robust(
+    robust: RobustParams | RobustTerm | str,
+    vessel: VesselParams,
+    thrusters: ThrusterParams | None = None,
+    T: float = 0.01,
+) -> RobustTerm:
     """A robust strategy from a name, a :class:`RobustParams`, or a strategy object."""
     if isinstance(robust, str | RobustParams):
-        return make_robust(robust, vessel)
+        return make_robust(robust, vessel, thrusters, T)
     if isinstance(robust, RobustTerm):
         return robust
     raise ParameterError(f"robust must be a name, RobustParams or RobustTerm, got {robust!r}")

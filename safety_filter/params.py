@@ -113,14 +113,17 @@ class ShieldParams:
     """The safety filter's closest-command norm and switches.
 
     The filter minimises (Delta_u - Delta_u_nom)^T diag(w_mu, w_mu, w_alpha, w_alpha)
-    (Delta_u - Delta_u_nom). ``None`` weights normalise each channel by its largest change
-    in one sample, w = 1 / (T rate)^2, so a full-rate step costs 1 in every channel.
+    (Delta_u - Delta_u_nom). The defaults are the paper's rate weights Omega of (61a): the
+    filter corrects with force changes and keeps the azimuths (on the benchmark scenario the
+    two-stage shield keeps min h = +0.98 m with them, while channel-normalised weights,
+    ``None`` = 1 / (T rate)^2 with a ratio w_alpha / w_mu of 1e5, steer the thrusters
+    instead, run into infeasible rows and collide).
     ``always_solve`` solves the QP even when the (box-projected) nominal command already
     satisfies every barrier row (for timing); otherwise such steps skip the solver.
     """
 
-    w_mu: float | None = None  # 1/N^2, weight of force changes (None: 1/(T mu_rate)^2)
-    w_alpha: float | None = None  # 1/rad^2, weight of azimuth changes (None: 1/(T alpha_rate)^2)
+    w_mu: float | None = 1e-4  # 1/N^2, weight of force changes (None: 1/(T mu_rate)^2)
+    w_alpha: float | None = 2500.0  # 1/rad^2, azimuth-change weight (None: 1/(T alpha_rate)^2)
     always_solve: bool = False
 
     def __post_init__(self) -> None:

@@ -26,7 +26,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numba import njit
 
-from asv_gym.params import VesselParams
+from asv_gym.params import ThrusterParams, VesselParams
 from safety_filter.errors import ParameterError
 from safety_filter.params import RobustParams
 
@@ -55,13 +55,17 @@ class RobustTerm(Protocol):
         ...
 
 
-RobustFactory = Callable[[VesselParams, RobustParams], RobustTerm]
+RobustFactory = Callable[[VesselParams, RobustParams, ThrusterParams | None, float], RobustTerm]
 _REGISTRY: dict[str, RobustFactory] = {}
 _PLUGINS = ("safety_filter.mismatch",)
 
 
 def register_robust(name: str, factory: RobustFactory) -> None:
-    """Register ``factory(vessel, params) -> RobustTerm`` under ``name`` (replaces)."""
+    """Register ``factory(vessel, params, thrusters, T) -> RobustTerm`` under ``name``.
+
+    ``thrusters`` (may be None) and the sample time ``T`` (s) are context a strategy may
+    use; a later registration under the same name replaces the earlier one.
+    """
     if not isinstance(name, str) or not name:
         raise ParameterError(f"robust name must be a non-empty string, got {name!r}")
     _REGISTRY[name] = factory
@@ -72,7 +76,12 @@ def robust_names() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def make_robust(params: RobustParams | str, vessel: VesselParams) -> RobustTerm:
+def make_robust(
+    params: RobustParams | str,
+    vessel: VesselParams,
+    thrusters: ThrusterParams | None = None,
+    T: float = 0.01,
+) -> RobustTerm:
     """The strategy ``params.name`` built for ``vessel`` (a bare name uses default params)."""
     if isinstance(params, str):
         params = RobustParams(name=params)
@@ -89,7 +98,7 @@ def make_robust(params: RobustParams | str, vessel: VesselParams) -> RobustTerm:
         raise ParameterError(
             f"unknown robust term {params.name!r}; expected one of {robust_names()}"
         ) from None
-    return factory(vessel, params)
+    return factory(vessel, params, thrusters, T)
 
 
 def current_estimates(P: int, U_c_hat: float, beta_c_hat: float) -> np.ndarray:
@@ -186,5 +195,5 @@ class NoRobust:
         return 0.0, -1
 
 
-register_robust("paper", PaperEstimates)
-register_robust("none", NoRobust)
+register_robust("paper", lambda vessel, params, thrusters, T: PaperEstimates(vessel, params))
+register_robust("none", lambda vessel, params, thrusters, T: NoRobust(vessel, params))

@@ -58,7 +58,7 @@ class UnifiedQP:
                 raise ParameterError(f"{name} must be a {cls.__name__}, got {val!r}")
         self.clf1 = IntegralCLF(tuple(self.clf_params.Q1), 2)
         self.clf2 = IntegralCLF(tuple(self.clf_params.Q2), 1)
-        self.robust = resolve_robust(robust, vessel)
+        self.robust = resolve_robust(robust, vessel, thrusters, self.T)
         self.backend = make_backend(solver)
         self.use_barrier = bool(use_barrier)
         self._wts = np.array(

@@ -1,0 +1,129 @@
+"""A conventional decoupled controller: a DP-style PID law for tau, then thrust allocation.
+
+The approach the paper argues against (it separates motion control from the actuators and
+has no barrier). Motion control in the body frame (Fossen's nonlinear PID for DP/tracking,
+design model only, no current):
+
+    tau = M R^T (eta_d_ddot - R_dot nu) + C(nu) nu + D_l nu
+          - R^T (K_p y + K_i z + K_d y_dot),            z_dot = y  (y, y_dot as in (41)),
+
+with K_p = M_d omega^2, K_d = 2 zeta omega M_d, K_i = K_p omega / 10 (M_d = diag(M)) and an
+anti-windup clamp |K_i z| <= tau_i_max per axis. Allocation: the extended-thrust
+least-squares solution f = B_e^+ tau of tau = B_e f, f = (f_1x, f_1y, f_2x, f_2y),
+B_e = [[1, 0, 1, 0], [0, 1, 0, 1], [-l_y1, l_x1, -l_y2, l_x2]] (minimum-norm pseudo-inverse),
+then mu_i = |f_i|, alpha_i = atan2(f_iy, f_ix), reversing the force when that is the shorter
+turn; finally the force magnitude limits and the per-sample rate limits are applied.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from asv_gym.params import ThrusterParams, VesselParams
+from baselines.plant_policy import PlantPolicy
+from safety_filter.errors import ParameterError
+
+__all__ = ["DPAllocation"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    return a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
+
+
+class DPAllocation(PlantPolicy):
+    """PID motion control to tau and pseudo-inverse allocation to (mu, alpha).
+
+    ``omega`` (rad/s) and ``zeta`` set the closed-loop bandwidth and damping of the
+    position/heading loops; ``tau_i_max`` (N, N, N m) bounds the integral action.
+    """
+
+    def __init__(
+        self,
+        env: object | None = None,
+        *,
+        vessel: VesselParams | None = None,
+        thrusters: ThrusterParams | None = None,
+        obstacles: object = None,
+        T: float | None = None,
+        omega: float = 0.15,  # rad/s, closed-loop natural frequency
+        zeta: float = 1.0,  # damping ratio
+        tau_i_max: tuple[float, float, float] = (300.0, 300.0, 500.0),  # N, N, N m
+    ) -> None:
+        super().__init__(env, vessel=vessel, thrusters=thrusters, obstacles=obstacles, T=T)
+        for name, val in (("omega", omega), ("zeta", zeta)):
+            if not math.isfinite(val) or val <= 0.0:
+                raise ParameterError(f"{name} must be finite and > 0, got {val!r}")
+        tim = np.asarray(tau_i_max, dtype=float)
+        if tim.shape != (3,) or not np.all(np.isfinite(tim)) or np.any(tim < 0.0):
+            raise ParameterError(f"tau_i_max must be 3 finite values >= 0, got {tau_i_max!r}")
+        v = self.vessel
+        self.M = v.M
+        self.D_l = v.D_l
+        Md = np.diag(v.M).copy()
+        self.K_p = Md * omega**2
+        self.K_d = 2.0 * zeta * omega * Md
+        self.K_i = self.K_p * omega / 10.0
+        self.tau_i_max = tim
+        th = self.thrusters
+        self.B_e = np.array(
+            [[1.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 1.0],
+             [-th.l_y[0], th.l_x[0], -th.l_y[1], th.l_x[1]]]
+        )  # fmt: skip
+        self.B_e_pinv = np.linalg.pinv(self.B_e)
+        self.z = np.zeros(3)  # integral of y (m s, m s, rad s)
+        self.tau = np.zeros(3)  # last demanded generalised force (N, N, N m)
+
+    def _reset(self) -> None:
+        self.z[:] = 0.0
+
+    def _command(self, s: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
+        psi, nu = s[2], s[3:6]
+        c, sn = math.cos(psi), math.sin(psi)
+        R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+        y = s[0:3] - eta_d[0]
+        y[2] = _wrap(y[2])
+        y_dot = R @ nu - eta_d[1]
+        r = nu[2]
+        R_dot_nu = r * np.array([-(sn * nu[0] + c * nu[1]), c * nu[0] - sn * nu[1], 0.0])
+        u, v = nu[0], nu[1]
+        c13 = -self.M[1, 1] * v - self.M[1, 2] * r
+        c23 = self.M[0, 0] * u
+        C_nu = np.array([-c13 * r, -c23 * r, c13 * u + c23 * v])
+        i_term = np.clip(self.K_i * self.z, -self.tau_i_max, self.tau_i_max)
+        tau = (
+            self.M @ (R.T @ (eta_d[2] - R_dot_nu))
+            + C_nu
+            + self.D_l @ nu
+            - R.T @ (self.K_p * y + i_term + self.K_d * y_dot)
+        )
+        self.tau = tau
+        # anti-windup: integrate only while the integral action is inside its clamp
+        z_new = self.z + self.T * y
+        inside = np.abs(self.K_i * z_new) <= self.tau_i_max
+        self.z = np.where(inside, z_new, self.z)
+        return self._allocate(tau, s[6:8], s[8:10])
+
+    def _allocate(self, tau: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray) -> np.ndarray:
+        """(mu1, mu2, alpha1, alpha2) for tau by the extended-thrust pseudo-inverse."""
+        th = self.thrusters
+        f = self.B_e_pinv @ tau
+        cmd = np.empty(4)
+        dmu, dal = self.T * th.mu_rate, self.T * th.alpha_rate
+        for i in range(2):
+            fx, fy = f[2 * i], f[2 * i + 1]
+            mag = math.hypot(fx, fy)
+            if mag < 1e-6:
+                mu, alpha = 0.0, alpha0[i]
+            else:
+                alpha = math.atan2(fy, fx)
+                mu = mag
+                if abs(_wrap(alpha - alpha0[i])) > 0.5 * math.pi:  # reverse: shorter turn
+                    alpha, mu = _wrap(alpha + math.pi), -mag
+            mu = min(max(mu, th.mu_min), th.mu_max)  # magnitude limits
+            cmd[i] = mu0[i] + min(max(mu - mu0[i], -dmu), dmu)  # rate limits
+            cmd[2 + i] = _wrap(alpha0[i] + min(max(_wrap(alpha - alpha0[i]), -dal), dal))
+        return cmd

@@ -1,0 +1,203 @@
+"""The robust CBF safety filter: the closest command that satisfies (61d) for every obstacle.
+
+Given a nominal thruster command u_nom = (mu1 N, mu2 N, alpha1 rad, alpha2 rad) from any
+policy, the filter first projects it on the actuator box of one sample (61e)-(61f), exactly
+as the thrusters would (forces clipped and rate limited, azimuths the short way round):
+Delta_u_nom. If Delta_u_nom satisfies every robust barrier row (61d) the nominal command is
+returned unchanged (no intervention). Otherwise it solves
+
+    minimise (Delta_u - Delta_u_nom)^T diag(w) (Delta_u - Delta_u_nom)
+    s.t.     (61d) for every obstacle, (61e)-(61f)
+
+(w from :class:`~safety_filter.params.ShieldParams`, by default the paper's rate weights
+Omega = diag(1e-4 I_2, 2500 I_2) of (61a)) and returns u0 + Delta_u, u0 the actual thruster state.
+When a barrier row cannot be met inside the box, the max-effort fallback of
+:mod:`safety_filter.fallback` is applied, flagged and counted. The filter knows the design
+model, the obstacles and the bound U_c_hat only, never the true current.
+
+This is the one core behind :class:`safety_filter.shield.Shield` (a Gymnasium wrapper) and
+:class:`safety_filter.shielded_policy.ShieldedPolicy` (a policy wrapper).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from asv_gym.params import ThrusterParams, VesselParams
+from safety_filter._config import check_T, obstacle_rows, resolve_robust
+from safety_filter.design_model import DesignModel
+from safety_filter.errors import CommandError, ParameterError
+from safety_filter.params import CBFParams, RobustParams, ShieldParams
+from safety_filter.qp import QPBuffers, apply_python_margins, kernel_estimates
+from safety_filter.qp_arrays import shield_qp_arrays
+from safety_filter.robust import RobustTerm
+from safety_filter.solution import STATUS_FALLBACK, STATUS_INACTIVE, QPSolution
+from safety_filter.solve import solve_arrays
+from safety_filter.solvers import DEFAULT_SOLVER, QPBackend, make_backend
+from safety_filter.solvers.base import STATUS_INFEASIBLE
+
+__all__ = ["RobustCBFFilter", "check_command"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def check_command(cmd: object, name: str = "nominal command") -> np.ndarray:
+    """A finite float64 (4,) command (mu1 N, mu2 N, alpha1 rad, alpha2 rad), else CommandError."""
+    if type(cmd) is np.ndarray and cmd.shape == (4,) and cmd.dtype == np.float64:
+        a = cmd
+    else:
+        try:
+            a = np.asarray(cmd, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise CommandError(f"{name} must be 4 numbers, got {cmd!r}") from None
+        if a.shape != (4,):
+            raise CommandError(f"{name} must have shape (4,), got shape {a.shape}: {cmd!r}")
+    if not (math.isfinite(a[0]) and math.isfinite(a[1]) and math.isfinite(a[2])
+            and math.isfinite(a[3])):  # fmt: skip
+        raise CommandError(f"{name} must be finite, got {a.tolist()}")
+    return a
+
+
+class RobustCBFFilter:
+    """The filter for one vessel, thruster set and static obstacles ((n, 3) rows x, y, r).
+
+    After each :meth:`filter` call the attributes ``intervened``, ``status``, ``found``,
+    ``fallback``, ``solve_time`` (s), ``violation`` (max barrier-row violation at the applied
+    command, > 0 only under the fallback), ``h`` (m) and ``binding`` describe the sample;
+    ``counters`` accumulates since construction or :meth:`reset_counters`.
+    """
+
+    def __init__(
+        self,
+        vessel: VesselParams,
+        thrusters: ThrusterParams,
+        obstacles: object = None,
+        *,
+        T: float = 0.01,
+        cbf: CBFParams | None = None,
+        robust: RobustParams | RobustTerm | str = "paper",
+        params: ShieldParams | None = None,
+        solver: str | QPBackend = DEFAULT_SOLVER,
+    ) -> None:
+        self.model = DesignModel(vessel, thrusters)
+        self.T = check_T(T)
+        self.cbf = cbf if cbf is not None else CBFParams()
+        self.params = params if params is not None else ShieldParams()
+        if not isinstance(self.cbf, CBFParams):
+            raise ParameterError(f"cbf must be a CBFParams, got {self.cbf!r}")
+        if not isinstance(self.params, ShieldParams):
+            raise ParameterError(f"params must be a ShieldParams, got {self.params!r}")
+        self.robust = resolve_robust(robust, vessel, thrusters, self.T)
+        self.backend = make_backend(solver)
+        self.wdiag = self.params.weights(self.T, thrusters.mu_rate, thrusters.alpha_rate)
+        self._always = bool(self.params.always_solve)
+        self.reset_counters()
+        self.set_obstacles(obstacles)
+
+    # ------------------------------------------------------------------ set-up
+    def set_obstacles(self, obstacles: object) -> None:
+        """Replace the obstacle rows (x m, y m, r_obs m)."""
+        self.obstacles = obstacle_rows(obstacles)
+        self.buf = QPBuffers(4, 0, self.obstacles.shape[0])
+        self._estimates = kernel_estimates(self.robust)
+        self._python_margin = getattr(self.robust, "kernel_estimates", None) is None
+        self.intervened, self.status, self.found, self.fallback = False, "none", False, False
+        self.solve_time, self.violation = 0.0, 0.0
+        self.Delta_u = np.zeros(4)
+
+    def reset_counters(self) -> None:
+        self.n_steps = 0  # filtered samples
+        self.n_interventions = 0  # samples where the applied command differs from the nominal
+        self.n_fallback = 0  # samples where the max-effort fallback was applied
+        self.n_infeasible = 0  # samples whose barrier rows were infeasible inside the box
+        self.n_failed = 0  # samples where the solver failed otherwise
+
+    @property
+    def h(self) -> np.ndarray:
+        """Barrier values h (58) of the last sample (m), one per obstacle."""
+        return self.buf.h
+
+    @property
+    def binding(self) -> np.ndarray:
+        """Index of the binding current estimate per barrier row (-1: none)."""
+        return self.buf.binding
+
+    @property
+    def counters(self) -> dict[str, int]:
+        return {"steps": self.n_steps, "interventions": self.n_interventions,
+                "fallbacks": self.n_fallback, "infeasible": self.n_infeasible,
+                "solver_failures": self.n_failed}  # fmt: skip
+
+    # ------------------------------------------------------------------ the filter
+    def filter(self, s: np.ndarray, cmd_nom: object) -> np.ndarray:
+        """The command to apply (4,) at plant state s (13,) for the nominal command.
+
+        Returns ``cmd_nom`` itself (as a float64 array, never modified) when no intervention
+        is needed, else a new array.
+        """
+        cmd = check_command(cmd_nom)
+        b = self.buf
+        m = self.model
+        worst = shield_qp_arrays(
+            s, cmd, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
+            self.cbf.phi, self._estimates, self.wdiag, b.Hq, b.f, b.A, b.bu, b.bl, b.h,
+            b.binding, b.c, b.feas, b.du_nom,
+        )  # fmt: skip
+        if self._python_margin and b.n_obs:
+            apply_python_margins(self.robust, s, b)
+            worst = float((b.A @ b.du_nom - b.bl[4:]).min())
+        safe = worst >= 0.0 or b.n_obs == 0
+        self.n_steps += 1
+        if safe and not self._always:
+            self.intervened, self.status, self.found, self.fallback = False, STATUS_INACTIVE, \
+                False, False  # fmt: skip
+            self.solve_time, self.violation = 0.0, 0.0
+            self.Delta_u = b.du_nom
+            return cmd
+        du, _, status, found, fb, dt, viol = solve_arrays(
+            b.Hq, b.f, b.A, b.bu, b.bl, b.feas, 0, self.backend
+        )
+        self.status, self.found, self.fallback, self.solve_time = status, found, fb, dt
+        self.n_fallback += fb
+        if not found:
+            if status in (STATUS_FALLBACK, STATUS_INFEASIBLE):
+                self.n_infeasible += 1
+            else:
+                self.n_failed += 1
+        if safe:
+            self.intervened, self.violation, self.Delta_u = False, 0.0, b.du_nom
+            return cmd
+        self.intervened, self.violation, self.Delta_u = True, viol, du
+        self.n_interventions += 1
+        out = np.empty(4)
+        out[0] = s[6] + du[0]
+        out[1] = s[7] + du[1]
+        for i in (2, 3):
+            a = s[6 + i] + du[i]
+            out[i] = a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
+        return out
+
+    def solution(self) -> QPSolution:
+        """The last sample as a record (allocates)."""
+        return QPSolution(
+            Delta_u=np.array(self.Delta_u), slack=np.zeros(0), h=self.buf.h.copy(),
+            binding_estimate=self.buf.binding.copy(), status=self.status, found=self.found,
+            fallback=self.fallback, solve_time=self.solve_time, violation=self.violation,
+        )  # fmt: skip
+
+    def info(self, nominal: np.ndarray, applied: np.ndarray) -> dict[str, object]:
+        """The per-sample report (see :class:`safety_filter.shield.Shield` for the keys)."""
+        return {
+            "nominal_command": np.array(nominal),
+            "applied_command": np.array(applied),
+            "intervened": self.intervened,
+            "qp_status": self.status,
+            "solve_time": self.solve_time,
+            "slack": self.violation,
+            "h": self.buf.h.copy(),
+            "binding_estimate": self.buf.binding.copy(),
+            "fallback": self.fallback,
+            "counters": self.counters,
+        }

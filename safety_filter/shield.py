@@ -1,0 +1,112 @@
+"""``Shield``: the robust CBF safety filter as a Gymnasium wrapper of an ASVFerry env.
+
+Every ``step`` maps the agent's normalised action to a thruster command, filters it with
+:class:`~safety_filter.filter.RobustCBFFilter` at the env's current plant state and steps the
+env with the resulting normalised action. Wrap it inside the decision-rate wrapper,
+``ActionRepeat(Shield(env), k)``, so a slow agent is still filtered every physics sample.
+
+``info[info_key]`` (default ``"shield"``) reports per step:
+
+- ``nominal_action`` / ``applied_action``: normalised actions (4,) (the nominal is clipped
+  to [-1, 1], as the env would);
+- ``nominal_command`` / ``applied_command``: (mu1 N, mu2 N, alpha1 rad, alpha2 rad);
+- ``intervened`` (bool), ``qp_status`` ("inactive" when no QP was needed, the solver's word,
+  or "fallback"), ``solve_time`` (s), ``slack`` (max barrier-row violation at the applied
+  command, m/s; > 0 only under the fallback), ``h`` (m, per obstacle),
+  ``binding_estimate`` (per obstacle, -1: none), ``fallback`` (bool) and ``counters``
+  (steps, interventions, fallbacks, infeasible, solver_failures; reset at every reset).
+
+The caller's action array is never modified. The wrapper pickles (the native Clarabel
+backend drops its solver object and rebuilds it).
+"""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+from asv_gym.actions import action_to_command, command_to_action
+from safety_filter.errors import CommandError
+from safety_filter.filter import RobustCBFFilter
+from safety_filter.params import CBFParams, RobustParams, ShieldParams
+from safety_filter.robust import RobustTerm
+from safety_filter.solvers import DEFAULT_SOLVER, QPBackend
+
+__all__ = ["Shield", "check_action"]
+
+
+def check_action(action: object) -> np.ndarray:
+    """The action as a new float64 (4,) array clipped to [-1, 1], else CommandError."""
+    try:
+        a = np.array(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise CommandError(f"action must be 4 numbers, got {action!r}") from None
+    if a.shape != (4,):
+        raise CommandError(f"action must have shape (4,), got shape {a.shape}: {action!r}")
+    if not np.isfinite(a).all():
+        raise CommandError(f"action must be finite, got {a.tolist()}")
+    np.clip(a, -1.0, 1.0, out=a)
+    return a
+
+
+class Shield(gym.Wrapper):
+    """Filter every action of an ASVFerry env through the robust CBF-QP (see module doc).
+
+    Arguments are those of :class:`~safety_filter.filter.RobustCBFFilter`; the vessel,
+    thrusters, obstacles and T = dt come from ``env.unwrapped`` (obstacles re-read on reset).
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        *,
+        cbf: CBFParams | None = None,
+        robust: RobustParams | RobustTerm | str = "paper",
+        params: ShieldParams | None = None,
+        solver: str | QPBackend = DEFAULT_SOLVER,
+        info_key: str = "shield",
+    ) -> None:
+        super().__init__(env)
+        base = env.unwrapped
+        self._kwargs = {"cbf": cbf, "robust": robust, "params": params, "solver": solver}
+        self.info_key = info_key
+        self._build(base)
+
+    def _build(self, base: Any) -> None:
+        self._vessel, self._thrusters, self._dt = base.vessel, base.thruster_params, base.dt
+        self.filter = RobustCBFFilter(
+            base.vessel, base.thruster_params, base.obstacles, T=base.dt, **self._kwargs
+        )
+        self._thr = np.ascontiguousarray(base.thruster_params.array())
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        base = self.env.unwrapped
+        if (base.vessel, base.thruster_params, base.dt) != (
+            self._vessel, self._thrusters, self._dt,
+        ):  # fmt: skip
+            self._build(base)
+        self.filter.set_obstacles(base.obstacles)
+        self.filter.reset_counters()
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        a = check_action(action)
+        mu, alpha = action_to_command(a, self._thr)
+        nominal = np.empty(4)
+        nominal[0:2], nominal[2:4] = mu, alpha
+        base = self.env.unwrapped
+        applied = self.filter.filter(base.s, nominal)
+        act = (
+            command_to_action(applied[0:2], applied[2:4], self._thr)
+            if self.filter.intervened
+            else a
+        )
+        obs, reward, terminated, truncated, info = self.env.step(act)
+        rep = self.filter.info(nominal, applied)
+        rep["nominal_action"] = a
+        rep["applied_action"] = np.array(act)
+        info[self.info_key] = rep
+        return obs, reward, terminated, truncated, info
