@@ -151,7 +151,7 @@ class ThrusterParams:
     mu_max: float = 500.0  # N
     mu_rate: float = 160.0  # N/s
     alpha_rate: float = math.radians(30.0)  # rad/s
-    deadband: float = 10.0  # N
+    deadband: float = 10.0  # N, produced force is 0 while |mu| < deadband
     _array: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
