@@ -59,6 +59,14 @@ def _dense_csc(M: np.ndarray) -> sp.csc_matrix:
     return sp.csc_matrix((np.asarray(M.T).ravel().copy(), indices, indptr), shape=M.shape)
 
 
+def _triu_pattern(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, cols, indptr) of the full upper triangle of an n x n matrix, column-major."""
+    cols = np.concatenate([np.full(j + 1, j) for j in range(n)])
+    rows = np.concatenate([np.arange(j + 1) for j in range(n)])
+    indptr = np.concatenate([[0], np.cumsum(np.arange(1, n + 1))])
+    return rows, cols, indptr
+
+
 class ClarabelBackend:
     """Clarabel's native Python API with data updates between samples."""
 
@@ -90,15 +98,18 @@ class ClarabelBackend:
         G, h, pattern = inequality_form(A, bu, bl)
         key = (Hq.shape[0], pattern)
         t0 = time.perf_counter()
+        n = Hq.shape[0]
+        rows, cols, indptr = _triu_pattern(n)
+        p_data = np.ascontiguousarray(Hq[rows, cols])
         if self._solver is None or key != self._key:
+            P = sp.csc_matrix((p_data, rows, indptr), shape=(n, n))
             self._solver = clarabel.DefaultSolver(
-                _dense_csc(np.triu(Hq)), np.asarray(f, dtype=float), _dense_csc(G), h,
+                P, np.asarray(f, dtype=float), _dense_csc(G), h,
                 [clarabel.NonnegativeConeT(G.shape[0])], self._settings(),
             )  # fmt: skip
             self._key = key
         else:
-            Pu = np.triu(Hq)
-            self._solver.update(P=Pu.T.ravel().copy(), q=np.asarray(f, dtype=float),
+            self._solver.update(P=p_data, q=np.asarray(f, dtype=float),
                                 A=G.T.ravel().copy(), b=h)  # fmt: skip
         sol = self._solver.solve()
         dt = time.perf_counter() - t0
