@@ -136,7 +136,7 @@ def test_daqp_matches_clarabel_at_tight_tolerance(rng):
     assert n > 30
 
 
-@pytest.mark.filterwarnings("ignore::qpsolvers.SparseConversionWarning")
+@pytest.mark.filterwarnings("ignore::qpsolvers.warnings.SparseConversionWarning")
 def test_kkt_conditions_hold_at_the_filter_solution(rng):
     """The filter's x satisfies stationarity, primal and dual feasibility, complementarity."""
     w = np.array([1e-4, 1e-4, 2500.0, 2500.0])
