@@ -1,0 +1,132 @@
+"""Shipped agents: metadata, loading, the env stack they expect, and one-episode evaluation.
+
+An agent is an SB3 zip plus a JSON file of the same stem (``agents/ppo_shielded_full.zip`` and
+``agents/ppo_shielded_full.json``). The JSON holds the exact training command, seed, wall
+time, steps, the env settings (:class:`train.envs.EnvSettings`: action repeat, robust term,
+...), the spaces, library versions and the training-time safety counts.
+
+    model, meta = load_agent("agents/ppo_shielded_full.zip")
+    env = make_agent_env(meta)                  # ActionRepeat(SafetyInfo(Shield(env)), k)
+    result = run_episode(model, env)            # the paper scenario, 420 s
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from asv_gym.scenario import Scenario
+from train.envs import EnvSettings, make_env
+from train.errors import AgentError
+
+__all__ = ["load_agent", "load_metadata", "make_agent_env", "metadata_path", "run_episode"]
+
+
+def metadata_path(path: str | Path) -> Path:
+    """The JSON metadata path of an agent zip (same stem, ``.json``)."""
+    p = Path(path)
+    return p.with_suffix(".json") if p.suffix == ".zip" else Path(str(p) + ".json")
+
+
+def load_metadata(path: str | Path) -> dict[str, Any]:
+    """The metadata of an agent (its zip path or the JSON path itself)."""
+    p = Path(path)
+    mp = p if p.suffix == ".json" else metadata_path(p)
+    try:
+        meta = json.loads(mp.read_text())
+    except OSError as exc:
+        raise AgentError(f"cannot read agent metadata {str(mp)!r}: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise AgentError(f"agent metadata {str(mp)!r} is not valid JSON: {exc}") from None
+    if not isinstance(meta, dict) or "env_settings" not in meta:
+        raise AgentError(f"agent metadata {str(mp)!r} has no 'env_settings'")
+    return meta
+
+
+def load_agent(path: str | Path, device: str = "cpu") -> tuple[Any, dict[str, Any]]:
+    """(PPO model, metadata dict) of the agent zip at ``path``."""
+    from stable_baselines3 import PPO
+
+    p = Path(path)
+    if not p.is_file():
+        raise AgentError(f"no agent at {str(p)!r}")
+    meta = load_metadata(p)
+    model = PPO.load(p, device=device)
+    return model, meta
+
+
+def make_agent_env(
+    meta: dict[str, Any],
+    scenario: Scenario | None = None,
+    *,
+    training: bool = False,
+    **overrides: Any,
+) -> gym.Env:
+    """The env stack the agent of ``meta`` expects (same action repeat and shield).
+
+    By default the evaluation stack: ``scenario`` (default the paper's benchmark scenario,
+    420 s) without randomisation, penalty or reward scale. ``overrides`` change
+    :class:`~train.envs.EnvSettings` fields, e.g. ``robust="paper"`` or ``robust=None``.
+    """
+    try:
+        settings = EnvSettings(**meta["env_settings"])
+    except TypeError as exc:
+        raise AgentError(f"agent env_settings do not match EnvSettings: {exc}") from None
+    return make_env(settings, scenario=scenario, training=training, **overrides)
+
+
+def run_episode(
+    policy: Any, env: gym.Env, *, seed: int | None = 0, deterministic: bool = True
+) -> dict[str, Any]:
+    """Run one episode of ``policy.predict`` in ``env``; tracking and safety figures.
+
+    Tracking is sampled at every agent step: ``cross_track_*`` is the distance to the nearest
+    path point (path following), ``pos_err_*`` is |p - p_d| to the moving reference point (m).
+    Safety: ``collisions`` (physics steps with d < 0), ``min_d``, ``min_h`` (m),
+    ``interventions``, ``fallbacks``, ``infeasible`` from ``info["safety"]`` when present.
+    """
+    obs, info = env.reset(seed=seed)
+    base = env.unwrapped
+    cross: list[float] = []
+    pos: list[float] = []
+    ret = 0.0
+    episode_start = np.ones((1,), dtype=bool)
+    collisions = 0.0
+    min_d = float(info.get("d_min", math.inf))
+    while True:
+        action, _ = policy.predict(obs, episode_start=episode_start, deterministic=deterministic)
+        episode_start[:] = False
+        obs, r, terminated, truncated, info = env.step(action)
+        ret += float(r)
+        collisions += float(info.get("cost", 0.0))
+        min_d = min(min_d, float(info.get("d_min", math.inf)))
+        cross.append(float(base.cross_track))
+        pos.append(float(np.hypot(base.s[0] - base.eta_d[0, 0], base.s[1] - base.eta_d[0, 1])))
+        if terminated or truncated:
+            break
+    c, p = np.asarray(cross), np.asarray(pos)
+    out: dict[str, Any] = {
+        "t": float(base.t),
+        "termination": info.get("termination"),
+        "return": ret,
+        "collisions": collisions,
+        "min_d": min_d,
+        "cross_track_mean": float(c.mean()),
+        "cross_track_rms": float(np.sqrt((c * c).mean())),
+        "cross_track_max": float(c.max()),
+        "pos_err_mean": float(p.mean()),
+        "pos_err_rms": float(np.sqrt((p * p).mean())),
+        "pos_err_max": float(p.max()),
+        "progress_m": float(base.s[10]),
+    }
+    safety = info.get("safety")
+    if safety is not None:
+        for k in ("interventions", "fallbacks", "infeasible", "steps"):
+            out[k] = int(safety[k])
+        out["min_h"] = float(safety["min_h"]) if math.isfinite(safety["min_h"]) else None
+    return out

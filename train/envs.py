@@ -1,0 +1,215 @@
+"""The env stack the agent trains and is evaluated in, built from plain settings.
+
+:func:`make_env` returns (outermost first)::
+
+    RewardScale            training only: reward * reward_scale (omitted when 1)
+    ActionRepeat(k)        one agent decision per k physics steps (asv_gym.wrappers)
+    SafetyInfo             every physics step: info["safety"], intervention penalty
+    Shield(robust)         every physics step: the robust CBF-QP filter (omitted: no shield)
+    ASVFerry-v0            gymnasium.make, scenario / randomisation / episode length
+
+The shield is inside the action repeat, so it filters every 0.01 s physics step even though
+the agent decides every k steps. The same stack, without the training-only parts (reward
+scale, penalty, randomisation), is what :func:`train.agent.make_agent_env` rebuilds for
+evaluation from an agent's metadata.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import asv_gym  # registers ASVFerry-v0; asv_gym.ConfigError below
+from asv_gym.scenario import Randomization, Scenario, benchmark_scenario
+from asv_gym.wrappers import ActionRepeat
+from safety_filter.shield import Shield
+from train.errors import ConfigError
+from train.wrappers import RewardScale, SafetyInfo
+
+__all__ = [
+    "ROBUST_TERMS",
+    "EnvSettings",
+    "make_env",
+    "parse_randomization",
+]
+
+#: Robust terms of the shield the trainer accepts (safety_filter.robust registry names).
+ROBUST_TERMS = ("full", "paper")
+
+_RANGE_KEYS = ("beta_c", "U_c", "obstacle_s", "obstacle_offset")
+_RAND_KEYS = frozenset(
+    {*_RANGE_KEYS, "beta_c_deg", "start_position", "start_heading", "start_heading_deg"}
+)
+
+
+def _number(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"{name} must be a number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ConfigError(f"{name} must be finite, got {value!r}")
+    return x
+
+
+def _pair(name: str, value: object) -> tuple[float, float]:
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ConfigError(f"randomization {name} must be a [low, high] pair, got {value!r}")
+    lo, hi = (_number(f"randomization {name}", v) for v in value)  # type: ignore[union-attr]
+    if lo > hi:
+        raise ConfigError(f"randomization {name} must have low <= high, got {value!r}")
+    return lo, hi
+
+
+def parse_randomization(spec: Mapping[str, Any] | Randomization | None) -> Randomization | None:
+    """A :class:`~asv_gym.scenario.Randomization` from a mapping (the YAML form).
+
+    Keys: ``beta_c`` (rad) or ``beta_c_deg`` (deg), ``U_c`` (m/s), ``obstacle_s`` (m along
+    the path), ``obstacle_offset`` (m, + starboard), each a [low, high] pair;
+    ``start_position`` (m), ``start_heading`` (rad) or ``start_heading_deg`` (deg) maxima.
+    """
+    if spec is None or isinstance(spec, Randomization):
+        return spec
+    if not isinstance(spec, Mapping):
+        raise ConfigError(f"randomization must be a mapping or null, got {spec!r}")
+    unknown = set(spec) - _RAND_KEYS
+    if unknown:
+        raise ConfigError(
+            f"unknown randomization key(s) {sorted(map(str, unknown))}; "
+            f"expected some of {sorted(_RAND_KEYS)}"
+        )
+    if "beta_c" in spec and "beta_c_deg" in spec:
+        raise ConfigError("give randomization beta_c (rad) or beta_c_deg (deg), not both")
+    if "start_heading" in spec and "start_heading_deg" in spec:
+        raise ConfigError("give start_heading (rad) or start_heading_deg (deg), not both")
+    kw: dict[str, Any] = {}
+    for key in _RANGE_KEYS:
+        if spec.get(key) is not None:
+            kw[key] = _pair(key, spec[key])
+    if spec.get("beta_c_deg") is not None:
+        lo, hi = _pair("beta_c_deg", spec["beta_c_deg"])
+        kw["beta_c"] = (math.radians(lo), math.radians(hi))
+    if "start_position" in spec:
+        kw["start_position"] = _number("randomization start_position", spec["start_position"])
+    if "start_heading" in spec:
+        kw["start_heading"] = _number("randomization start_heading", spec["start_heading"])
+    if "start_heading_deg" in spec:
+        deg = _number("randomization start_heading_deg", spec["start_heading_deg"])
+        kw["start_heading"] = math.radians(deg)
+    try:
+        return Randomization(**kw)
+    except asv_gym.ConfigError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+@dataclass(frozen=True)
+class EnvSettings:
+    """Everything :func:`make_env` needs; the ``env_wrapper`` block of the hyperparameters.
+
+    - ``robust``: the shield's robust term ("full" or "paper"), or None for no shield.
+    - ``action_repeat``: physics steps per agent decision (k >= 1; decision period k dt).
+    - ``episode_seconds``: episode length (s); None keeps the scenario's (420 s).
+    - ``max_cross_track``: distance from the path that ends an episode (m); None keeps 100 m.
+    - ``randomization``: the YAML mapping of :func:`parse_randomization`, or None.
+    - ``intervention_penalty``: lambda of :class:`train.wrappers.SafetyInfo` (>= 0).
+    - ``reward_scale``: factor on the agent-step reward; None means 1 / action_repeat.
+    """
+
+    env_id: str = "ASVFerry-v0"
+    robust: str | None = "full"
+    action_repeat: int = 10
+    episode_seconds: float | None = None
+    max_cross_track: float | None = None
+    randomization: dict[str, Any] | None = field(default=None)
+    intervention_penalty: float = 0.0
+    reward_scale: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.env_id, str) or not self.env_id:
+            raise ConfigError(f"env_id must be a non-empty string, got {self.env_id!r}")
+        if self.robust is not None and self.robust not in ROBUST_TERMS:
+            raise ConfigError(
+                f"robust must be one of {list(ROBUST_TERMS)} (or no shield), got {self.robust!r}"
+            )
+        k = self.action_repeat
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ConfigError(f"action_repeat must be an int >= 1, got {k!r}")
+        for name in ("episode_seconds", "max_cross_track", "reward_scale"):
+            v = getattr(self, name)
+            if v is not None and _number(name, v) <= 0.0:
+                raise ConfigError(f"{name} must be positive (or null), got {v!r}")
+        p = _number("intervention_penalty", self.intervention_penalty)
+        if p < 0.0:
+            raise ConfigError(f"intervention_penalty must be >= 0, got {p!r}")
+        if self.robust is None and p > 0.0:
+            raise ConfigError("intervention_penalty needs the shield (it is 0 without one)")
+        parse_randomization(self.randomization)  # validate now, not in a subprocess
+
+    @property
+    def shielded(self) -> bool:
+        return self.robust is not None
+
+    @property
+    def effective_reward_scale(self) -> float:
+        return 1.0 / self.action_repeat if self.reward_scale is None else float(self.reward_scale)
+
+    def replace(self, **changes: Any) -> EnvSettings:
+        d = asdict(self)
+        d.update(changes)
+        return EnvSettings(**d)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def make_env(
+    settings: EnvSettings | None = None,
+    *,
+    scenario: Scenario | None = None,
+    training: bool = True,
+    render_mode: str | None = None,
+    **overrides: Any,
+) -> gym.Env:
+    """The env stack of the module docstring for ``settings`` (keyword overrides allowed).
+
+    ``scenario`` replaces the benchmark scenario as the base (before the episode length and
+    randomisation). ``training=False`` drops the training-only parts: randomisation, the
+    intervention penalty and the reward scale (the evaluation stack of a shipped agent).
+    """
+    if settings is None:
+        settings = EnvSettings(**overrides)
+    elif overrides:
+        settings = settings.replace(**overrides)
+    if scenario is None:
+        scenario = benchmark_scenario()
+    elif not isinstance(scenario, Scenario):
+        raise ConfigError(f"scenario must be a Scenario or None, got {scenario!r}")
+    changes: dict[str, float] = {}
+    if training and settings.episode_seconds is not None:
+        changes["duration"] = float(settings.episode_seconds)
+    if settings.max_cross_track is not None:
+        changes["max_cross_track"] = float(settings.max_cross_track)
+    if changes:
+        scenario = scenario.replace(**changes)
+    randomization = parse_randomization(settings.randomization) if training else None
+    env = gym.make(
+        settings.env_id,
+        scenario=scenario,
+        randomization=randomization,
+        render_mode=render_mode,
+        max_episode_steps=None,
+        disable_env_checker=True,
+    )
+    if settings.shielded:
+        env = Shield(env, robust=settings.robust)
+    env = SafetyInfo(env, settings.intervention_penalty if training else 0.0)
+    if settings.action_repeat > 1:
+        env = ActionRepeat(env, settings.action_repeat)
+    scale = settings.effective_reward_scale if training else 1.0
+    if scale != 1.0:
+        env = RewardScale(env, scale)
+    return env

@@ -1,0 +1,34 @@
+# PPO hyperparameters keyed by env id (rl-baselines3-zoo style). Everything except n_envs,
+# n_timesteps, policy and env_wrapper is passed to stable_baselines3.PPO. Override any key on
+# the command line: --hyperparams learning_rate=1e-4 env_wrapper.action_repeat=5
+ASVFerry-v0:
+  n_envs: 4
+  n_timesteps: 1200000
+  policy: MlpPolicy
+  n_steps: 1024          # per env: 4 x 1024 = 4096 agent steps (410 s of ferry time) a rollout
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99            # 100 decisions = 10 s horizon at 0.1 s per decision
+  gae_lambda: 0.95
+  learning_rate: 3.0e-4
+  ent_coef: 0.0
+  clip_range: 0.2
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: {pi: [64, 64], vf: [64, 64]}
+    activation_fn: tanh
+    log_std_init: -1.0
+  env_wrapper:
+    action_repeat: 10      # one decision per 0.1 s; the shield still filters every 0.01 s
+    episode_seconds: 420   # the whole path, so the progress feature covers [0, 1]
+    max_cross_track: 40.0  # m: end hopeless episodes early
+    intervention_penalty: 0.0
+    reward_scale: null     # null: 1 / action_repeat (mean physics-step reward)
+    randomization:
+      beta_c_deg: [-180.0, 180.0]   # every current direction
+      U_c: [0.0, 1.1]               # every speed up to the bound U_c_hat
+      obstacle_s: [60.0, 380.0]     # m along the path
+      obstacle_offset: [-10.0, 10.0]  # m, + starboard
+      start_position: 3.0           # m
+      start_heading_deg: 10.0

@@ -1,0 +1,135 @@
+"""Training wrappers: per-episode safety statistics, the intervention penalty, reward scaling.
+
+:class:`SafetyInfo` sits between the shield and the decision-rate wrapper,
+``ActionRepeat(SafetyInfo(Shield(env)), k)``, so it sees every physics step. It
+
+- accumulates the episode's safety statistics in ``info["safety"]`` (a fresh dict every step,
+  so the last substep's info that :class:`~asv_gym.wrappers.ActionRepeat` returns carries the
+  episode totals so far): ``steps`` (physics steps), ``collisions`` (sum of ``info["cost"]``,
+  i.e. physics steps with some d_j < 0), ``interventions``, ``fallbacks``, ``infeasible`` and
+  ``solver_failures`` (the shield's counters), ``min_h`` (m, the smallest barrier value h (58)
+  seen, ``inf`` without a shield or obstacles), ``min_d`` (m, the smallest distance d_j (57))
+  and ``penalty`` (the summed intervention penalty);
+- optionally subtracts the intervention penalty (training-only reward shaping)::
+
+      r <- r - lambda * gap(a_applied, a_proposed),
+      gap = ||delta||^2 / 16 in [0, 1],
+
+  with delta the difference of the normalised actions the shield applied and the policy
+  proposed (the proposal clipped to [-1, 1], as the env would), azimuth components
+  (indices 2, 3; angle = pi a) wrapped onto (-1, 1] so +-1 (both pi) are equal. The penalty
+  is exactly 0 in a physics step where the shield did not intervene, and at most lambda.
+  It is reported per physics step in ``info["intervention_penalty"]``.
+
+:class:`RewardScale` multiplies the reward (by default the trainer uses 1 / action_repeat, so an
+agent step's reward is the mean of its physics steps' rewards, bounded like the env's).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+from train.errors import ConfigError
+
+__all__ = ["SAFETY_COUNTERS", "RewardScale", "SafetyInfo", "action_gap"]
+
+#: Additive per-episode counters of ``info["safety"]``.
+SAFETY_COUNTERS = (
+    "steps", "collisions", "interventions", "fallbacks", "infeasible", "solver_failures",
+    "penalty",
+)  # fmt: skip
+
+
+def action_gap(applied: np.ndarray, proposed: np.ndarray) -> float:
+    """||delta||^2 / 16 in [0, 1] between two normalised actions (4,), azimuths wrapped."""
+    d = np.asarray(applied, dtype=np.float64) - np.asarray(proposed, dtype=np.float64)
+    d0, d1 = float(d[0]), float(d[1])
+    d2 = float(d[2]) - 2.0 * math.ceil((float(d[2]) - 1.0) / 2.0)
+    d3 = float(d[3]) - 2.0 * math.ceil((float(d[3]) - 1.0) / 2.0)
+    return (d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3) / 16.0
+
+
+def _check_nonneg(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"{name} must be a number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x) or x < 0.0:
+        raise ConfigError(f"{name} must be finite and >= 0, got {value!r}")
+    return x
+
+
+class SafetyInfo(gym.Wrapper):
+    """Episode safety statistics and the intervention penalty (see the module docstring).
+
+    ``info_key`` is the shield's info key; without it (an unshielded env) interventions,
+    fallbacks and infeasible QPs stay 0 and ``min_h`` stays ``inf``.
+    """
+
+    def __init__(
+        self, env: gym.Env, intervention_penalty: float = 0.0, info_key: str = "shield"
+    ) -> None:
+        super().__init__(env)
+        self.intervention_penalty = _check_nonneg("intervention_penalty", intervention_penalty)
+        self.info_key = info_key
+        self._stats: dict[str, float] = {}
+        self._clear()
+
+    def _clear(self) -> None:
+        self._stats = dict.fromkeys(SAFETY_COUNTERS, 0)
+        self._stats["penalty"] = 0.0
+        self._stats["collisions"] = 0.0
+        self._stats["min_h"] = math.inf
+        self._stats["min_d"] = math.inf
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._clear()
+        info = dict(info)
+        self._stats["min_d"] = float(info.get("d_min", math.inf))
+        info["safety"] = dict(self._stats)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        st = self._stats
+        st["steps"] += 1
+        st["collisions"] += float(info.get("cost", 0.0))
+        st["min_d"] = min(st["min_d"], float(info.get("d_min", math.inf)))
+        penalty = 0.0
+        rep = info.get(self.info_key)
+        if rep is not None:
+            if rep["intervened"]:
+                st["interventions"] += 1
+                if self.intervention_penalty > 0.0:
+                    gap = action_gap(rep["applied_action"], rep["nominal_action"])
+                    penalty = self.intervention_penalty * gap
+            c = rep["counters"]
+            st["fallbacks"] = c["fallbacks"]
+            st["infeasible"] = c["infeasible"]
+            st["solver_failures"] = c["solver_failures"]
+            h = rep["h"]
+            if len(h):
+                st["min_h"] = min(st["min_h"], float(np.min(h)))
+        st["penalty"] += penalty
+        info["intervention_penalty"] = penalty
+        info["safety"] = dict(st)
+        return obs, float(reward) - penalty, terminated, truncated, info
+
+
+class RewardScale(gym.Wrapper):
+    """Multiply every reward by ``scale`` (> 0); observations, costs and infos are untouched."""
+
+    def __init__(self, env: gym.Env, scale: float) -> None:
+        s = _check_nonneg("reward scale", scale)
+        if s == 0.0:
+            raise ConfigError("reward scale must be positive, got 0")
+        super().__init__(env)
+        self.scale = s
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, float(reward) * self.scale, terminated, truncated, info
