@@ -1,0 +1,85 @@
+"""The shipped PPO agent in the benchmark: availability, loading, and its closed loop.
+
+The agent (default :data:`DEFAULT_AGENT`) is loaded with :func:`train.agent.load_agent` and
+run in the env stack of :func:`train.agent.make_agent_env` built from its metadata (the
+shield's robust term overridable: ``None`` for "ppo", "full" as trained, "paper"). The
+benchmark applies the metadata's action repeat itself (``ActionRepeat`` outside a per-step
+recorder, see :mod:`benchmarks.runner`), so the stack below it is built with
+``action_repeat=1``; it is otherwise the agent's stack. Two evaluation settings are made
+common to every controller of the benchmark: the scenario's own operating area
+(``max_cross_track`` of the scenario, not the training value) and its own duration (the
+registered ``ASVFerry-v0`` adds a 42 000-step TimeLimit, 420 s; the benchmark builds the same
+env under :data:`BENCHMARK_ENV_ID`, registered without that cap: the env truncates itself
+at the scenario's duration).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+from pathlib import Path
+from typing import Any
+
+from gymnasium.envs.registration import register, registry
+
+from asv_gym.scenario import Scenario
+from benchmarks.controllers import Rig
+
+__all__ = ["BENCHMARK_ENV_ID", "DEFAULT_AGENT", "agent_unavailable", "ppo_rig"]
+
+#: The agent the PPO rows evaluate: PPO trained under the "full" shield.
+DEFAULT_AGENT = Path(__file__).resolve().parent.parent / "agents" / "ppo_shielded_full.zip"
+#: ``ASVFerry-v0`` without the registration's step cap (the env ends itself at the duration).
+BENCHMARK_ENV_ID = "ASVFerryBenchmark-v0"
+
+
+def _register() -> None:
+    if BENCHMARK_ENV_ID not in registry:
+        register(id=BENCHMARK_ENV_ID, entry_point="asv_gym.env:ASVFerryEnv")
+
+
+def agent_unavailable(path: str | Path) -> str | None:
+    """Why the agent at ``path`` cannot be used (None when it can)."""
+    p = Path(path)
+    if importlib.util.find_spec("train.agent") is None:
+        return "the loader train.agent is not available"
+    if not p.is_file():
+        return f"no agent file {str(p)!r}"
+    from train.agent import metadata_path
+
+    if not metadata_path(p).is_file():
+        return f"no agent metadata {str(metadata_path(p))!r}"
+    for mod in ("stable_baselines3", "torch"):
+        if importlib.util.find_spec(mod) is None:
+            return f"{mod} is not installed"
+    return None
+
+
+@functools.lru_cache(maxsize=2)
+def _load(path: str) -> tuple[Any, dict[str, Any]]:
+    import torch
+
+    from train.agent import load_agent
+
+    torch.set_num_threads(1)  # one core per benchmark worker
+    return load_agent(path)
+
+
+def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
+    """The agent's closed loop on ``scenario`` with the shield's robust term ``shield``."""
+    from train.agent import make_agent_env
+    from train.envs import EnvSettings
+
+    _register()
+    model, meta = _load(str(path))
+    repeat = EnvSettings(**meta["env_settings"]).action_repeat
+    env = make_agent_env(
+        meta,
+        scenario,
+        robust=shield,
+        action_repeat=1,
+        intervention_penalty=0.0,
+        max_cross_track=None,
+        env_id=BENCHMARK_ENV_ID,
+    )
+    return Rig(env, model, repeat, None, shield is not None)

@@ -1,0 +1,320 @@
+"""The controller benchmark: every controller on the paper scenario and a randomised suite.
+
+Usage::
+
+    python benchmarks/benchmark.py                        # default suite, all cores
+    python benchmarks/benchmark.py --quick                # 2 scenarios of 240 s
+    python benchmarks/benchmark.py --suite-size 40 --seed 3 --workers 2 --out results/big
+    python benchmarks/benchmark.py --controllers 'clf-cbf-qp/*' 'shield(full)+clf-qp'
+
+Runs each selected controller (:mod:`benchmarks.controllers`) on the fixed paper scenario
+and on ``--suite-size`` randomised scenarios (:mod:`benchmarks.suite`), episodes in parallel
+over ``--workers`` processes (:mod:`benchmarks.runner`); computes the metrics of
+:mod:`benchmarks.metrics`; prints two tables and writes to ``--out`` (default ``results/``):
+``summary.csv`` (one row per controller), ``episodes.csv`` (one row per episode),
+``benchmark.json`` (settings, cases, summary, episodes, skipped rows) and the plots
+``tracks_paper.png``, ``barrier_paper.png``, ``suite_bars.png``. PPO rows are skipped, with a
+logged reason, when the agent (``--agent``) or its loader is not available. The exit status
+is 0, 1 when some episode failed (its traceback is logged), 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+if __package__ in (None, ""):  # run as a script: make the repository importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import argparse
+import logging
+import math
+import os
+import platform
+import subprocess
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from benchmarks.agent import DEFAULT_AGENT, agent_unavailable
+from benchmarks.controllers import ControllerSpec, controller_names, select_controllers
+from benchmarks.metrics import FINISH_RADIUS, EpisodeMetrics, SuiteSummary, summarize
+from benchmarks.report import (
+    episode_rows,
+    plot_barrier_paper,
+    plot_bars,
+    plot_tracks_paper,
+    print_tables,
+    summary_rows,
+    write_csv,
+    write_json,
+)
+from benchmarks.runner import EpisodeResult, Job, run_jobs
+from benchmarks.suite import (
+    CURRENT_SPEED_MAX,
+    EPISODE_DURATION,
+    OBSTACLE_OFFSET,
+    OBSTACLE_S,
+    Case,
+    make_cases,
+)
+
+__all__ = ["DEFAULT_SUITE_SIZE", "QUICK_DURATION", "QUICK_SUITE_SIZE", "main", "parse_args"]
+
+logger = logging.getLogger("benchmarks.benchmark")
+
+#: Default number of randomised scenarios: the whole default command takes a few minutes on
+#: two cores.
+DEFAULT_SUITE_SIZE = 10
+#: ``--quick``: scenarios and episode length (s; past the paper scenario's obstacle at 195 s).
+QUICK_SUITE_SIZE = 2
+QUICK_DURATION = 240.0
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _int_at_least(lo: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
+        return v
+
+    return parse
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+    return v
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python benchmarks/benchmark.py",
+        description="Benchmark every controller on the paper scenario and a randomised suite.",
+        epilog="controllers: " + ", ".join(controller_names()),
+    )
+    p.add_argument(
+        "--suite-size",
+        type=_int_at_least(0),
+        default=None,
+        metavar="N",
+        help=f"randomised scenarios (default {DEFAULT_SUITE_SIZE}; "
+        f"--quick: {QUICK_SUITE_SIZE}; 0: paper scenario only)",
+    )
+    p.add_argument(
+        "--seed",
+        type=_int_at_least(0),
+        default=0,
+        help="seed of the suite and of the random policy (default 0)",
+    )
+    p.add_argument(
+        "--workers",
+        type=_int_at_least(1),
+        default=_cores(),
+        help="worker processes (default: the number of cores, %(default)s)",
+    )
+    p.add_argument(
+        "--controllers",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="subset by name or shell pattern, space or comma separated (default: all)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results"),
+        metavar="DIR",
+        help="output directory (default results/)",
+    )
+    p.add_argument(
+        "--duration",
+        type=_positive_seconds,
+        default=None,
+        metavar="S",
+        help=f"episode length in s (default {EPISODE_DURATION:g}; --quick: {QUICK_DURATION:g})",
+    )
+    p.add_argument(
+        "--agent",
+        type=Path,
+        default=DEFAULT_AGENT,
+        metavar="ZIP",
+        help="PPO agent for the ppo rows (default agents/ppo_shielded_full.zip)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"smoke run: {QUICK_SUITE_SIZE} scenarios of {QUICK_DURATION:g} s "
+        "(explicit --suite-size / --duration win)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    return p  # fmt: skip
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """Parse and validate the command line (argparse errors exit with status 2)."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.suite_size is None:
+        args.suite_size = QUICK_SUITE_SIZE if args.quick else DEFAULT_SUITE_SIZE
+    if args.duration is None:
+        args.duration = QUICK_DURATION if args.quick else EPISODE_DURATION
+    patterns = None
+    if args.controllers is not None:
+        patterns = [p for tok in args.controllers for p in tok.split(",") if p.strip()]
+        if not patterns:
+            parser.error("--controllers needs at least one name")
+    try:
+        args.specs = select_controllers(patterns)
+    except ValueError as exc:
+        parser.error(f"--controllers: {exc}")
+    if args.out.exists() and not args.out.is_dir():
+        parser.error(f"--out: {str(args.out)!r} exists and is not a directory")
+    return args
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).resolve().parent,
+            capture_output=True, text=True, timeout=10, check=True,
+        )  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def _drop_unavailable(specs: list[ControllerSpec], agent: Path) -> tuple[list, dict[str, str]]:
+    need = [s.name for s in specs if s.needs_agent]
+    if not need:
+        return specs, {}
+    reason = agent_unavailable(agent)
+    if reason is None:
+        return specs, {}
+    logger.warning("skipping the PPO rows %s: %s", ", ".join(need), reason)
+    return [s for s in specs if not s.needs_agent], dict.fromkeys(need, reason)
+
+
+def _jobs(specs: Sequence[ControllerSpec], cases: Sequence[Case], seed: int, agent: Path) -> list:
+    return [
+        Job(s.name, c, seed, str(agent) if s.needs_agent else None, keep_history=c.is_paper)
+        for c in cases
+        for s in specs
+    ]
+
+
+def _collect(
+    specs: Sequence[ControllerSpec], results: Sequence[EpisodeResult]
+) -> tuple[dict[str, EpisodeMetrics], dict[str, SuiteSummary], list, list]:
+    paper: dict[str, EpisodeMetrics] = {}
+    histories = []
+    summary: dict[str, SuiteSummary] = {}
+    for s in specs:
+        mine = [r for r in results if r.controller == s.name and r.metrics is not None]
+        for r in mine:
+            if r.index < 0:
+                paper[s.name] = r.metrics  # type: ignore[assignment]
+                if r.history is not None:
+                    histories.append(r.history)
+        suite = [r for r in mine if r.index >= 0]
+        if suite:
+            summary[s.name] = summarize(
+                s.name,
+                [r.metrics for r in suite],
+                [r.solve_times for r in suite],  # type: ignore[misc]
+            )
+    failed = [r for r in results if r.error is not None]
+    return paper, summary, histories, failed
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark; returns the exit status."""
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    args = parse_args(argv)
+    t_start = time.perf_counter()
+    specs, skipped = _drop_unavailable(list(args.specs), args.agent)
+    if not specs:
+        logger.error("no controller left to run (skipped: %s)", ", ".join(skipped))
+        return 2
+    cases = make_cases(args.suite_size, args.seed, args.duration)
+    jobs = _jobs(specs, cases, args.seed, args.agent)
+    logger.info(
+        "%d controllers x (paper + %d suite scenarios) = %d episodes of %g s on %d workers",
+        len(specs), args.suite_size, len(jobs), args.duration, args.workers,
+    )  # fmt: skip
+    results = run_jobs(jobs, args.workers, progress=not args.no_progress)
+    paper, summary, histories, failed = _collect(specs, results)
+    for r in failed:
+        logger.error("episode %s on %s failed:\n%s", r.controller, r.case, r.error)
+    wall = time.perf_counter() - t_start
+
+    print_tables(paper, summary, args.suite_size)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    described = {c.name: c.describe() for c in cases}
+    ep = [(r.controller, described[r.case], r.metrics) for r in results if r.metrics is not None]
+    files = [
+        write_csv(out / "summary.csv", summary_rows(summary, paper)),
+        write_csv(out / "episodes.csv", episode_rows(ep)),
+    ]
+    if not args.no_plots:
+        if histories:
+            files.append(plot_tracks_paper(histories, cases[0].scenario, out / "tracks_paper.png"))
+            files.append(plot_barrier_paper(histories, out / "barrier_paper.png"))
+        if summary:
+            files.append(plot_bars(summary, args.suite_size, out / "suite_bars.png"))
+    wall = time.perf_counter() - t_start
+    meta: dict[str, Any] = {
+        "command": " ".join(["python benchmarks/benchmark.py", *(argv or sys.argv[1:])]),
+        "git_commit": _git_commit(),
+        "python": platform.python_version(),
+        "seed": args.seed,
+        "suite_size": args.suite_size,
+        "duration_s": args.duration,
+        "workers": args.workers,
+        "wall_time_s": wall,
+        "controllers": {s.name: s.description for s in specs},
+        "skipped": skipped,
+        "failed": [{"controller": r.controller, "case": r.case, "error": r.error} for r in failed],
+        "suite": {
+            "U_c_m_s": [0.0, CURRENT_SPEED_MAX],
+            "beta_c_deg": [0.0, 360.0],
+            "obstacle_s_m": list(OBSTACLE_S),
+            "obstacle_offset_m": list(OBSTACLE_OFFSET),
+        },
+        "finish_radius_m": FINISH_RADIUS,
+    }
+    files.append(
+        write_json(
+            out / "benchmark.json",
+            {
+                **meta,
+                "cases": list(described.values()),
+                "paper": {k: m.as_dict() for k, m in paper.items()},
+                "summary": {k: s.as_dict() for k, s in summary.items()},
+                "episodes": episode_rows(ep),
+            },
+        )
+    )
+    logger.info("wrote %s", ", ".join(str(f) for f in files))
+    logger.info("wall time %.1f s", wall)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,219 @@
+"""The benchmark's controller line-up: stable names and how each closed loop is built.
+
+A name is ``[shield(<robust>)+]<nominal>``: the nominal policy alone, or with the robust
+CBF shield (:class:`safety_filter.shield.Shield`, filtering every 0.01 s physics step) with
+the robust term ``"paper"`` (the paper's P estimates (27)) or ``"full"`` (the full-mismatch
+bound valid for every current direction). Nominal policies:
+
+- ``clf-cbf-qp/<robust>``: the paper's unified robust CLF-CBF-QP (61)
+  (:class:`baselines.clf_cbf_qp.CLFCBFQP`), robust term "paper", "full" or "none";
+- ``clf-qp``: the CLF-QP tracker alone, no barrier (:class:`baselines.clf_qp.CLFQP`);
+- ``dp-allocation``: decoupled DP PID + pseudo-inverse allocation
+  (:class:`baselines.dp_allocation.DPAllocation`);
+- ``ppo``: the shipped PPO agent (:mod:`benchmarks.agent`), with the action repeat of its
+  metadata; "shield(full)+ppo" is the agent as trained;
+- ``random``: uniform random actions in [-1, 1]^4, each held :data:`RANDOM_HOLD` s.
+
+Model-based controllers decide every physics step (T = dt = 0.01 s). A :class:`Rig` is a
+built closed loop: the env stack below the decision-rate wrapper, the decision period in
+physics steps, and the policy (SB3's ``predict`` seam).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from asv_gym.env import ASVFerryEnv
+from asv_gym.scenario import Scenario
+from safety_filter.shield import Shield
+
+__all__ = [
+    "CONTROLLERS",
+    "RANDOM_HOLD",
+    "ControllerSpec",
+    "RandomPolicy",
+    "Rig",
+    "build_rig",
+    "controller_names",
+    "select_controllers",
+]
+
+#: Hold time (s) of each random action: long enough to move the thrusters (30 deg/s).
+RANDOM_HOLD = 2.0
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One row of the benchmark: ``nominal`` policy kind, its ``robust`` term (CLF-CBF-QP
+    only) and the ``shield``'s robust term (None: no shield)."""
+
+    name: str
+    nominal: str
+    robust: str | None = None
+    shield: str | None = None
+    description: str = ""
+
+    @property
+    def needs_agent(self) -> bool:
+        return self.nominal == "ppo"
+
+
+def _spec(nominal: str, shield: str | None = None, robust: str | None = None) -> ControllerSpec:
+    base = f"{nominal}/{robust}" if robust else nominal
+    name = f"shield({shield})+{base}" if shield else base
+    desc = {
+        "clf-cbf-qp": f"unified robust CLF-CBF-QP (61), robust term {robust!r}",
+        "clf-qp": "CLF-QP tracker, no barrier",
+        "dp-allocation": "DP PID + pseudo-inverse allocation, no barrier",
+        "ppo": "shipped PPO agent",
+        "random": f"uniform random actions held {RANDOM_HOLD:g} s",
+    }[nominal]
+    if shield:
+        desc += f", shield with robust term {shield!r}"
+    return ControllerSpec(name, nominal, robust, shield, desc)
+
+
+#: Every controller of the benchmark, in table order.
+CONTROLLERS: dict[str, ControllerSpec] = {
+    s.name: s
+    for s in (
+        _spec("clf-cbf-qp", robust="paper"),
+        _spec("clf-cbf-qp", robust="full"),
+        _spec("clf-cbf-qp", robust="none"),
+        _spec("clf-qp"),
+        _spec("clf-qp", shield="paper"),
+        _spec("clf-qp", shield="full"),
+        _spec("dp-allocation"),
+        _spec("ppo"),
+        _spec("ppo", shield="full"),
+        _spec("ppo", shield="paper"),
+        _spec("random", shield="full"),
+        _spec("random", shield="paper"),
+    )
+}
+
+
+def controller_names() -> list[str]:
+    return list(CONTROLLERS)
+
+
+def select_controllers(patterns: Iterable[str] | None) -> list[ControllerSpec]:
+    """The controllers matching any of ``patterns`` (exact names or shell patterns such as
+    ``"clf-cbf-qp/*"``), in table order; None selects all. Raises ValueError naming the
+    valid names when a pattern matches nothing."""
+    if patterns is None:
+        return list(CONTROLLERS.values())
+    chosen: set[str] = set()
+    for pat in patterns:
+        pat = pat.strip()
+        hits = [n for n in CONTROLLERS if n == pat or fnmatch.fnmatchcase(n, pat)]
+        if not hits:
+            raise ValueError(
+                f"unknown controller {pat!r}; choose from {', '.join(CONTROLLERS)} "
+                "(shell patterns such as 'shield(*)+clf-qp' are allowed)"
+            )
+        chosen.update(hits)
+    return [s for n, s in CONTROLLERS.items() if n in chosen]
+
+
+class RandomPolicy:
+    """Uniform random normalised actions, each held ``hold`` seconds of the bound env's time
+    (SB3's ``predict`` seam). Seeded: the same seed gives the same action sequence."""
+
+    def __init__(self, env: gym.Env, seed: int | np.random.SeedSequence, hold: float = RANDOM_HOLD):
+        if not hold > 0.0:
+            raise ValueError(f"hold must be positive, got {hold!r} s")
+        self.env = env
+        self.hold = float(hold)
+        self._seed = seed
+        self.reset()
+
+    def reset(self) -> None:
+        self.rng = np.random.default_rng(self._seed)
+        self._next = -np.inf
+        self._action = np.zeros(4, dtype=np.float32)
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:
+        if episode_start is not None and bool(np.any(episode_start)):
+            self.reset()
+        t = float(self.env.unwrapped.t)
+        if t >= self._next:
+            self._action = self.rng.uniform(-1.0, 1.0, 4).astype(np.float32)
+            self._next = t + self.hold - 1e-9
+        return self._action.copy(), state
+
+
+@dataclass
+class Rig:
+    """A built closed loop. ``env`` is the stack below the decision-rate wrapper (every step
+    is one physics step); the runner applies ``ActionRepeat(repeat)`` when repeat > 1.
+    ``qp`` is the nominal controller's QP (for solve times) or None; ``shielded`` says
+    whether ``info["shield"]`` is reported."""
+
+    env: gym.Env
+    policy: Any
+    repeat: int = 1
+    qp: Any = None
+    shielded: bool = False
+    counters: Callable[[], dict[str, int]] | None = None
+
+
+def _model_based(spec: ControllerSpec, scenario: Scenario, seed: int) -> Rig:
+    from baselines.clf_cbf_qp import CLFCBFQP
+    from baselines.clf_qp import CLFQP
+    from baselines.dp_allocation import DPAllocation
+
+    env: gym.Env = ASVFerryEnv(scenario=scenario)
+    if spec.shield:
+        env = Shield(env, robust=spec.shield)
+    if spec.nominal == "clf-cbf-qp":
+        pol: Any = CLFCBFQP(env, robust=spec.robust)
+    elif spec.nominal == "clf-qp":
+        pol = CLFQP(env)
+    elif spec.nominal == "dp-allocation":
+        pol = DPAllocation(env)
+    elif spec.nominal == "random":
+        pol = RandomPolicy(env, np.random.SeedSequence([seed, 0x5EED]))
+    else:
+        raise ValueError(f"{spec.name!r} is not a model-based controller")
+    qp = getattr(pol, "qp", None)
+    counters = getattr(type(pol), "counters", None)
+    return Rig(
+        env,
+        pol,
+        1,
+        qp,
+        spec.shield is not None,
+        (lambda: pol.counters) if counters is not None else None,
+    )
+
+
+def build_rig(
+    spec: ControllerSpec, scenario: Scenario, seed: int, agent: str | Path | None = None
+) -> Rig:
+    """The closed loop of ``spec`` on ``scenario``; ``seed`` seeds the random policy;
+    ``agent`` is the PPO agent's path (PPO rows only)."""
+    if spec.needs_agent:
+        from benchmarks.agent import ppo_rig
+
+        if agent is None:
+            raise ValueError(f"{spec.name!r} needs an agent path")
+        return ppo_rig(agent, scenario, spec.shield)
+    return _model_based(spec, scenario, seed)
+
+
+def names_needing_agent(specs: Sequence[ControllerSpec]) -> list[str]:
+    return [s.name for s in specs if s.needs_agent]

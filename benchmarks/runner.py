@@ -1,0 +1,228 @@
+"""Running benchmark episodes: the per-physics-step recorder, one episode, and the worker pool.
+
+Every episode runs the stack ``[ActionRepeat(k)](Recorder(rig.env))``: the recorder sits
+below the decision-rate wrapper, so it sees every 0.01 s physics step even for an agent that
+decides every k steps. Episodes are independent jobs (controller x case); each worker process
+builds its own env and controller per job (numba's on-disk cache compiles each kernel once).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+import traceback
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+from asv_gym.plotting import History
+from asv_gym.wrappers import ActionRepeat
+from benchmarks.controllers import CONTROLLERS, Rig, build_rig
+from benchmarks.metrics import ControlLog, EpisodeMetrics, episode_metrics
+from benchmarks.suite import Case
+
+__all__ = ["EpisodeResult", "Job", "Recorder", "run_episode", "run_job", "run_jobs"]
+
+logger = logging.getLogger(__name__)
+
+#: Sample period (s) of the histories kept for the plots.
+PLOT_PERIOD = 0.1
+
+
+class Recorder(gym.Wrapper):
+    """Records every step of the wrapped physics-step env into preallocated arrays: time,
+    plant state, reference, obstacle distances, and the QP solver time of the step (the
+    nominal controller's, set in :attr:`pending_qp_time` before the step, plus the shield's
+    from ``info["shield"]``)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.pending_qp_time = 0.0
+        self.last_shield: dict[str, Any] | None = None
+        self._alloc(0)
+
+    def _alloc(self, n_obs: int) -> None:
+        base = self.env.unwrapped
+        n = math.ceil(base.scenario.duration / base.dt - 1e-9) + 2
+        self.t = np.empty(n)
+        self.state = np.empty((n, 13))
+        self.eta_d = np.empty((n, 3, 3))
+        self.dist = np.empty((n, n_obs))
+        self.cost = np.empty(n)
+        self.reward = np.empty(n)
+        self.qp_time = np.zeros(n)
+        self.n = 0
+
+    def _put(self, info: dict[str, Any], reward: float) -> None:
+        i = self.n
+        self.t[i] = info["t"]
+        self.state[i] = info["state"]
+        self.eta_d[i] = info["eta_d"]
+        self.dist[i] = info["distances"]
+        self.cost[i] = info["cost"]
+        self.reward[i] = reward
+        self.n = i + 1
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._alloc(len(info["distances"]))
+        self.last_shield = None
+        self.pending_qp_time = 0.0
+        self._put(info, math.nan)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        qp = self.pending_qp_time
+        self.pending_qp_time = 0.0
+        rep = info.get("shield")
+        if rep is not None:
+            qp += float(rep["solve_time"])
+            self.last_shield = rep
+        self.qp_time[self.n] = qp
+        self._put(info, float(reward))
+        return obs, reward, terminated, truncated, info
+
+    def history(self, obstacles: np.ndarray, label: str, every: int = 1) -> History:
+        """The record so far as a History (every ``every``-th sample)."""
+        sl = slice(0, self.n, every)
+        return History(
+            t=self.t[sl].copy(),
+            state=self.state[sl].copy(),
+            eta_d=self.eta_d[sl].copy(),
+            distances=self.dist[sl].copy(),
+            cost=self.cost[sl].copy(),
+            reward=self.reward[sl].copy(),
+            action=np.full((len(self.t[sl]), 4), math.nan),
+            obstacles=np.asarray(obstacles, dtype=float).reshape(-1, 3),
+            label=label,
+        )
+
+
+def run_episode(
+    rig: Rig, label: str = "", seed: int | None = None, keep_history: bool = False
+) -> tuple[EpisodeMetrics, np.ndarray, History | None]:
+    """One episode of ``rig``: (metrics, per-step QP solve times (s), plot history or None)."""
+    rec = Recorder(rig.env)
+    env: gym.Env = ActionRepeat(rec, rig.repeat) if rig.repeat > 1 else rec
+    base = rec.unwrapped
+    obs, info = env.reset(seed=seed)
+    qp = rig.qp
+    start = np.ones(1, dtype=bool)
+    t0 = time.perf_counter()
+    while True:
+        action, _ = rig.policy.predict(obs, None, start, True)
+        start[0] = False
+        if qp is not None:
+            rec.pending_qp_time = qp.solve_time
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    wall = time.perf_counter() - t0
+    n_steps = rec.n - 1
+    fallbacks = infeasible = interventions = shield_steps = 0
+    if rec.last_shield is not None:
+        c = rec.last_shield["counters"]
+        shield_steps, interventions = c["steps"], c["interventions"]
+        fallbacks, infeasible = c["fallbacks"], c["infeasible"]
+    if rig.counters is not None:
+        c = rig.counters()
+        fallbacks += c["fallback"]
+        infeasible += c["infeasible"]
+    st = rec.qp_time[1 : rec.n]
+    st = st[st > 0.0]
+    log = ControlLog(st, shield_steps, interventions, fallbacks, infeasible, n_steps, wall)
+    full = rec.history(base.obstacles, label)
+    goal = base.scenario.waypoints[-1]
+    m = episode_metrics(full, log, goal, termination=str(info.get("termination")))
+    hist = None
+    if keep_history:
+        every = max(1, round(PLOT_PERIOD / base.dt))
+        hist = rec.history(base.obstacles, label, every)
+    env.close()
+    return m, st.astype(np.float32), hist
+
+
+@dataclass(frozen=True)
+class Job:
+    """One episode: ``controller`` (a name of :data:`CONTROLLERS`) on ``case``; ``seed`` is
+    the benchmark seed; ``agent`` the PPO agent path; ``keep_history`` keeps the trajectory
+    (at :data:`PLOT_PERIOD`) for the plots."""
+
+    controller: str
+    case: Case
+    seed: int
+    agent: str | None = None
+    keep_history: bool = False
+
+    def case_seed(self) -> int:
+        """A seed for this case (same for every controller: paired random actions)."""
+        ss = np.random.SeedSequence([self.seed, self.case.index + 1])
+        return int(ss.generate_state(1)[0])
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """The outcome of a :class:`Job`; ``error`` holds the traceback when it failed."""
+
+    controller: str
+    case: str
+    index: int
+    metrics: EpisodeMetrics | None
+    solve_times: np.ndarray
+    history: History | None = None
+    error: str | None = None
+
+
+def run_job(job: Job) -> EpisodeResult:
+    """Build and run one job; failures are returned (with the traceback), not raised."""
+    try:
+        seed = job.case_seed()
+        rig = build_rig(CONTROLLERS[job.controller], job.case.scenario, seed, job.agent)
+        m, st, hist = run_episode(rig, job.controller, seed, job.keep_history)
+        return EpisodeResult(job.controller, job.case.name, job.case.index, m, st, hist)
+    except Exception:
+        return EpisodeResult(
+            job.controller, job.case.name, job.case.index, None, np.zeros(0, np.float32),
+            error=traceback.format_exc(),
+        )  # fmt: skip
+
+
+def _init_worker(level: int) -> None:
+    logging.basicConfig(level=level)
+
+
+def run_jobs(jobs: Sequence[Job], workers: int = 1, progress: bool = True) -> list[EpisodeResult]:
+    """Run ``jobs`` on ``workers`` processes (1: in this process); results in job order."""
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    bar = tqdm(total=len(jobs), desc="episodes", unit="ep", disable=not progress)
+    out: list[EpisodeResult | None] = [None] * len(jobs)
+    try:
+        if workers == 1 or len(jobs) <= 1:
+            for i, job in enumerate(jobs):
+                out[i] = run_job(job)
+                bar.update()
+        else:
+            os.environ.setdefault("OMP_NUM_THREADS", "1")  # inherited by the workers
+            ctx = get_context("spawn")
+            level = logging.getLogger().getEffectiveLevel()
+            with ProcessPoolExecutor(
+                min(workers, len(jobs)), mp_context=ctx, initializer=_init_worker,
+                initargs=(level,),
+            ) as pool:  # fmt: skip
+                futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+                for fut in as_completed(futures):
+                    out[futures[fut]] = fut.result()
+                    bar.update()
+    finally:
+        bar.close()
+    return [r for r in out if r is not None]
