@@ -1,0 +1,333 @@
+"""The training package: CLI and YAML parsing, bad input, short shielded PPO runs (save, load,
+predict, seeding, SubprocVecEnv), the learning signal (proposed actions in the rollout
+buffer, the intervention penalty) and the shipped agent on the paper scenario."""
+
+from __future__ import annotations
+
+import json
+import math
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+from asv_gym.obstacles import Circle
+from asv_gym.scenario import StartState, benchmark_scenario
+from safety_filter.shield import Shield
+from train.agent import load_agent, load_metadata, make_agent_env, run_episode
+from train.callbacks import SafetyMetricsCallback
+from train.cli import build_model, build_parser, config_from_args, main, make_vec
+from train.config import (
+    TrainConfig,
+    apply_overrides,
+    load_hyperparams,
+    parse_override,
+)
+from train.envs import EnvSettings, make_env, parse_randomization
+from train.errors import AgentError, ConfigError, HyperparamsError, TrainError
+from train.wrappers import SafetyInfo, action_gap
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "agents" / "ppo_shielded_full.zip"
+
+#: A tiny but complete run: 2 envs x 64 steps a rollout, 20 s episodes.
+TINY = [
+    "n_envs=2", "n_steps=64", "batch_size=64", "n_epochs=2",
+    "policy_kwargs.net_arch=[16,16]", "env_wrapper.episode_seconds=20",
+]  # fmt: skip
+
+
+def tiny_config(tmp_path: Path, *extra: str, **run: object) -> TrainConfig:
+    hp = apply_overrides(load_hyperparams(), [*TINY, *extra])
+    hp["n_timesteps"] = run.pop("n_timesteps", 256)
+    run.setdefault("seed", 0)
+    run.setdefault("log_dir", str(tmp_path))
+    run.setdefault("eval_freq", 0)
+    run.setdefault("checkpoint_freq", 0)
+    run.setdefault("progress_bar", False)
+    return TrainConfig.from_hyperparams(hp, **run)
+
+
+def args(*argv: str) -> TrainConfig:
+    return config_from_args(build_parser().parse_args(list(argv)))
+
+
+# ------------------------------------------------------------------ YAML and overrides
+def test_yaml_defaults_and_overrides() -> None:
+    cfg = args()
+    assert cfg.env.robust == "full" and cfg.env.shielded
+    assert cfg.env.action_repeat == 10 and cfg.n_envs == 4 and cfg.policy == "MlpPolicy"
+    rand = parse_randomization(cfg.env.randomization)
+    assert rand.beta_c == pytest.approx((-math.pi, math.pi))
+    assert rand.U_c == (0.0, 1.1)
+    cfg = args(
+        "--hyperparams", "learning_rate=1e-4", "env_wrapper.action_repeat=5",
+        "policy_kwargs.net_arch=[32,32]", "--n-timesteps", "1000", "--seed", "7",
+        "--n-envs", "2", "--robust", "paper", "--intervention-penalty", "0.5",
+        "--vec-env", "subproc",
+    )  # fmt: skip
+    assert cfg.ppo["learning_rate"] == 1e-4  # YAML reads 1e-4 as a string; coerced
+    assert cfg.ppo["policy_kwargs"]["net_arch"] == [32, 32]
+    assert cfg.ppo["policy_kwargs"]["activation_fn"] == "tanh"  # sibling key kept
+    assert cfg.env.action_repeat == 5
+    assert (cfg.n_timesteps, cfg.seed, cfg.n_envs, cfg.vec_env) == (1000, 7, 2, "subproc")
+    assert cfg.env.robust == "paper" and cfg.env.intervention_penalty == 0.5
+    # the dedicated option wins over --hyperparams
+    cfg = args("--hyperparams", "env_wrapper.action_repeat=5", "--action-repeat", "3")
+    assert cfg.env.action_repeat == 3
+    cfg = args("--no-shield")
+    assert cfg.env.robust is None and not cfg.env.shielded
+    assert parse_override("a.b.c=[1, 2]") == (("a", "b", "c"), [1, 2])
+    assert parse_override("x=") == (("x",), None)
+
+
+def test_hyperparams_file_errors(tmp_path: Path) -> None:
+    with pytest.raises(HyperparamsError, match="cannot read"):
+        load_hyperparams(tmp_path / "missing.yml")
+    f = tmp_path / "h.yml"
+    f.write_text("Other-v0: {n_envs: 1}\n")
+    with pytest.raises(HyperparamsError, match="no hyperparameters for 'ASVFerry-v0'"):
+        load_hyperparams(f)
+    f.write_text("ASVFerry-v0: [1, 2\n")
+    with pytest.raises(HyperparamsError, match="not valid YAML"):
+        load_hyperparams(f)
+    f.write_text("ASVFerry-v0: {n_envs: 1, policy: MlpPolicy}\n")
+    with pytest.raises(HyperparamsError, match="must give 'n_timesteps'"):
+        TrainConfig.from_hyperparams(load_hyperparams(f), seed=0)
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--no-shield", "--robust", "full"], "exclude each other"),
+        (["--robust", "none"], "invalid choice"),
+        (["--vec-env", "forked"], "invalid choice"),
+        (["--n-envs", "0"], "n_envs must be an int >= 1"),
+        (["--n-timesteps", "-5"], "n_timesteps must be an int >= 1"),
+        (["--n-timesteps", "many"], "invalid int value"),
+        (["--seed", "-1"], "seed must be an int >= 0"),
+        (["--action-repeat", "0"], "action_repeat must be an int >= 1"),
+        (["--intervention-penalty", "-1"], "intervention_penalty must be >= 0"),
+        (["--intervention-penalty", "1", "--no-shield"], "needs the shield"),
+        (["--hyperparams", "learning_rat=1"], "unknown hyperparameter 'learning_rat'"),
+        (["--hyperparams", "gamma"], "key=value"),
+        (["--hyperparams", "gamma=1.5"], r"gamma must be in \[0, 1\]"),
+        (["--hyperparams", "learning_rate=fast"], "learning_rate must be a finite number"),
+        (["--hyperparams", "batch_size=99999"], "exceeds the rollout"),
+        (["--hyperparams", "env_wrapper.frame_skip=2"], "unknown env_wrapper key"),
+        (["--hyperparams", "env_wrapper.episode_seconds=0"], "episode_seconds must be positive"),
+        (["--hyperparams", "env_wrapper.randomization.U_c=[1, 0]"], "low <= high"),
+        (["--hyperparams", "env_wrapper.randomization.wind=[0, 1]"], "unknown randomization"),
+        (["--hyperparams", "env_wrapper.randomization.U_c=[-1, 1]"], ">= 0 m/s"),
+        (["--hyperparams", "policy_kwargs.activation_fn=sigmoid"], "activation_fn must be"),
+        (["--eval-freq", "-1"], "eval_freq must be an int >= 0"),
+    ],
+)
+def test_bad_arguments_rejected(argv: list[str], match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        args(*argv)
+
+
+def test_bad_input_elsewhere(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    assert issubclass(HyperparamsError, ConfigError) and issubclass(ConfigError, TrainError)
+    assert main(["--n-envs", "0"]) == 2  # the CLI reports and exits with status 2
+    assert "n_envs must be an int >= 1" in caplog.text
+    with pytest.raises(ConfigError, match="robust must be one of"):
+        EnvSettings(robust="none")
+    with pytest.raises(ConfigError, match="scenario must be a Scenario"):
+        make_env(scenario="paper")
+    with pytest.raises(ConfigError, match="intervention_penalty must be finite"):
+        SafetyInfo(make_env(robust=None), intervention_penalty=math.nan)
+    with pytest.raises(AgentError, match="no agent"):
+        load_agent(tmp_path / "none.zip")
+    with pytest.raises(AgentError, match="cannot read agent metadata"):
+        load_metadata(tmp_path / "none.zip")
+
+
+# ------------------------------------------------------------------ training runs
+def test_short_shielded_run_trains_saves_loads_predicts(tmp_path: Path) -> None:
+    save = tmp_path / "agent.zip"
+    argv = [
+        "--hyperparams", *TINY, "--n-timesteps", "256", "--log-dir", str(tmp_path / "log"),
+        "--save-path", str(save), "--eval-freq", "256", "--checkpoint-freq", "128",
+        "--no-progress-bar", "--seed", "3",
+    ]  # fmt: skip
+    assert main(argv) == 0
+    model, meta = load_agent(save)
+    assert meta["command"].startswith("python -m train --hyperparams n_envs=2")
+    assert meta["seed"] == 3 and meta["robust"] == "full" and meta["action_repeat"] == 10
+    assert meta["total_env_steps"] == 256 and meta["total_physics_steps"] >= 2000
+    assert meta["training_safety"]["collisions"] == 0.0
+    assert meta["versions"]["stable_baselines3"] and meta["versions"]["torch"]
+    assert "Box(-1.0, 1.0, (28,), float32)" in meta["observation_space"]
+    assert len(list((tmp_path / "log" / "checkpoints").glob("ppo_*_steps.zip"))) >= 1
+    assert (tmp_path / "log" / "eval" / "evaluations.npz").is_file()  # EvalCallback ran
+    events = list((tmp_path / "log").glob("PPO_*/events.out.tfevents.*"))
+    assert events and b"safety/total_interventions" in events[0].read_bytes()
+    env = make_agent_env(meta)
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (4,) and np.all(np.abs(action) <= 1.0)
+    obs2, _, _, _, info = env.step(action)
+    assert info["substeps"] == 10 and "shield" in info and obs2.shape == (28,)
+
+
+def _params(model: object) -> list[np.ndarray]:
+    return [p.detach().numpy().copy() for p in model.policy.parameters()]  # type: ignore[attr-defined]
+
+
+def test_same_seed_same_parameters(tmp_path: Path) -> None:
+    def run(seed: int) -> list[np.ndarray]:
+        cfg = tiny_config(tmp_path, seed=seed, n_timesteps=128)
+        torch.set_num_threads(1)
+        env = make_vec(cfg, cfg.n_envs, cfg.seed)
+        model = build_model(cfg, env)
+        model.learn(cfg.n_timesteps)
+        env.close()
+        return _params(model)
+
+    a, b, c = run(11), run(11), run(12)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_shielded_env_pickles_and_trains_in_subprocesses(tmp_path: Path) -> None:
+    env = make_env(intervention_penalty=0.1)
+    env.reset(seed=0)
+    clone = pickle.loads(pickle.dumps(env))
+    a = np.full(4, 0.3, dtype=np.float32)
+    assert np.array_equal(env.step(a)[0], clone.step(a)[0])
+    cfg = tiny_config(tmp_path, vec_env="subproc", n_timesteps=128)
+    venv = make_vec(cfg, cfg.n_envs, cfg.seed)
+    assert type(venv).__name__ == "SubprocVecEnv"
+    model = build_model(cfg, venv)
+    cb = SafetyMetricsCallback()
+    model.learn(cfg.n_timesteps, callback=cb)
+    venv.close()
+    assert model.num_timesteps == 128
+    assert cb.totals["steps"] == 128 * 10  # no episode ended in 64 steps of 20 s episodes
+
+
+# ------------------------------------------------------------------ the learning signal
+def _collision_course(**settings: object) -> object:
+    """The ferry starts at 1.5 m/s heading for an obstacle 9 m ahead: the shield must act."""
+    sc = benchmark_scenario(
+        obstacles=(Circle(7.5, -12.99, 4.0),), start=StartState(nu=(1.5, 0.0, 0.0)), duration=5.0
+    )
+    return make_env(scenario=sc, **settings)
+
+
+class _Recorder(BaseCallback):
+    def __init__(self) -> None:
+        super().__init__()
+        self.raw: list[np.ndarray] = []
+        self.nominal: list[np.ndarray] = []
+        self.applied: list[np.ndarray] = []
+        self.intervened: list[np.ndarray] = []
+        self.buffer: np.ndarray | None = None
+
+    def _on_step(self) -> bool:
+        infos = self.locals["infos"]
+        self.raw.append(np.array(self.locals["actions"]))
+        self.nominal.append(np.array([i["shield"]["nominal_action"] for i in infos]))
+        self.applied.append(np.array([i["shield"]["applied_action"] for i in infos]))
+        self.intervened.append(np.array([i["shield"]["intervened"] for i in infos]))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.buffer = self.model.rollout_buffer.actions.copy()
+
+
+def test_rollout_buffer_holds_proposed_actions(tmp_path: Path) -> None:
+    """SB3 learns from the action the policy proposed, not the one the shield applied."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env(lambda: _collision_course(action_repeat=1), n_envs=1, seed=0)
+    model = PPO("MlpPolicy", venv, n_steps=200, batch_size=100, n_epochs=1, seed=0,
+                device="cpu", policy_kwargs={"net_arch": [8]})  # fmt: skip
+    rec, safety = _Recorder(), SafetyMetricsCallback()
+    model.learn(200, callback=[rec, safety])
+    buf = rec.buffer[:, 0, :]
+    raw = np.concatenate(rec.raw)
+    nominal, applied = np.concatenate(rec.nominal), np.concatenate(rec.applied)
+    hit = np.concatenate(rec.intervened)
+    assert hit.sum() >= 20, "the shield should intervene on the collision course"
+    np.testing.assert_array_equal(buf, raw.astype(np.float32))  # the proposal, unclipped
+    np.testing.assert_allclose(np.clip(buf, -1, 1), nominal, atol=1e-6)
+    gap = np.abs(applied - nominal).max(axis=1)
+    assert np.all(gap[hit] > 1e-6) and np.all(gap[~hit] == 0.0)
+    assert np.abs(buf[hit] - applied[hit]).max() > 0.1  # the applied action is not stored
+    assert safety.totals["interventions"] == hit.sum()
+    assert safety.totals["collisions"] == 0.0
+
+
+def test_intervention_penalty_exactly_when_intervened() -> None:
+    lam = 2.0
+    plain = _collision_course(action_repeat=1)
+    pen = _collision_course(action_repeat=1, intervention_penalty=lam)
+    assert isinstance(pen.unwrapped, type(plain.unwrapped))
+    plain.reset(seed=0)
+    pen.reset(seed=0)
+    rng = np.random.default_rng(0)
+    n_hit = 0
+    total = 0.0
+    for _ in range(300):
+        a = rng.uniform(-1.2, 1.2, 4).astype(np.float32)
+        _, r0, *_, i0 = plain.step(a)
+        _, r1, *_, i1 = pen.step(a)
+        rep = i1["shield"]
+        expected = lam * action_gap(rep["applied_action"], rep["nominal_action"])
+        if rep["intervened"]:
+            n_hit += 1
+            assert i1["intervention_penalty"] == pytest.approx(expected) and expected > 0.0
+        else:
+            assert i1["intervention_penalty"] == 0.0
+        # with the 1 / action_repeat = 1 scale the reward drops by exactly the penalty
+        assert r0 - r1 == pytest.approx(i1["intervention_penalty"], abs=1e-12)
+        total += i1["intervention_penalty"]
+        assert i1["safety"]["penalty"] == pytest.approx(total) and i0["safety"]["penalty"] == 0.0
+    assert n_hit >= 20
+    assert pen.get_wrapper_attr("intervention_penalty") == lam
+    # the azimuth components are compared on the circle: +-1 is the same angle (pi)
+    assert action_gap([0, 0, 1, 0], [0, 0, -1, 0]) == 0.0
+    assert action_gap([1, -1, 0, 0], [-1, 1, 0, 0]) == 0.5
+    assert action_gap([0, 0, 0.5, 0], [0, 0, -0.5, 0]) == pytest.approx(1 / 16)
+
+
+def test_shield_sits_inside_the_action_repeat() -> None:
+    env = make_env(action_repeat=10)
+    chain = []
+    e = env
+    while hasattr(e, "env"):
+        chain.append(type(e).__name__)
+        e = e.env
+    assert chain.index("ActionRepeat") < chain.index("SafetyInfo") < chain.index("Shield")
+    assert Shield in [type(w) for w in _wrappers(env)]
+
+
+def _wrappers(env: object) -> list[object]:
+    out = []
+    while hasattr(env, "env"):
+        out.append(env)
+        env = env.env  # type: ignore[attr-defined]
+    return out
+
+
+# ------------------------------------------------------------------ the shipped agent
+def test_shipped_agent_finishes_the_paper_scenario_safely() -> None:
+    model, meta = load_agent(SHIPPED)
+    assert SHIPPED.stat().st_size < 5 * 2**20
+    assert meta["robust"] == "full" and meta["command"].startswith("python -m train")
+    assert meta["training_safety"]["collisions"] == 0.0
+    env = make_agent_env(meta)  # benchmark scenario, 420 s, shield "full"
+    sc = env.unwrapped.scenario
+    assert sc.duration == 420.0 and sc.U_c == 1.0
+    res = run_episode(model, env)
+    assert res["collisions"] == 0.0 and res["min_d"] > 0.0
+    assert res["t"] == pytest.approx(420.0) and res["termination"] == "time_limit"
+    assert res["infeasible"] == 0
+    json.dumps(res)

@@ -1,0 +1,83 @@
+"""Evaluate a shipped agent on the paper scenario next to the paper's CLF-CBF-QP controller.
+
+    python -m train.evaluate agents/ppo_shielded_full.zip            # agent, shielded as trained
+    python -m train.evaluate agents/ppo_shielded_full.zip --baseline # + CLFCBFQP("paper")
+
+The agent runs in :func:`train.agent.make_agent_env` (its action repeat and shield) on
+:func:`asv_gym.scenario.benchmark_scenario` (420 s, beta_c = -60 deg, U_c = 1 m/s) or with
+``--current-deg/--current-speed``; the baseline runs unshielded at the physics rate (it has its
+own barrier). Prints one JSON object per controller (see :func:`train.agent.run_episode`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from asv_gym.scenario import benchmark_scenario
+from train.agent import load_agent, make_agent_env, run_episode
+from train.envs import EnvSettings, make_env
+
+__all__ = ["evaluate_agent", "evaluate_baseline", "main"]
+
+
+def _scenario(current_deg: float | None, current_speed: float | None) -> Any:
+    changes: dict[str, float] = {}
+    if current_deg is not None:
+        changes["beta_c"] = math.radians(current_deg)
+    if current_speed is not None:
+        changes["U_c"] = current_speed
+    return benchmark_scenario(**changes)
+
+
+def evaluate_agent(path: str, scenario: Any = None, **overrides: Any) -> dict[str, Any]:
+    """One deterministic episode of the agent at ``path`` in its own env stack."""
+    model, meta = load_agent(path)
+    env = make_agent_env(meta, scenario, **overrides)
+    try:
+        out = run_episode(model, env)
+    finally:
+        env.close()
+    out["controller"] = f"{path} (robust={overrides.get('robust', meta['robust'])})"
+    return out
+
+
+def evaluate_baseline(scenario: Any = None, robust: str = "paper") -> dict[str, Any]:
+    """One episode of ``baselines.clf_cbf_qp.CLFCBFQP`` at the physics rate, no shield."""
+    from baselines.clf_cbf_qp import CLFCBFQP
+
+    env = make_env(EnvSettings(robust=None, action_repeat=1), scenario=scenario, training=False)
+    try:
+        out = run_episode(CLFCBFQP(env, robust=robust), env)
+    finally:
+        env.close()
+    out["controller"] = f"CLFCBFQP(robust={robust!r})"
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.split("\n")[0])
+    p.add_argument("agent")
+    p.add_argument("--baseline", action="store_true", help="also run CLFCBFQP('paper')")
+    p.add_argument("--robust", choices=("full", "paper", "none"), help="shield for the agent")
+    p.add_argument("--current-deg", type=float)
+    p.add_argument("--current-speed", type=float)
+    args = p.parse_args(argv)
+    sc = _scenario(args.current_deg, args.current_speed)
+    over: dict[str, Any] = {}
+    if args.robust is not None:
+        over["robust"] = None if args.robust == "none" else args.robust
+    results = [evaluate_agent(args.agent, sc, **over)]
+    if args.baseline:
+        results.append(evaluate_baseline(sc))
+    for r in results:
+        sys.stdout.write(json.dumps(r) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
