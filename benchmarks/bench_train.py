@@ -1,0 +1,89 @@
+"""Training throughput (agent steps/s) of PPO on ASVFerry-v0: shield vs no shield, Dummy vs
+Subproc VecEnv, in one run with the same hyperparameters and n_envs.
+
+Each configuration builds the VecEnv and PPO model of ``train/hyperparams/ppo.yml`` (via
+:func:`train.cli.make_vec` / :func:`train.cli.build_model`), learns one rollout to warm up
+(numba caches, torch), then times ``model.learn`` over ``--steps`` agent steps (whole rollouts:
+collection and the PPO update) per round. Rounds alternate between the configurations to share
+background load; the figure is the median over rounds. Goals: shield / no shield >= 0.8; the
+faster VecEnv is the default.
+
+    python -m benchmarks.bench_train --steps 16384 --rounds 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+
+from train.cli import build_model, make_vec
+from train.config import TrainConfig, apply_overrides, load_hyperparams
+
+CONFIGS = {
+    "dummy  shield=full": ("dummy", "full"),
+    "dummy  no shield  ": ("dummy", None),
+    "subproc shield=full": ("subproc", "full"),
+    "subproc no shield  ": ("subproc", None),
+}
+
+
+def make(vec: str, robust: str | None, overrides: list[str], seed: int = 0) -> tuple:
+    hp = apply_overrides(load_hyperparams(), overrides)
+    hp.setdefault("env_wrapper", {})["robust"] = robust
+    cfg = TrainConfig.from_hyperparams(hp, seed=seed, vec_env=vec, progress_bar=False)
+    env = make_vec(cfg, cfg.n_envs, cfg.seed)
+    model = build_model(cfg, env)
+    rollout = cfg.ppo["n_steps"] * cfg.n_envs
+    model.learn(rollout)  # warm-up: one rollout and one update
+    return cfg, env, model, rollout
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--steps", type=int, default=16384, help="agent steps per timed round")
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--threads", type=int, default=1, help="torch threads (as the trainer)")
+    p.add_argument("--only", choices=("dummy", "subproc"), help="one VecEnv kind only")
+    p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    names = [n for n, (v, _) in CONFIGS.items() if args.only in (None, v)]
+    built = {n: make(*CONFIGS[n], args.hyperparams) for n in names}
+    cfg = next(iter(built.values()))[0]
+    print(f"n_envs={cfg.n_envs} n_steps={cfg.ppo['n_steps']} action_repeat="
+          f"{cfg.env.action_repeat} batch_size={cfg.ppo['batch_size']} "
+          f"n_epochs={cfg.ppo.get('n_epochs', 10)} threads={args.threads}")  # fmt: skip
+    rates: dict[str, list[float]] = {n: [] for n in names}
+    for r in range(args.rounds):
+        for n in names if r % 2 == 0 else reversed(names):
+            _, _, model, rollout = built[n]
+            steps = max(rollout, args.steps // rollout * rollout)
+            t0 = time.perf_counter()
+            model.learn(steps, reset_num_timesteps=False)
+            rates[n].append(steps / (time.perf_counter() - t0))
+    med = {n: statistics.median(v) for n, v in rates.items()}
+    print(f"{'configuration':22s} {'agent steps/s':>14s} {'physics steps/s':>16s}  rounds")
+    for n in names:
+        k = cfg.env.action_repeat
+        print(f"{n:22s} {med[n]:14.0f} {med[n] * k:16.0f}  "
+              + " ".join(f"{x:.0f}" for x in rates[n]))  # fmt: skip
+    for v in ("dummy", "subproc"):
+        s = [n for n in names if n.startswith(v) and "full" in n]
+        u = [n for n in names if n.startswith(v) and "no shield" in n]
+        if s and u:
+            ratio = med[s[0]] / med[u[0]]
+            print(f"{v}: shield / no shield throughput = {ratio:.3f} (goal >= 0.8)")
+    if args.only is None:
+        for kind in ("shield=full", "no shield"):
+            d = next(n for n in names if n.startswith("dummy") and kind in n)
+            s = next(n for n in names if n.startswith("subproc") and kind in n)
+            print(f"{kind}: subproc / dummy = {med[s] / med[d]:.3f}")
+    for _, env, _, _ in built.values():
+        env.close()
+
+
+if __name__ == "__main__":
+    main()
