@@ -10,8 +10,8 @@
 
 The shield is inside the action repeat, so it filters every 0.01 s physics step even though
 the agent decides every k steps. The same stack, without the training-only parts (reward
-scale, penalty, randomisation), is what :func:`train.agent.make_agent_env` rebuilds for
-evaluation from an agent's metadata.
+scale, penalty, randomisation, episode length, cross-track limit), is what
+:func:`train.agent.make_agent_env` rebuilds for evaluation from an agent's metadata.
 """
 
 from __future__ import annotations
@@ -177,8 +177,9 @@ def make_env(
     """The env stack of the module docstring for ``settings`` (keyword overrides allowed).
 
     ``scenario`` replaces the benchmark scenario as the base (before the episode length and
-    randomisation). ``training=False`` drops the training-only parts: randomisation, the
-    intervention penalty and the reward scale (the evaluation stack of a shipped agent).
+    randomisation). ``training=False`` drops the training-only parts: the episode length,
+    the cross-track limit, randomisation, the intervention penalty and the reward scale (the
+    evaluation stack of a shipped agent: the scenario as given, 420 s by default).
     """
     if settings is None:
         settings = EnvSettings(**overrides)
@@ -191,7 +192,7 @@ def make_env(
     changes: dict[str, float] = {}
     if training and settings.episode_seconds is not None:
         changes["duration"] = float(settings.episode_seconds)
-    if settings.max_cross_track is not None:
+    if training and settings.max_cross_track is not None:
         changes["max_cross_track"] = float(settings.max_cross_track)
     if changes:
         scenario = scenario.replace(**changes)
