@@ -1,0 +1,323 @@
+"""The controller benchmark: metrics on hand-built trajectories, the suite, the controller
+line-up, the command line (bad flags), and tiny end-to-end runs with every output file."""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:  # benchmarks/ is a top-level directory, not an installed package
+    sys.path.insert(0, str(ROOT))
+
+from asv_gym.plotting import K_BARRIER, History  # noqa: E402
+from benchmarks import benchmark  # noqa: E402
+from benchmarks.controllers import (  # noqa: E402
+    CONTROLLERS,
+    RandomPolicy,
+    build_rig,
+    select_controllers,
+)
+from benchmarks.metrics import (  # noqa: E402
+    FINISH_RADIUS,
+    ControlLog,
+    episode_metrics,
+    summarize,
+)
+from benchmarks.runner import Job, run_episode, run_job  # noqa: E402
+from benchmarks.suite import (  # noqa: E402
+    CURRENT_SPEED_MAX,
+    OBSTACLE_OFFSET,
+    OBSTACLE_S,
+    make_cases,
+    paper_case,
+    suite_cases,
+)
+
+
+# ----------------------------------------------------------------------------- metrics
+def _history(
+    t: np.ndarray,
+    pos: np.ndarray,
+    pos_d: np.ndarray,
+    psi: np.ndarray | float = 0.0,
+    psi_d: np.ndarray | float = 0.0,
+    nu: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    mu: tuple[float, float] = (0.0, 0.0),
+    obstacle: tuple[float, float, float] = (1000.0, 0.0, 10.0),
+) -> History:
+    n = t.size
+    s = np.zeros((n, 13))
+    s[:, 0:2] = pos
+    s[:, 2] = psi
+    s[:, 3:6] = nu
+    s[:, 6:8] = mu
+    eta_d = np.zeros((n, 3, 3))
+    eta_d[:, 0, 0:2] = pos_d
+    eta_d[:, 0, 2] = psi_d
+    ox, oy, r = obstacle
+    d = np.hypot(ox - s[:, 0], oy - s[:, 1]) - r
+    return History(
+        t=t, state=s, eta_d=eta_d, distances=d[:, None], cost=(d < 0).astype(float),
+        reward=np.zeros(n), action=np.full((n, 4), np.nan),
+        obstacles=np.array([obstacle]),
+    )  # fmt: skip
+
+
+def test_metrics_of_a_hand_built_trajectory() -> None:
+    # 11 samples 1 s apart; the ferry runs North at 1 m/s, 3 m East of its reference point,
+    # straight at an obstacle of radius 10 m centred 20 m North of the start.
+    t = np.arange(11.0)
+    pos = np.column_stack([t, np.full(11, 3.0)])
+    pos_d = np.column_stack([t, np.zeros(11)])
+    psi = np.where(np.arange(11) % 2 == 0, math.pi - 0.05, 0.1)  # error +0.1 rad wrapped
+    psi_d = np.where(np.arange(11) % 2 == 0, -math.pi + 0.05, 0.0)
+    h = _history(t, pos, pos_d, psi, psi_d, nu=(1.0, 0.0, 0.0), mu=(100.0, -50.0),
+                 obstacle=(20.0, 3.0, 10.0))  # fmt: skip
+    log = ControlLog(np.array([1e-5, 2e-5, 3e-5]), shield_steps=10, interventions=4,
+                     fallbacks=2, infeasible=1, physics_steps=10, wall_time=0.5)  # fmt: skip
+    m = episode_metrics(h, log, goal=(30.0, 3.0), termination="time_limit")
+    # psi = pi - 0.05 heads South, so the along-track speed is -1 m/s on even samples; only
+    # the position matters for d, which goes 10, 9, ..., 0 m.
+    assert m.min_d == pytest.approx(0.0)
+    assert not m.collision  # d = 0 touches, d < 0 collides (57)
+    assert m.t_min_d == 10.0
+    assert m.pos_rmse == pytest.approx(3.0)
+    assert m.max_pos_error == pytest.approx(3.0)
+    assert m.heading_rmse == pytest.approx(0.1)  # the +-pi wrap is handled
+    assert m.thrust_impulse == pytest.approx(150.0 * 10.0)  # N s: (|100| + |-50|) N x 10 s
+    assert m.intervention_rate == pytest.approx(0.4)
+    assert (m.fallbacks, m.infeasible, m.qp_solves) == (2, 1, 3)
+    assert m.qp_time_median == pytest.approx(2e-5)
+    assert m.steps_per_s == pytest.approx(20.0)
+    # 30 m goal, 10 m finish radius: the ferry is at x = 10 m at the end, 20 m short
+    assert math.isnan(m.t_finish)
+    assert m.termination == "time_limit"
+    # h = d + k d_dot: the ferry closes at 1 m/s on odd samples (psi = 0.1, toward the
+    # obstacle at cos 0.1) and opens at 1 m/s on even ones (heading South)
+    hv = h.h()[:, 0]
+    assert hv[1] == pytest.approx(9.0 - K_BARRIER * math.cos(0.1), abs=1e-9)
+    assert m.min_h == pytest.approx(hv.min())
+
+
+def test_collision_finish_and_substep_minimum() -> None:
+    t = np.arange(0.0, 21.0)
+    pos = np.column_stack([np.zeros(21), t])  # East at 1 m/s, reference on the ferry
+    h = _history(t, pos, pos, obstacle=(0.0, 10.0, 1.0), nu=(0.0, 1.0, 0.0))
+    m = episode_metrics(h, ControlLog(physics_steps=20, wall_time=1.0), goal=(0.0, 25.0))
+    assert m.collision and m.min_d == pytest.approx(-1.0) and m.t_min_d == 10.0
+    assert m.pos_rmse == 0.0 and m.heading_rmse == 0.0
+    assert m.t_finish == 25.0 - FINISH_RADIUS  # first sample within 10 m of (0, 25)
+    assert math.isnan(m.intervention_rate) and math.isnan(m.qp_time_median)
+    assert m.thrust_impulse == 0.0
+    # a slower record (decision rate) with the physics-step minima supplied
+    far = _history(t, pos, pos, obstacle=(0.0, 100.0, 1.0))
+    sub = np.full(21, 50.0)
+    sub[7] = -0.25
+    m2 = episode_metrics(far, ControlLog(), goal=(0.0, 25.0), d_min=sub)
+    assert m2.collision and m2.min_d == -0.25 and m2.t_min_d == 7.0
+
+
+def test_summary_over_episodes() -> None:
+    t = np.arange(0.0, 11.0)
+    runs = []
+    for off, obs_y in ((1.0, 5.0), (2.0, 50.0), (4.0, 50.0)):
+        pos = np.column_stack([np.zeros(11), t])
+        pos_d = pos + np.array([off, 0.0])
+        runs.append(
+            episode_metrics(
+                _history(t, pos, pos_d, obstacle=(0.0, obs_y, 1.0)),
+                ControlLog(np.full(3, off * 1e-6), shield_steps=10, interventions=int(off),
+                           physics_steps=10, wall_time=1.0),
+                goal=(0.0, 10.0),
+            )
+        )  # fmt: skip
+    st = [np.full(3, k * 1e-6) for k in (1.0, 2.0, 4.0)]
+    s = summarize("x", runs, st)
+    assert s.episodes == 3 and s.collisions == 1
+    assert s.collision_rate == pytest.approx(1 / 3)
+    assert s.min_d_worst == pytest.approx(-1.0)
+    assert s.pos_rmse_median == pytest.approx(2.0) and s.pos_rmse_worst == pytest.approx(4.0)
+    assert s.finished == 1.0 and s.t_finish_median == 0.0
+    assert s.intervention_rate == pytest.approx(7 / 30)  # pooled over steps
+    assert s.qp_time_median == pytest.approx(2e-6)
+    assert s.qp_time_p99 == pytest.approx(4e-6)
+    assert s.steps_per_s == pytest.approx(10.0)
+    with pytest.raises(ValueError, match="no episodes"):
+        summarize("x", [])
+
+
+# ----------------------------------------------------------------------------- suite
+def test_suite_is_seeded_prefix_stable_and_in_range() -> None:
+    a = suite_cases(6, seed=3)
+    b = suite_cases(3, seed=3)
+    c = suite_cases(3, seed=4)
+    assert [x.describe() for x in a[:3]] == [x.describe() for x in b]
+    assert a[0].describe() != c[0].describe()
+    for case in a:
+        d = case.describe()
+        assert 0.0 <= d["U_c_m_s"] <= CURRENT_SPEED_MAX
+        assert 0.0 <= d["beta_c_deg"] < 360.0
+        assert OBSTACLE_S[0] - 1e-6 <= d["obstacle_s_m"] <= OBSTACLE_S[1] + 1e-6
+        assert OBSTACLE_OFFSET[0] - 1e-6 <= d["obstacle_offset_m"] <= OBSTACLE_OFFSET[1] + 1e-6
+    p = paper_case().describe()
+    assert p["beta_c_deg"] == pytest.approx(300.0) and p["U_c_m_s"] == 1.0
+    assert p["obstacle_s_m"] == pytest.approx(185.0, abs=0.1)
+    assert p["obstacle_offset_m"] == pytest.approx(4.8, abs=0.01)  # starboard
+    cases = make_cases(2, 0, duration=30.0)
+    assert [x.name for x in cases] == ["paper", "suite-000", "suite-001"]
+    assert all(x.scenario.duration == 30.0 for x in cases)
+
+
+# ----------------------------------------------------------------------------- controllers
+def test_controller_names_and_selection() -> None:
+    expected = {
+        "clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/none", "clf-qp",
+        "shield(paper)+clf-qp", "shield(full)+clf-qp", "dp-allocation", "ppo",
+        "shield(full)+ppo", "shield(paper)+ppo", "shield(full)+random", "shield(paper)+random",
+    }  # fmt: skip
+    assert set(CONTROLLERS) == expected
+    got = [s.name for s in select_controllers(["clf-cbf-qp/*", "dp-allocation"])]
+    assert got == ["clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/none", "dp-allocation"]
+    assert [s.name for s in select_controllers(["shield(full)+*"])] == [
+        "shield(full)+clf-qp", "shield(full)+ppo", "shield(full)+random"
+    ]  # fmt: skip
+    with pytest.raises(ValueError, match=r"unknown controller 'lqr'.*clf-cbf-qp/paper"):
+        select_controllers(["lqr"])
+
+
+def test_random_policy_is_seeded_and_holds() -> None:
+    rig = build_rig(CONTROLLERS["shield(full)+random"], paper_case(5.0).scenario, seed=7)
+    assert isinstance(rig.policy, RandomPolicy) and rig.shielded
+    env = rig.env
+    obs, _ = env.reset()
+    acts = []
+    for i in range(300):
+        a, _ = rig.policy.predict(obs, None, np.array([i == 0]))
+        acts.append(a)
+        obs, *_ = env.step(a)
+    acts = np.array(acts)
+    assert np.all(np.abs(acts) <= 1.0)
+    assert np.all(acts[:200] == acts[0]) and not np.all(acts[200] == acts[0])  # 2 s hold
+    env.reset()
+    b1, _ = RandomPolicy(env, 8).predict(obs, None, np.array([True]))
+    b2, _ = RandomPolicy(env, 8).predict(obs, None, np.array([True]))
+    c, _ = RandomPolicy(env, 9).predict(obs, None, np.array([True]))
+    assert np.array_equal(b1, b2) and not np.array_equal(b1, c)
+    rig2 = build_rig(CONTROLLERS["shield(paper)+random"], paper_case(5.0).scenario, seed=7)
+    rig2.env.reset()
+    a2, _ = rig2.policy.predict(obs, None, np.array([True]))
+    assert np.array_equal(a2, acts[0])  # both shield variants see the same random actions
+
+
+def test_one_episode_counts_shield_steps_and_solves() -> None:
+    case = paper_case(4.0)
+    res = run_job(Job("shield(full)+clf-qp", case, seed=0, keep_history=True))
+    assert res.error is None
+    m = res.metrics
+    assert m.physics_steps == 400 and m.shield_steps == 400
+    assert m.qp_solves == 400  # the CLF-QP solves every physics step
+    assert m.termination == "time_limit" and not m.collision
+    assert res.history is not None and res.history.t[1] == pytest.approx(0.1)
+    rig = build_rig(CONTROLLERS["dp-allocation"], case.scenario, 0)
+    m2, st, hist = run_episode(rig)
+    assert m2.qp_solves == 0 and st.size == 0 and hist is None
+    assert math.isnan(m2.intervention_rate)
+
+
+# ----------------------------------------------------------------------------- command line
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--suite-size", "-1"], "must be >= 0"),
+        (["--suite-size", "two"], "expected an integer"),
+        (["--workers", "0"], "must be >= 1"),
+        (["--seed", "-3"], "must be >= 0"),
+        (["--duration", "0"], "positive number of seconds"),
+        (["--duration", "nan"], "positive number of seconds"),
+        (["--controllers", "lqr"], "unknown controller 'lqr'"),
+        (["--controllers", ","], "at least one name"),
+        (["--bogus"], "unrecognized arguments"),
+    ],
+)
+def test_bad_flags_are_rejected(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        benchmark.parse_args(argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_out_must_be_a_directory(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(SystemExit):
+        benchmark.parse_args(["--out", str(f)])
+    assert "is not a directory" in capsys.readouterr().err
+
+
+def test_defaults_and_quick() -> None:
+    a = benchmark.parse_args([])
+    assert a.suite_size == benchmark.DEFAULT_SUITE_SIZE and a.workers >= 1
+    assert a.out == Path("results") and len(a.specs) == len(CONTROLLERS)
+    q = benchmark.parse_args(["--quick"])
+    assert (q.suite_size, q.duration) == (benchmark.QUICK_SUITE_SIZE, benchmark.QUICK_DURATION)
+    q2 = benchmark.parse_args(["--quick", "--suite-size", "5", "--controllers", "clf-qp,ppo"])
+    assert q2.suite_size == 5 and [s.name for s in q2.specs] == ["clf-qp", "ppo"]
+
+
+# ----------------------------------------------------------------------------- end to end
+def test_end_to_end_tiny_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    out = tmp_path / "res"
+    names = ["clf-cbf-qp/paper", "shield(full)+clf-qp", "dp-allocation", "ppo"]
+    argv = ["--suite-size", "1", "--duration", "6", "--workers", "2", "--no-progress",
+            "--out", str(out), "--agent", str(tmp_path / "missing.zip"),
+            "--controllers", *names]  # fmt: skip
+    with caplog.at_level(logging.WARNING):
+        code = benchmark.main(argv)
+    assert code == 0
+    assert "skipping the PPO rows ppo" in caplog.text and "missing.zip" in caplog.text
+    printed = capsys.readouterr().out
+    assert "Paper scenario" in printed and "Randomised suite (1 scenarios)" in printed
+    for n in names[:3]:
+        assert n in printed
+    for f in ("tracks_paper.png", "barrier_paper.png", "suite_bars.png"):
+        data = (out / f).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    with (out / "summary.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["controller"] for r in rows] == names[:3]
+    assert all(r["episodes"] == "1" and r["paper_physics_steps"] == "600" for r in rows)
+    with (out / "episodes.csv").open() as fh:
+        eps = list(csv.DictReader(fh))
+    assert len(eps) == 6 and {r["case"] for r in eps} == {"paper", "suite-000"}
+    data = json.loads((out / "benchmark.json").read_text())
+    assert data["skipped"] == {"ppo": f"no agent file {str(tmp_path / 'missing.zip')!r}"}
+    assert set(data["paper"]) == set(names[:3]) and data["suite_size"] == 1
+    assert data["paper"]["shield(full)+clf-qp"]["shield_steps"] == 600
+    assert data["paper"]["dp-allocation"]["intervention_rate"] is None  # NaN -> null
+    assert data["wall_time_s"] > 0.0 and data["cases"][0]["case"] == "paper"
+    # the parallel run equals a serial one (the simulation is deterministic)
+    serial = run_job(Job("clf-cbf-qp/paper", make_cases(1, 0, 6.0)[1], 0)).metrics
+    par = next(e for e in data["episodes"]
+               if e["controller"] == "clf-cbf-qp/paper" and e["case"] == "suite-000")  # fmt: skip
+    assert par["pos_rmse"] == pytest.approx(serial.pos_rmse, rel=1e-12)
+    assert par["min_h"] == pytest.approx(serial.min_h, rel=1e-12)
+
+
+def test_only_unavailable_rows_exit_2(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    argv = ["--controllers", "*ppo", "--agent", str(tmp_path / "none.zip"), "--out",
+            str(tmp_path), "--no-progress"]  # fmt: skip
+    with caplog.at_level(logging.WARNING):
+        assert benchmark.main(argv) == 2
+    assert "no controller left to run" in caplog.text
