@@ -65,7 +65,7 @@ logger = logging.getLogger("benchmarks.benchmark")
 
 #: Default number of randomised scenarios: the whole default command takes a few minutes on
 #: two cores.
-DEFAULT_SUITE_SIZE = 10
+DEFAULT_SUITE_SIZE = 8
 #: ``--quick``: scenarios and episode length (s; past the paper scenario's obstacle at 195 s).
 QUICK_SUITE_SIZE = 2
 QUICK_DURATION = 240.0

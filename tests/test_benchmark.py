@@ -10,6 +10,7 @@ import math
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -321,3 +322,40 @@ def test_only_unavailable_rows_exit_2(tmp_path: Path, caplog: pytest.LogCaptureF
     with caplog.at_level(logging.WARNING):
         assert benchmark.main(argv) == 2
     assert "no controller left to run" in caplog.text
+
+
+def test_ppo_rows_use_the_agent_loader_and_its_action_repeat(tmp_path: Path) -> None:
+    """A tiny untrained agent in the shipped format (zip + JSON metadata) runs in the
+    benchmark's PPO rows: the shield filters every physics step, the agent decides every
+    k = 10 steps, and the registration's 420 s step cap does not apply."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from benchmarks.agent import agent_unavailable
+    from train.envs import EnvSettings, make_env
+
+    settings = EnvSettings(robust="full", action_repeat=10, max_cross_track=40.0,
+                           intervention_penalty=0.1)  # fmt: skip
+    model = PPO("MlpPolicy", make_env(settings), n_steps=64, batch_size=64, device="cpu",
+                policy_kwargs={"net_arch": [8]}, seed=0)  # fmt: skip
+    zip_path = tmp_path / "agent.zip"
+    model.save(zip_path)
+    assert "no agent metadata" in agent_unavailable(zip_path)
+    (tmp_path / "agent.json").write_text(json.dumps({"env_settings": settings.to_dict()}))
+    assert agent_unavailable(zip_path) is None
+
+    case = paper_case(3.0)
+    rig = build_rig(CONTROLLERS["shield(paper)+ppo"], case.scenario, 0, zip_path)
+    assert rig.repeat == 10 and rig.shielded
+    m, _, _ = run_episode(rig)
+    assert m.physics_steps == 300 and m.shield_steps == 300
+    bare = build_rig(CONTROLLERS["ppo"], case.scenario, 0, zip_path)
+    assert not bare.shielded and "shield" not in repr(bare.env).lower()
+    from gymnasium.wrappers import TimeLimit
+
+    x = bare.env
+    while isinstance(x, gym.Wrapper):
+        assert not isinstance(x, TimeLimit)  # the env truncates itself at the duration
+        x = x.env
+    with_cap = make_env(settings, scenario=case.scenario, training=False)
+    assert "TimeLimit" in repr(with_cap)  # what the registration alone would add
