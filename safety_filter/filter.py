@@ -34,9 +34,22 @@ from safety_filter.qp import QPBuffers, apply_python_margins, kernel_estimates
 from safety_filter.qp_arrays import shield_qp_arrays
 from safety_filter.robust import RobustTerm
 from safety_filter.solution import STATUS_FALLBACK, STATUS_INACTIVE, QPSolution
-from safety_filter.solve import solve_arrays
+from safety_filter.solve import (
+    CODE_BAD_COMMAND,
+    CODE_FALLBACK,
+    CODE_INACTIVE,
+    CODE_INTERVENED,
+    CODE_SOLVED,
+    fallback_change,
+    filter_constants,
+    filter_finish,
+    filter_step,
+    solve_arrays,
+)
 from safety_filter.solvers import DEFAULT_SOLVER, QPBackend, make_backend
 from safety_filter.solvers.base import STATUS_INFEASIBLE
+from safety_filter.solvers.daqp_backend import DaqpBackend, exitflag_status
+from safety_filter.solvers.daqp_compiled import DaqpBinding, compiled_available
 
 __all__ = ["RobustCBFFilter", "check_command"]
 
@@ -67,6 +80,11 @@ class RobustCBFFilter:
     ``fallback``, ``solve_time`` (s), ``violation`` (max barrier-row violation at the applied
     command, > 0 only under the fallback), ``h`` (m) and ``binding`` describe the sample;
     ``counters`` accumulates since construction or :meth:`reset_counters`.
+
+    With the native DAQP backend (the default) and a verified daqp build, a sample is one
+    compiled call (build, solve with DAQP's C routine, clip; see
+    :mod:`safety_filter.solvers.daqp_compiled`); otherwise the backend is called from
+    Python. ``solve_time`` is then DAQP's own setup + solve time.
     """
 
     def __init__(
@@ -106,6 +124,30 @@ class RobustCBFFilter:
         self.intervened, self.status, self.found, self.fallback = False, "none", False, False
         self.solve_time, self.violation = 0.0, 0.0
         self.Delta_u = np.zeros(4)
+        self._bind()
+
+    def _bind(self) -> None:
+        """Set up the compiled path (constants and DAQP structs) when it applies."""
+        self._daqp: DaqpBinding | None = None
+        self._mem: np.ndarray | None = None
+        if type(self.backend) is not DaqpBackend or not compiled_available():
+            return
+        b = self.buf
+        m = self.model
+        self._cst = filter_constants(m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.wdiag,
+                                     self._always)  # fmt: skip
+        self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
+                                 x=b.x, lam=b.lam)  # fmt: skip
+        self._mem = self._daqp.mem
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_daqp"] = state["_mem"] = None  # raw addresses: rebuilt on load
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     def reset_counters(self) -> None:
         self.n_steps = 0  # filtered samples
@@ -137,7 +179,56 @@ class RobustCBFFilter:
         Returns ``cmd_nom`` itself (as a float64 array, never modified) when no intervention
         is needed, else a new array.
         """
-        cmd = check_command(cmd_nom)
+        if type(cmd_nom) is np.ndarray and cmd_nom.shape == (4,) and cmd_nom.dtype == np.float64:
+            cmd = cmd_nom
+        else:
+            cmd = check_command(cmd_nom)
+        mem = self._mem
+        if mem is None:
+            check_command(cmd)
+            return self._filter_python(s, cmd)
+        b = self.buf
+        if self._python_margin and b.n_obs:
+            code, safe, flag, dt, viol = filter_step(
+                s, cmd, self._cst, self.obstacles, self._estimates, b.work, b.binding, mem, True
+            )
+            if code == CODE_BAD_COMMAND:
+                check_command(cmd)
+            apply_python_margins(self.robust, s, b)
+            safe = float((b.A @ b.du_nom - b.bl[4:]).min()) >= 0.0
+            code, safe, flag, dt, viol = filter_finish(s, b.work, b.n_obs, mem, safe,
+                                                       self._always)  # fmt: skip
+        else:
+            code, safe, flag, dt, viol = filter_step(
+                s, cmd, self._cst, self.obstacles, self._estimates, b.work, b.binding, mem, False
+            )
+        if code == CODE_INACTIVE:
+            self.n_steps += 1
+            self.intervened, self.status, self.found, self.fallback = False, STATUS_INACTIVE, \
+                False, False  # fmt: skip
+            self.solve_time, self.violation = 0.0, 0.0
+            self.Delta_u = b.du_nom
+            return cmd
+        if code == CODE_BAD_COMMAND:
+            check_command(cmd)  # raises
+        self.n_steps += 1
+        if code == CODE_SOLVED or code == CODE_INTERVENED:
+            self.status, self.found, self.fallback, self.solve_time = exitflag_status(flag), \
+                True, False, dt  # fmt: skip
+            if code == CODE_SOLVED:
+                self.intervened, self.violation, self.Delta_u = False, 0.0, b.du_nom
+                return cmd
+            self.intervened, self.violation, self.Delta_u = True, viol, b.du
+            self.n_interventions += 1
+            return b.out.copy()
+        fb = code == CODE_FALLBACK or b.n_obs > 0
+        status = STATUS_FALLBACK if code == CODE_FALLBACK else exitflag_status(flag)
+        du, viol = fallback_change(b.A, b.bu, b.bl, 0, b.n_obs, fb)
+        return self._finish(s, cmd, safe, du, status, False, fb,
+                            0.0 if code == CODE_FALLBACK else dt, viol)  # fmt: skip
+
+    def _filter_python(self, s: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+        """:meth:`filter` through the backend's Python ``solve`` (any backend)."""
         b = self.buf
         m = self.model
         worst = shield_qp_arrays(
@@ -159,6 +250,13 @@ class RobustCBFFilter:
         du, _, status, found, fb, dt, viol = solve_arrays(
             b.Hq, b.f, b.A, b.bu, b.bl, b.feas, 0, self.backend
         )
+        return self._finish(s, cmd, safe, du, status, found, fb, dt, viol)
+
+    def _finish(
+        self, s: np.ndarray, cmd: np.ndarray, safe: bool, du: np.ndarray, status: str,
+        found: bool, fb: bool, dt: float, viol: float,
+    ) -> np.ndarray:  # fmt: skip
+        """Bookkeeping of a solved (or fallen-back) sample and the command to apply."""
         self.status, self.found, self.fallback, self.solve_time = status, found, fb, dt
         self.n_fallback += fb
         if not found:
@@ -167,7 +265,7 @@ class RobustCBFFilter:
             else:
                 self.n_failed += 1
         if safe:
-            self.intervened, self.violation, self.Delta_u = False, 0.0, b.du_nom
+            self.intervened, self.violation, self.Delta_u = False, 0.0, self.buf.du_nom
             return cmd
         self.intervened, self.violation, self.Delta_u = True, viol, du
         self.n_interventions += 1

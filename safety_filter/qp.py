@@ -17,7 +17,12 @@ import qpsolvers
 from safety_filter.clf import IntegralCLF
 from safety_filter.design_model import DesignModel
 from safety_filter.params import CBFParams, QPWeights
-from safety_filter.qp_arrays import shield_qp_arrays, unified_qp_arrays
+from safety_filter.qp_arrays import (
+    buffer_size,
+    buffer_views,
+    shield_qp_arrays,
+    unified_qp_arrays,
+)
 from safety_filter.robust import RobustTerm
 from safety_filter.solvers.qpsolvers_backend import to_problem
 
@@ -52,22 +57,33 @@ class QPArrays(NamedTuple):
 
 class QPBuffers:
     """Preallocated arrays for a QP with ``n_var`` variables, ``n_clf`` CLF rows, ``n_obs``
-    barrier rows and four simple bounds on Delta_u."""
+    barrier rows and four simple bounds on Delta_u.
+
+    Every float array is a view into one contiguous block ``work`` (layout of
+    :func:`safety_filter.qp_arrays.buffer_views`), so a compiled step takes the whole set as
+    one argument and DAQP's C structs can point into it. Pickling rebuilds the views.
+    """
 
     def __init__(self, n_var: int, n_clf: int, n_obs: int) -> None:
+        self._build(n_var, n_clf, n_obs)
+
+    def _build(self, n_var: int, n_clf: int, n_obs: int) -> None:
         m = n_clf + n_obs
         self.n_var, self.n_clf, self.n_obs = n_var, n_clf, n_obs
-        self.Hq = np.zeros((n_var, n_var))
-        self.f = np.zeros(n_var)
-        self.A = np.zeros((m, n_var))
-        self.bu = np.zeros(4 + m)
-        self.bl = np.zeros(4 + m)
-        self.h = np.zeros(n_obs)
+        self.work = np.zeros(buffer_size(n_var, m, n_obs))
+        (self.Hq, self.f, self.A, self.bu, self.bl, self.h, self.c, self.feas, self.aux,
+         self.du_nom, self.du, self.rest, self.out, self.x, self.lam) = buffer_views(
+            self.work, n_var, m, n_obs)  # fmt: skip
         self.binding = np.full(n_obs, -1, dtype=np.int64)
-        self.c = np.zeros((n_obs, 3))
-        self.feas = np.zeros(n_obs)
-        self.aux = np.zeros(8)
-        self.du_nom = np.zeros(4)
+
+    def __getstate__(self) -> dict:
+        return {"dims": (self.n_var, self.n_clf, self.n_obs), "work": self.work,
+                "binding": self.binding}  # fmt: skip
+
+    def __setstate__(self, state: dict) -> None:
+        self._build(*state["dims"])
+        self.work[:] = state["work"]
+        self.binding[:] = state["binding"]
 
     def arrays(self) -> QPArrays:
         return QPArrays(self.Hq, self.f, self.A, self.bu, self.bl, self.h, self.binding,

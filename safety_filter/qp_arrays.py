@@ -24,9 +24,62 @@ from safety_filter.clf import clf_terms
 from safety_filter.design_model import design_nu_dot, error_dynamics
 from safety_filter.robust import estimates_margin
 
-__all__ = ["INF", "actuator_box", "shield_qp_arrays", "unified_qp_arrays"]
+__all__ = [
+    "INF",
+    "actuator_box",
+    "buffer_size",
+    "buffer_views",
+    "shield_qp_arrays",
+    "unified_qp_arrays",
+]
 
 INF = 1e30
+
+
+@njit(cache=True)
+def buffer_size(n: int, m: int, n_obs: int) -> int:
+    """Length of the float64 block of :func:`buffer_views` (n variables, m general rows)."""
+    return n * n + n + m * n + 2 * (4 + m) + 5 * n_obs + 8 + 12 + (n - 4) + n + (4 + m)
+
+
+@njit(cache=True)
+def buffer_views(w: np.ndarray, n: int, m: int, n_obs: int):
+    """The QP arrays as views into one block w (one layout for Python and the kernels).
+
+    (Hq (n, n), f (n), A (m, n), bu (4+m), bl (4+m), h (n_obs), c (n_obs, 3), feas (n_obs),
+    aux (8), du_nom (4), du (4), rest (n-4), out (4), x (n), lam (4+m)): the QP in DAQP's
+    form, the per-barrier data, the projected nominal change, the applied change, the
+    solver's further variables, the applied command, DAQP's primal and dual solutions.
+    """
+    o = 0
+    Hq = w[o : o + n * n].reshape((n, n))
+    o += n * n
+    f = w[o : o + n]
+    o += n
+    A = w[o : o + m * n].reshape((m, n))
+    o += m * n
+    bu = w[o : o + 4 + m]
+    o += 4 + m
+    bl = w[o : o + 4 + m]
+    o += 4 + m
+    h = w[o : o + n_obs]
+    o += n_obs
+    c = w[o : o + 3 * n_obs].reshape((n_obs, 3))
+    o += 3 * n_obs
+    feas = w[o : o + n_obs]
+    o += n_obs
+    aux = w[o : o + 8]
+    o += 8
+    du_nom = w[o : o + 4]
+    du = w[o + 4 : o + 8]
+    out = w[o + 8 : o + 12]
+    o += 12
+    rest = w[o : o + n - 4]
+    o += n - 4
+    x = w[o : o + n]
+    o += n
+    lam = w[o : o + 4 + m]
+    return Hq, f, A, bu, bl, h, c, feas, aux, du_nom, du, rest, out, x, lam
 
 
 @njit(cache=True)

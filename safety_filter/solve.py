@@ -10,13 +10,40 @@ fallback is used when there are barrier rows, otherwise Delta_u = 0 (hold the co
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from safety_filter.fallback import max_effort
+from safety_filter.qp_arrays import buffer_views, shield_qp_arrays, unified_qp_arrays
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
 from safety_filter.solvers.base import QPBackend
+from safety_filter.solvers.daqp_compiled import daqp_quadprog_bound
 
-__all__ = ["solve_arrays", "solve_qp"]
+__all__ = [
+    "CODE_BAD_COMMAND",
+    "CODE_FAILED",
+    "CODE_FALLBACK",
+    "CODE_INACTIVE",
+    "CODE_INTERVENED",
+    "CODE_SOLVED",
+    "fallback_change",
+    "filter_constants",
+    "filter_step",
+    "solve_arrays",
+    "solve_qp",
+    "unified_constants",
+    "unified_step",
+]
+
+# Return codes of the compiled steps
+CODE_INACTIVE = 0  # the projected nominal met every row; no QP solved
+CODE_SOLVED = 1  # DAQP found x; the applied change is in ``du`` (filter: nominal was safe)
+CODE_INTERVENED = 2  # filter only: solved and the command ``out`` differs from the nominal
+CODE_FALLBACK = 3  # a barrier row cannot be met in the box: the fallback is Python's
+CODE_FAILED = 4  # DAQP found no solution: fallback or hold, in Python
+CODE_BAD_COMMAND = -1  # the nominal command is not finite
 
 
 def solve_arrays(
@@ -67,3 +94,150 @@ def solve_qp(arrays: tuple, n_clf: int, backend: QPBackend) -> QPSolution:
         binding_estimate=binding.copy(), status=status, found=found, fallback=fb,
         solve_time=dt, violation=viol,
     )  # fmt: skip
+
+
+def fallback_change(
+    A: np.ndarray, bu: np.ndarray, bl: np.ndarray, n_clf: int, n_obs: int, fallback: bool
+) -> tuple[np.ndarray, float]:
+    """(Delta_u, violation) when no solution is applied: the max-effort fallback if
+    ``fallback``, else Delta_u = 0 clipped to the box (hold the command)."""
+    lo, hi = bl[:4], bu[:4]
+    rows = A[n_clf:, :4]
+    lower = bl[4 + n_clf :]
+    du = max_effort(rows, lower, lo, hi) if fallback else np.clip(0.0, lo, hi)
+    violation = float(max(0.0, (lower - rows @ du).max())) if n_obs else 0.0
+    return du, violation
+
+
+# ------------------------------------------------------------------ compiled steps
+_THR = 9  # length of ThrusterParams.array()
+
+
+def filter_constants(model: object, thr: np.ndarray, T: float, k: float, phi: float,
+                     wdiag: np.ndarray, always: bool) -> np.ndarray:  # fmt: skip
+    """The filter's constants packed for :func:`filter_step`."""
+    if thr.shape != (_THR,):
+        raise ValueError(f"thruster array must have {_THR} entries, got {thr.shape}")
+    head = np.array([T, k, phi, float(always)])
+    parts = (head, wdiag, model.M, model.M_inv, model.D_l, thr)
+    return np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=float)
+
+
+def unified_constants(model: object, thr: np.ndarray, T: float, k: float, phi: float,
+                      gamma1: float, gamma2: float, wts: np.ndarray, P1: np.ndarray,
+                      FP1: np.ndarray, P2: np.ndarray, FP2: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The unified QP's constants packed for :func:`unified_step`."""
+    if thr.shape != (_THR,) or P1.shape != (6, 6) or P2.shape != (3, 3):
+        raise ValueError("unexpected thruster array or CLF matrix shapes")
+    head = np.array([T, k, phi, gamma1, gamma2])
+    parts = (head, wts, model.M, model.M_inv, model.D_l, thr, P1, FP1, P2, FP2)
+    return np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=float)
+
+
+@njit(cache=True)
+def _model(cst: np.ndarray, o: int):
+    M = cst[o : o + 9].reshape((3, 3))
+    M_inv = cst[o + 9 : o + 18].reshape((3, 3))
+    D_l = cst[o + 18 : o + 27].reshape((3, 3))
+    thr = cst[o + 27 : o + 27 + _THR]
+    return M, M_inv, D_l, thr, o + 27 + _THR
+
+
+@njit(cache=True)
+def _solve_built(w: np.ndarray, n: int, n_clf: int, n_obs: int, mem: np.ndarray):
+    """(code, exitflag, solve time s, violation) for the QP in the block w (see
+    :func:`solve_arrays`; the Python fallbacks are signalled by the code)."""
+    m = n_clf + n_obs
+    _, _, A, bu, bl, _, _, feas, _, _, du, rest, _, x, _ = buffer_views(w, n, m, n_obs)
+    for j in range(n_obs):
+        if feas[j] < 0.0:
+            return CODE_FALLBACK, 0, 0.0, 0.0
+    flag, dt = daqp_quadprog_bound(mem)
+    if flag != 1 and flag != 2:
+        return CODE_FAILED, flag, dt, 0.0
+    for i in range(4):
+        du[i] = min(max(x[i], bl[i]), bu[i])
+    for i in range(n - 4):
+        rest[i] = x[4 + i]
+    viol = 0.0
+    for j in range(n_obs):
+        r = n_clf + j
+        gap = bl[4 + r] - (A[r, 0] * du[0] + A[r, 1] * du[1] + A[r, 2] * du[2] + A[r, 3] * du[3])
+        viol = max(viol, gap)
+    return CODE_SOLVED, flag, dt, viol
+
+
+@njit(cache=True)
+def filter_step(s, cmd, cst, obs, est, w, binding, mem, build_only):
+    """One sample of the filter in one call: build the QP at s for the nominal cmd, skip it
+    when the projected nominal is safe (unless ``cst`` says always solve), solve it with
+    DAQP's C routine, clip, and write the applied command into ``out``.
+
+    Returns (code, safe, exitflag, solve time s, violation), see the CODE_* constants;
+    ``build_only`` stops after the build (for a robust term whose margins are added in
+    Python; the code is then CODE_INACTIVE).
+    """
+    for i in range(4):
+        if not math.isfinite(cmd[i]):
+            return CODE_BAD_COMMAND, False, 0, 0.0, 0.0
+    n_obs = obs.shape[0]
+    Hq, f, A, bu, bl, h, c, feas, _, du_nom, _, _, _, _, _ = buffer_views(w, 4, n_obs, n_obs)
+    M, M_inv, D_l, thr, _ = _model(cst, 8)
+    worst = shield_qp_arrays(
+        s, cmd, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], est, cst[4:8], Hq, f, A,
+        bu, bl, h, binding, c, feas, du_nom,
+    )  # fmt: skip
+    safe = worst >= 0.0 or n_obs == 0
+    if build_only:
+        return CODE_INACTIVE, safe, 0, 0.0, 0.0
+    return _filter_finish(s, w, n_obs, mem, safe, cst[3] > 0.0)
+
+
+@njit(cache=True)
+def _filter_finish(s, w, n_obs, mem, safe, always):
+    if safe and not always:
+        return CODE_INACTIVE, safe, 0, 0.0, 0.0
+    code, flag, dt, viol = _solve_built(w, 4, 0, n_obs, mem)
+    if code != CODE_SOLVED or safe:
+        return code, safe, flag, dt, viol
+    _, _, _, _, _, _, _, _, _, _, du, _, out, _, _ = buffer_views(w, 4, n_obs, n_obs)
+    out[0] = s[6] + du[0]
+    out[1] = s[7] + du[1]
+    for i in (2, 3):
+        a = s[6 + i] + du[i]
+        out[i] = a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
+    return CODE_INTERVENED, safe, flag, dt, viol
+
+
+@njit(cache=True)
+def filter_finish(s, w, n_obs, mem, safe, always):
+    """The solve half of :func:`filter_step` after Python added the robust margins."""
+    return _filter_finish(s, w, n_obs, mem, safe, always)
+
+
+@njit(cache=True)
+def unified_step(s, eta_d, z, cst, obs, est, w, binding, mem, build_only):
+    """One sample of the unified QP (61) in one call: build at s, reference eta_d, integral
+    z, solve with DAQP's C routine and clip. Returns (code, exitflag, solve time s,
+    violation); ``build_only`` stops after the build (code 0)."""
+    n_obs = obs.shape[0]
+    m = 2 + n_obs
+    Hq, f, A, bu, bl, h, c, feas, aux, _, _, _, _, _, _ = buffer_views(w, 6, m, n_obs)
+    M, M_inv, D_l, thr, o = _model(cst, 9)
+    P1 = cst[o : o + 36].reshape((6, 6))
+    FP1 = cst[o + 36 : o + 72].reshape((6, 6))
+    P2 = cst[o + 72 : o + 81].reshape((3, 3))
+    FP2 = cst[o + 81 : o + 90].reshape((3, 3))
+    unified_qp_arrays(
+        s, eta_d, z, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], est, P1, FP1, P2, FP2,
+        cst[3], cst[4], cst[5:9], Hq, f, A, bu, bl, h, binding, c, feas, aux,
+    )  # fmt: skip
+    if build_only:
+        return 0, 0, 0.0, 0.0
+    return _solve_built(w, 6, 2, n_obs, mem)
+
+
+@njit(cache=True)
+def unified_finish(w, n_obs, mem):
+    """The solve half of :func:`unified_step` after Python added the robust margins."""
+    return _solve_built(w, 6, 2, n_obs, mem)

@@ -19,9 +19,19 @@ from safety_filter.qp import N_CLF_ROWS, QPBuffers, apply_python_margins, kernel
 from safety_filter.qp_arrays import unified_qp_arrays
 from safety_filter.robust import RobustTerm
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
-from safety_filter.solve import solve_arrays
+from safety_filter.solve import (
+    CODE_FALLBACK,
+    CODE_SOLVED,
+    fallback_change,
+    solve_arrays,
+    unified_constants,
+    unified_finish,
+    unified_step,
+)
 from safety_filter.solvers import DEFAULT_SOLVER, QPBackend, make_backend
 from safety_filter.solvers.base import STATUS_INFEASIBLE
+from safety_filter.solvers.daqp_backend import DaqpBackend, exitflag_status
+from safety_filter.solvers.daqp_compiled import DaqpBinding, compiled_available
 
 __all__ = ["UnifiedQP"]
 
@@ -31,6 +41,8 @@ class UnifiedQP:
 
     ``use_barrier=False`` drops the barrier rows (61d): the CLF-QP nominal controller.
     ``robust`` is a strategy name ("paper", "none", ...), :class:`RobustParams` or object.
+    With the native DAQP backend and a verified daqp build a sample is one compiled call
+    (see :mod:`safety_filter.solvers.daqp_compiled`); ``solve_time`` is then DAQP's own.
     """
 
     def __init__(
@@ -81,6 +93,31 @@ class UnifiedQP:
         self.slack = np.zeros(2)
         self.status, self.found, self.fallback = "none", False, False
         self.solve_time, self.violation = 0.0, 0.0
+        self._bind()
+
+    def _bind(self) -> None:
+        """Set up the compiled path (constants and DAQP structs) when it applies."""
+        self._daqp: DaqpBinding | None = None
+        self._mem: np.ndarray | None = None
+        if type(self.backend) is not DaqpBackend or not compiled_available():
+            return
+        b, m = self.buf, self.model
+        self._cst = unified_constants(
+            m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.clf1.gamma, self.clf2.gamma,
+            self._wts, self.clf1.P, self.clf1.FP, self.clf2.P, self.clf2.FP,
+        )  # fmt: skip
+        self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
+                                 x=b.x, lam=b.lam)  # fmt: skip
+        self._mem = self._daqp.mem
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_daqp"] = state["_mem"] = None  # raw addresses: rebuilt on load
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     @property
     def y(self) -> np.ndarray:
@@ -89,6 +126,36 @@ class UnifiedQP:
 
     def step(self, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Delta_u (4,) for plant state s (13,), reference eta_d (3, 3), integral z (3,)."""
+        mem = self._mem
+        if mem is None:
+            return self._step_python(s, eta_d, z)
+        b = self.buf
+        if self._python_margin and b.n_obs:
+            unified_step(s, eta_d, z, self._cst, self.obstacles, self._estimates, b.work,
+                         b.binding, mem, True)  # fmt: skip
+            apply_python_margins(self.robust, s, b)
+            code, flag, dt, viol = unified_finish(b.work, b.n_obs, mem)
+        else:
+            code, flag, dt, viol = unified_step(
+                s, eta_d, z, self._cst, self.obstacles, self._estimates, b.work, b.binding,
+                mem, False,
+            )  # fmt: skip
+        self.n_steps += 1
+        if code == CODE_SOLVED:
+            du = b.du.copy()
+            self.Delta_u, self.slack = du, b.rest.copy()
+            self.status, self.found, self.fallback = exitflag_status(flag), True, False
+            self.solve_time, self.violation = dt, viol
+            return du
+        fb = code == CODE_FALLBACK or b.n_obs > 0
+        status = STATUS_FALLBACK if code == CODE_FALLBACK else exitflag_status(flag)
+        du, viol = fallback_change(b.A, b.bu, b.bl, N_CLF_ROWS, b.n_obs, fb)
+        self._record(du, np.zeros(2), status, False, fb, 0.0 if code == CODE_FALLBACK else dt,
+                     viol)  # fmt: skip
+        return du
+
+    def _step_python(self, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """:meth:`step` through the backend's Python ``solve`` (any backend)."""
         b = self.buf
         m = self.model
         unified_qp_arrays(
@@ -99,20 +166,26 @@ class UnifiedQP:
         )  # fmt: skip
         if self._python_margin and b.n_obs:
             apply_python_margins(self.robust, s, b)
+        self.n_steps += 1
         du, rest, status, found, fb, dt, viol = solve_arrays(
             b.Hq, b.f, b.A, b.bu, b.bl, b.feas, N_CLF_ROWS, self.backend
         )
+        self._record(du, rest, status, found, fb, dt, viol)
+        return du
+
+    def _record(
+        self, du: np.ndarray, rest: np.ndarray, status: str, found: bool, fb: bool, dt: float,
+        viol: float,
+    ) -> None:  # fmt: skip
         self.Delta_u, self.slack = du, rest
         self.status, self.found, self.fallback = status, found, fb
         self.solve_time, self.violation = dt, viol
-        self.n_steps += 1
         self.n_fallback += fb
         if not found:
             if status in (STATUS_FALLBACK, STATUS_INFEASIBLE):
                 self.n_infeasible += 1
             else:
                 self.n_failed += 1
-        return du
 
     def solution(self) -> QPSolution:
         """The last sample's result as a record (allocates; not for the hot path)."""

@@ -13,7 +13,7 @@ import numpy as np
 
 from safety_filter.solvers.base import STATUS_INFEASIBLE, STATUS_OPTIMAL, BackendResult
 
-__all__ = ["DaqpBackend"]
+__all__ = ["DaqpBackend", "exitflag_status"]
 
 _EXITFLAGS = {
     1: STATUS_OPTIMAL,
@@ -25,6 +25,12 @@ _EXITFLAGS = {
     -5: "nonconvex",
     -6: "overdetermined_initial_active_set",
 }
+
+
+def exitflag_status(exitflag: int) -> str:
+    """The status word of a DAQP exitflag ("optimal", "infeasible", ... or the number)."""
+    word = _EXITFLAGS.get(exitflag)
+    return word if word is not None else str(exitflag)
 
 
 class DaqpBackend:
@@ -45,6 +51,4 @@ class DaqpBackend:
         x, _, exitflag, _ = daqp.solve(Hq, f, A, bu, bl, self._sense, primal_tol=self.primal_tol)
         dt = time.perf_counter() - t0
         found = exitflag == 1 or exitflag == 2
-        return BackendResult(
-            x if found else None, found, _EXITFLAGS.get(exitflag, str(exitflag)), dt
-        )
+        return BackendResult(x if found else None, found, exitflag_status(exitflag), dt)
