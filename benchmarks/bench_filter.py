@@ -1,13 +1,19 @@
 """Speed of the safety filter and of the paper's controller (one core; prints figures).
 
-    python benchmarks/bench_filter.py [--steps 30000]
+    python benchmarks/bench_filter.py [--steps 30000] [--rounds 7]
+
+Every figure is the median over ``--rounds`` repetitions (the machine may be shared).
 
 1. The filter on states recorded during the avoidance of the benchmark scenario (two-stage
    run, 175-215 s), with ``always_solve``: per-step cost of ``RobustCBFFilter.filter``
-   (kernel + solve + bookkeeping) next to a bare native ``daqp.solve`` of the same QP,
-   and the same for the native Clarabel backend.
-2. Wall time of the benchmark closed loop with the paper's controller: through
-   ``ASVFerry-v0`` (``env.step`` + ``predict``) and on the plant core (``rollout``).
+   (kernel + solve + bookkeeping) next to a bare ``daqp.solve`` of the same QPs (Python
+   API) and the compiled ``daqp_quadprog`` call alone; the same for the robust term
+   "full"; the native Clarabel backend per step (median and p99 of single steps).
+2. ``Shield.step`` minus the inner ``env.step`` (CLF-QP nominal agent through the whole
+   benchmark scenario), default and ``always_solve``.
+3. Wall time of the benchmark closed loop with the paper's controller: through
+   ``ASVFerry-v0`` (``env.step`` + ``predict``) and on the plant core (``rollout``), for the
+   robust terms "paper" and "full".
 """
 
 from __future__ import annotations
@@ -27,16 +33,35 @@ from baselines.rollout import rollout
 from baselines.two_stage import TwoStage
 from safety_filter.filter import RobustCBFFilter
 from safety_filter.params import ShieldParams
+from safety_filter.shield import Shield
+
+try:  # absent before the compiled DAQP path existed (for before/after runs)
+    from safety_filter.solvers.daqp_compiled import daqp_quadprog_bound
+except ImportError:  # pragma: no cover
+    daqp_quadprog_bound = None
+
+ROUNDS = 7
 
 
-def _per_call(fn, items, repeat: int = 3) -> float:
-    best = np.inf
-    for _ in range(repeat):
+def _per_call(fn, items, repeat: int | None = None) -> float:
+    """Median over rounds of the mean time per item (s)."""
+    out = []
+    for _ in range(repeat or ROUNDS):
         t0 = time.perf_counter()
         for it in items:
             fn(it)
-        best = min(best, (time.perf_counter() - t0) / len(items))
-    return best
+        out.append((time.perf_counter() - t0) / len(items))
+    return float(np.median(out))
+
+
+def _single_calls(fn, items) -> np.ndarray:
+    """Wall time of every single call (s)."""
+    out = np.empty(len(items))
+    for i, it in enumerate(items):
+        t0 = time.perf_counter()
+        fn(it)
+        out[i] = time.perf_counter() - t0
+    return out
 
 
 class _Recorder(TwoStage):
@@ -52,62 +77,116 @@ class _Recorder(TwoStage):
         return self.filter.filter(s, nom)
 
 
-def bench_filter(v: VesselParams, th: ThrusterParams, obs: np.ndarray) -> None:
+def _recorded(v: VesselParams, th: ThrusterParams, obs: np.ndarray) -> list:
     sc = benchmark_scenario()
     rec = _Recorder(CLFQP(vessel=v, thrusters=th), RobustCBFFilter(v, th, obs))
     rollout(rec, sc, v, th)
-    items = [(s, c) for t, s, c in rec.items if 175.0 <= t <= 215.0]
-    per_step = {}
-    for solver in ("daqp", "clarabel"):
-        f = RobustCBFFilter(v, th, obs, params=ShieldParams(always_solve=True), solver=solver)
-        per_step[solver] = _per_call(lambda it, f=f: f.filter(it[0], it[1]), items)
-        solve = np.array([(f.filter(s, c), f.solve_time)[1] for s, c in items])
-        print(
-            f"filter[{solver}]: {per_step[solver] * 1e6:.1f} us per step; its solver call "
-            f"median {np.median(solve) * 1e6:.1f} us, p99 {np.percentile(solve, 99) * 1e6:.1f}"
-            f" us"
-        )
-    f = RobustCBFFilter(v, th, obs, params=ShieldParams(always_solve=True))
-    problems = []
-    for s, c in items:
-        f.filter(s, c)
-        problems.append(tuple(np.array(x) for x in f.buf.arrays()[:5]))
-    sense = np.zeros(problems[0][3].shape[0], dtype=np.int32)
-    native = _per_call(lambda p: daqp.solve(p[0], p[1], p[2], p[3], p[4], sense), problems)
-    print(
-        f"native daqp.solve of the same QPs: {native * 1e6:.1f} us; "
-        f"ratio filter[daqp] / native = {per_step['daqp'] / native:.2f}"
-    )
+    return [(s, c) for t, s, c in rec.items if 175.0 <= t <= 215.0]
+
+
+def bench_filter(v: VesselParams, th: ThrusterParams, obs: np.ndarray, items: list) -> None:
+    for robust in ("paper", "full"):
+        f = RobustCBFFilter(v, th, obs, params=ShieldParams(always_solve=True), robust=robust)
+        step = _per_call(lambda it, f=f: f.filter(it[0], it[1]), items)
+        problems = []
+        for s, c in items:
+            f.filter(s, c)
+            problems.append(tuple(np.array(x) for x in f.buf.arrays()[:5]))
+        sense = np.zeros(problems[0][3].shape[0], dtype=np.int32)
+        native = _per_call(lambda p, sn=sense: daqp.solve(*p, sn), problems)
+        mem = getattr(f, "_mem", None)
+        path = "compiled" if mem is not None else "python"
+        print(f"filter[daqp, robust={robust}, {path} path]: {step * 1e6:.2f} us per step")
+        print(f"  bare daqp.solve (Python API) of the same QPs: {native * 1e6:.2f} us; "
+              f"ratio filter / daqp.solve = {step / native:.2f}")  # fmt: skip
+        if mem is not None:
+            alone = _per_call(lambda p, mem=mem: daqp_quadprog_bound(mem), problems)
+            print(f"  compiled daqp_quadprog call alone: {alone * 1e6:.2f} us; "
+                  f"ratio filter / compiled solve = {step / alone:.2f}")  # fmt: skip
+    f = RobustCBFFilter(v, th, obs, params=ShieldParams(always_solve=True), solver="clarabel")
+    _per_call(lambda it: f.filter(it[0], it[1]), items[:200], repeat=1)  # warm up
+    runs = [_single_calls(lambda it: f.filter(it[0], it[1]), items) for _ in range(3)]
+    med = np.median([np.median(r) for r in runs])
+    p99 = np.median([np.percentile(r, 99) for r in runs])
+    solve = np.array([(f.filter(s, c), f.solve_time)[1] for s, c in items])
+    print(f"filter[clarabel]: median {med * 1e6:.1f} us per step, p99 {p99 * 1e6:.1f} us "
+          f"(its solver call median {np.median(solve) * 1e6:.1f} us, p99 "
+          f"{np.percentile(solve, 99) * 1e6:.1f} us)")  # fmt: skip
+
+
+def bench_shield(v: VesselParams, th: ThrusterParams, steps: int) -> None:
+    """Shield.step minus the inner env.step, with a CLF-QP agent through the scenario."""
+    for always in (False, True):
+        per_round = []
+        for _ in range(3):
+            env = Shield(ASVFerryEnv(vessel=v, thrusters=th),
+                         params=ShieldParams(always_solve=always))  # fmt: skip
+            inner = env.env
+            spent = [0.0]
+            raw_step = inner.step
+
+            def timed(a, raw_step=raw_step, spent=spent):
+                t0 = time.perf_counter()
+                out = raw_step(a)
+                spent[0] += time.perf_counter() - t0
+                return out
+
+            inner.step = timed
+            obs, _ = env.reset(seed=0)
+            agent = CLFQP(inner)
+            total = 0.0
+            for _ in range(steps):
+                a, _ = agent.predict(obs)
+                t0 = time.perf_counter()
+                obs, _, term, trunc, _ = env.step(a)
+                total += time.perf_counter() - t0
+                if term or trunc:
+                    obs, _ = env.reset(seed=0)
+            per_round.append((total / steps, (total - spent[0]) / steps))
+        tot, own = np.median(np.array(per_round), axis=0)
+        print(f"Shield.step (always_solve={always}): {tot * 1e6:.1f} us per step, of which "
+              f"{own * 1e6:.1f} us outside env.step (filter, action maps, info)")  # fmt: skip
 
 
 def bench_closed_loop(v: VesselParams, th: ThrusterParams, steps: int) -> None:
-    env = ASVFerryEnv(vessel=v, thrusters=th)
-    obs, _ = env.reset(seed=0)
-    pol = CLFCBFQP(env)
-    pol.predict(obs)  # compile
-    obs, _ = env.reset(seed=0)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        a, _ = pol.predict(obs)
-        obs, *_ = env.step(a)
-    wall = time.perf_counter() - t0
-    print(f"closed loop via env, paper controller: {steps} steps in {wall:.2f} s "
-          f"({wall / steps * 1e6:.1f} us/step)")  # fmt: skip
     sc = benchmark_scenario()
     obstacles = np.array([[o.x, o.y, o.radius] for o in sc.obstacles])
-    tr = rollout(CLFCBFQP(vessel=v, thrusters=th, obstacles=obstacles), sc, v, th, steps=steps)
-    print(f"closed loop via rollout (plant core):  {steps} steps in {tr.wall_time:.2f} s "
-          f"({tr.wall_time / steps * 1e6:.1f} us/step)")  # fmt: skip
+    for robust in ("paper", "full"):
+        env = ASVFerryEnv(vessel=v, thrusters=th)
+        pol = CLFCBFQP(env, robust=robust)
+        walls = []
+        for _ in range(3):
+            obs, _ = env.reset(seed=0)
+            pol.predict(obs)  # compile
+            obs, _ = env.reset(seed=0)
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                a, _ = pol.predict(obs)
+                obs, *_ = env.step(a)
+            walls.append(time.perf_counter() - t0)
+        wall = float(np.median(walls))
+        print(f"closed loop via env, paper controller, robust={robust}: {steps} steps in "
+              f"{wall:.2f} s ({wall / steps * 1e6:.1f} us/step)")  # fmt: skip
+        walls = []
+        for _ in range(3):
+            ctl = CLFCBFQP(vessel=v, thrusters=th, obstacles=obstacles, robust=robust)
+            walls.append(rollout(ctl, sc, v, th, steps=steps).wall_time)
+        wall = float(np.median(walls))
+        print(f"closed loop via rollout (plant core), robust={robust}: {steps} steps in "
+              f"{wall:.2f} s ({wall / steps * 1e6:.1f} us/step)")  # fmt: skip
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=30_000)
+    ap.add_argument("--rounds", type=int, default=ROUNDS)
     args = ap.parse_args()
+    globals()["ROUNDS"] = args.rounds
     v, th = VesselParams(), ThrusterParams()
     sc = benchmark_scenario()
     obs = np.array([[o.x, o.y, o.radius] for o in sc.obstacles])
-    bench_filter(v, th, obs)
+    bench_filter(v, th, obs, _recorded(v, th, obs))
+    bench_shield(v, th, min(args.steps, 22_000))
     bench_closed_loop(v, th, args.steps)
 
 

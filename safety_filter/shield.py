@@ -97,16 +97,25 @@ class Shield(gym.Wrapper):
         mu, alpha = action_to_command(a, self._thr)
         nominal = np.empty(4)
         nominal[0:2], nominal[2:4] = mu, alpha
-        base = self.env.unwrapped
-        applied = self.filter.filter(base.s, nominal)
-        act = (
-            command_to_action(applied[0:2], applied[2:4], self._thr)
-            if self.filter.intervened
-            else a
-        )
+        f = self.filter
+        applied = f.filter(self.env.unwrapped.s, nominal)
+        intervened = f.intervened
+        act = command_to_action(applied[0:2], applied[2:4], self._thr) if intervened else a
         obs, reward, terminated, truncated, info = self.env.step(act)
-        rep = self.filter.info(nominal, applied)
-        rep["nominal_action"] = a
-        rep["applied_action"] = np.array(act)
-        info[self.info_key] = rep
+        # the report of RobustCBFFilter.info, built without its defensive copies: nominal,
+        # a and a corrected applied/act are fresh arrays of this step
+        info[self.info_key] = {
+            "nominal_command": nominal,
+            "applied_command": applied if intervened else nominal.copy(),
+            "intervened": intervened,
+            "qp_status": f.status,
+            "solve_time": f.solve_time,
+            "slack": f.violation,
+            "h": f.buf.h.copy(),
+            "binding_estimate": f.buf.binding.copy(),
+            "fallback": f.fallback,
+            "counters": f.counters,
+            "nominal_action": a,
+            "applied_action": act if intervened else a.copy(),
+        }
         return obs, reward, terminated, truncated, info
