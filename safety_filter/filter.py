@@ -30,7 +30,13 @@ from safety_filter._config import check_T, obstacle_rows, resolve_robust
 from safety_filter.design_model import DesignModel
 from safety_filter.errors import CommandError, ParameterError
 from safety_filter.params import CBFParams, RobustParams, ShieldParams
-from safety_filter.qp import QPBuffers, apply_python_margins, kernel_estimates
+from safety_filter.qp import (
+    QPBuffers,
+    apply_python_margins,
+    kernel_estimates,
+    kernel_full_params,
+    python_margin,
+)
 from safety_filter.qp_arrays import shield_qp_arrays
 from safety_filter.robust import RobustTerm
 from safety_filter.solution import STATUS_FALLBACK, STATUS_INACTIVE, QPSolution
@@ -120,7 +126,8 @@ class RobustCBFFilter:
         self.obstacles = obstacle_rows(obstacles)
         self.buf = QPBuffers(4, 0, self.obstacles.shape[0])
         self._estimates = kernel_estimates(self.robust)
-        self._python_margin = getattr(self.robust, "kernel_estimates", None) is None
+        self._full = kernel_full_params(self.robust)
+        self._python_margin = python_margin(self.robust)
         self.intervened, self.status, self.found, self.fallback = False, "none", False, False
         self.solve_time, self.violation = 0.0, 0.0
         self.Delta_u = np.zeros(4)
@@ -190,8 +197,9 @@ class RobustCBFFilter:
         b = self.buf
         if self._python_margin and b.n_obs:
             code, safe, flag, dt, viol = filter_step(
-                s, cmd, self._cst, self.obstacles, self._estimates, b.work, b.binding, mem, True
-            )
+                s, cmd, self._cst, self.obstacles, self._estimates, self._full, b.work,
+                b.binding, mem, True,
+            )  # fmt: skip
             if code == CODE_BAD_COMMAND:
                 check_command(cmd)
             apply_python_margins(self.robust, s, b)
@@ -200,8 +208,9 @@ class RobustCBFFilter:
                                                        self._always)  # fmt: skip
         else:
             code, safe, flag, dt, viol = filter_step(
-                s, cmd, self._cst, self.obstacles, self._estimates, b.work, b.binding, mem, False
-            )
+                s, cmd, self._cst, self.obstacles, self._estimates, self._full, b.work,
+                b.binding, mem, False,
+            )  # fmt: skip
         if code == CODE_INACTIVE:
             self.n_steps += 1
             self.intervened, self.status, self.found, self.fallback = False, STATUS_INACTIVE, \
@@ -233,8 +242,8 @@ class RobustCBFFilter:
         m = self.model
         worst = shield_qp_arrays(
             s, cmd, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
-            self.cbf.phi, self._estimates, self.wdiag, b.Hq, b.f, b.A, b.bu, b.bl, b.h,
-            b.binding, b.c, b.feas, b.du_nom,
+            self.cbf.phi, self._estimates, self._full, self.wdiag, b.Hq, b.f, b.A, b.bu, b.bl,
+            b.h, b.binding, b.c, b.feas, b.du_nom,
         )  # fmt: skip
         if self._python_margin and b.n_obs:
             apply_python_margins(self.robust, s, b)

@@ -36,7 +36,27 @@ from safety_filter.mismatch_kernels import (
 from safety_filter.params import RobustParams
 from safety_filter.robust import register_robust
 
-__all__ = ["FullMismatchBound", "MarginTerms", "polar_cells"]
+__all__ = ["FullMismatchBound", "MarginTerms", "pack_full_params", "polar_cells"]
+
+
+def pack_full_params(
+    p: np.ndarray, M_inv: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray, ring: np.ndarray,
+    half: np.ndarray, thr: np.ndarray, tb: np.ndarray, flags: np.ndarray, cfg: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """The arguments of ``margin_kernel`` after (psi, nu, c) as one contiguous float64 vector:
+    (n_directions, ring rows, p (19), M_inv (9), cos_b, sin_b, ring (rows x 4), half (2),
+    thr (9), tb (3), flags (3), cfg (4)); unpacked by
+    :func:`safety_filter.qp_arrays.packed_full_margin`. Plumbing only: values are copied."""
+    nd, nr = cos_b.shape[0], ring.shape[0]
+    if p.shape != (19,) or M_inv.shape != (3, 3) or sin_b.shape != (nd,) or ring.shape[1] != 4:
+        raise ValueError("unexpected shapes of the full mismatch bound's arrays")
+    if half.shape != (2,) or thr.shape != (9,) or tb.shape != (3,) or flags.shape != (3,):
+        raise ValueError("unexpected shapes of the full mismatch bound's arrays")
+    if cfg.shape != (4,):
+        raise ValueError("unexpected shapes of the full mismatch bound's arrays")
+    parts = (np.array([nd, nr], dtype=float), p, M_inv, cos_b, sin_b, ring, half, thr, tb,
+             flags, cfg)  # fmt: skip
+    return np.ascontiguousarray(np.concatenate([np.ravel(x) for x in parts]), dtype=np.float64)
 
 
 def polar_cells(U_c_hat: float, n_directions: int, n_speeds: int) -> tuple[np.ndarray, np.ndarray]:
@@ -116,7 +136,8 @@ class FullMismatchBound:
     deadband_margin: bool = True
     phi: float = 0.1  # 1/s, sigma(h) = phi h (Table I)
     rho_min: float = 13.0  # m, lower bound of the distance to the obstacle centre
-    #: registry name and the compiled fast path's estimates (none: call ``margin``)
+    #: registry name and the compiled fast path's estimates (none: the paper's maps are not
+    #: used; the compiled path evaluates :attr:`kernel_full_params` instead)
     name: ClassVar[str] = "full"
     kernel_estimates: ClassVar[None] = None
     _p: np.ndarray = field(init=False, repr=False, compare=False)
@@ -129,6 +150,7 @@ class FullMismatchBound:
     _tb: np.ndarray = field(init=False, repr=False, compare=False)
     _flags: np.ndarray = field(init=False, repr=False, compare=False)
     _cfg: np.ndarray = field(init=False, repr=False, compare=False)
+    _packed: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.vessel, VesselParams):
@@ -175,6 +197,17 @@ class FullMismatchBound:
             ("_cfg", cfg),
         ):
             object.__setattr__(self, name, val)
+        object.__setattr__(self, "_packed", pack_full_params(
+            self._p, self._M_inv, self._cos_b, self._sin_b, self._ring, self._half, self._thr,
+            self._tb, self._flags, self._cfg,
+        ))  # fmt: skip
+
+    @property
+    def kernel_full_params(self) -> np.ndarray:
+        """The arrays of :meth:`margin` packed into one float64 vector (a copy of each, same
+        values) for the compiled QP kernels, which call the same ``margin_kernel`` on them
+        (see :func:`safety_filter.qp_arrays.packed_full_margin`)."""
+        return self._packed
 
     # --- the Protocol of safety_filter.robust -------------------------------------------
     def margin(self, psi: float, nu: np.ndarray, c: np.ndarray) -> tuple[float, int]:

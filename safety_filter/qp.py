@@ -34,11 +34,14 @@ __all__ = [
     "build_filter_qp",
     "build_qp",
     "filter_arrays",
+    "kernel_full_params",
+    "python_margin",
     "unified_arrays",
 ]
 
 N_CLF_ROWS = 2  # (61b), (61c)
 _NO_ESTIMATES = np.zeros((0, 2))
+_NO_FULL = np.zeros(0)
 
 
 class QPArrays(NamedTuple):
@@ -96,10 +99,32 @@ def kernel_estimates(robust: RobustTerm) -> np.ndarray:
     return _NO_ESTIMATES if est is None else est
 
 
+def kernel_full_params(robust: RobustTerm) -> np.ndarray:
+    """The packed "full" term the compiled kernel evaluates (``kernel_full_params`` of
+    :class:`safety_filter.mismatch.FullMismatchBound`), or an empty array."""
+    if getattr(robust, "kernel_estimates", None) is not None:
+        return _NO_FULL
+    rp = getattr(robust, "kernel_full_params", None)
+    if rp is None:
+        return _NO_FULL
+    rp = np.asarray(rp)
+    if rp.dtype != np.float64 or rp.ndim != 1 or not rp.flags.c_contiguous or rp.size < 2:
+        raise ValueError("kernel_full_params must be a packed contiguous float64 vector")
+    return rp
+
+
+def python_margin(robust: RobustTerm) -> bool:
+    """Whether the margins must be added in Python (:func:`apply_python_margins`): a strategy
+    with neither ``kernel_estimates`` nor ``kernel_full_params``."""
+    return (
+        getattr(robust, "kernel_estimates", None) is None and kernel_full_params(robust).size == 0
+    )
+
+
 def apply_python_margins(robust: RobustTerm, s: np.ndarray, buf: QPBuffers) -> None:
     """Subtract m = robust.margin(psi, nu, c) from each barrier row's bound (61d).
 
-    Only for strategies without ``kernel_estimates`` (the kernel added none).
+    Only for strategies the kernel evaluates no margin for (see :func:`python_margin`).
     """
     row0 = 4 + buf.n_clf
     for j in range(buf.n_obs):
@@ -132,11 +157,12 @@ def unified_arrays(
     unified_qp_arrays(
         np.asarray(s, dtype=float), np.asarray(eta_d, dtype=float), np.asarray(z, dtype=float),
         model.M, model.M_inv, model.D_l, model.thr, float(T), obs, cbf.k, cbf.phi,
-        kernel_estimates(robust), clf1.P, clf1.FP, clf2.P, clf2.FP, clf1.gamma, clf2.gamma,
+        kernel_estimates(robust), kernel_full_params(robust), clf1.P, clf1.FP, clf2.P,
+        clf2.FP, clf1.gamma, clf2.gamma,
         np.array([weights.H1, weights.Omega_mu, weights.Omega_alpha, weights.W]),
         buf.Hq, buf.f, buf.A, buf.bu, buf.bl, buf.h, buf.binding, buf.c, buf.feas, buf.aux,
     )  # fmt: skip
-    if getattr(robust, "kernel_estimates", None) is None:
+    if python_margin(robust):
         apply_python_margins(robust, np.asarray(s, dtype=float), buf)
     return buf.arrays()
 
@@ -178,11 +204,11 @@ def filter_arrays(
     s = np.asarray(s, dtype=float)
     shield_qp_arrays(
         s, np.asarray(cmd_nom, dtype=float), model.M, model.M_inv, model.D_l, model.thr,
-        float(T), obs, cbf.k, cbf.phi, kernel_estimates(robust),
+        float(T), obs, cbf.k, cbf.phi, kernel_estimates(robust), kernel_full_params(robust),
         np.asarray(wdiag, dtype=float), buf.Hq, buf.f, buf.A, buf.bu, buf.bl, buf.h,
         buf.binding, buf.c, buf.feas, buf.du_nom,
     )  # fmt: skip
-    if getattr(robust, "kernel_estimates", None) is None:
+    if python_margin(robust):
         apply_python_margins(robust, s, buf)
     return buf.arrays(), buf.du_nom
 

@@ -22,6 +22,7 @@ from numba import njit
 from safety_filter.cbf import barrier_terms
 from safety_filter.clf import clf_terms
 from safety_filter.design_model import design_nu_dot, error_dynamics
+from safety_filter.mismatch_kernels import margin_kernel
 from safety_filter.robust import estimates_margin
 
 __all__ = [
@@ -29,6 +30,7 @@ __all__ = [
     "actuator_box",
     "buffer_size",
     "buffer_views",
+    "packed_full_margin",
     "shield_qp_arrays",
     "unified_qp_arrays",
 ]
@@ -96,11 +98,39 @@ def actuator_box(mu0: np.ndarray, thr: np.ndarray, T: float, lo: np.ndarray, hi:
 
 
 @njit(cache=True)
+def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray):
+    """``margin_kernel(psi, nu, c, ...)`` of the "full" robust term on its arguments packed
+    by :func:`safety_filter.mismatch.pack_full_params` (views, no copies): (m, index)."""
+    nd, nr = int(rp[0]), int(rp[1])
+    o = 2
+    p = rp[o : o + 19]
+    o += 19
+    M_inv = rp[o : o + 9].reshape((3, 3))
+    o += 9
+    cos_b = rp[o : o + nd]
+    o += nd
+    sin_b = rp[o : o + nd]
+    o += nd
+    ring = rp[o : o + 4 * nr].reshape((nr, 4))
+    o += 4 * nr
+    half = rp[o : o + 2]
+    thr = rp[o + 2 : o + 11]
+    tb = rp[o + 11 : o + 14]
+    flags = rp[o + 14 : o + 17]
+    cfg = rp[o + 17 : o + 21]
+    return margin_kernel(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg)
+
+
+@njit(cache=True)
 def _barrier_rows(
-    eta, nu, obs, k, phi, V_hat, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, row0, nb,
+    eta, nu, obs, k, phi, V_hat, rp, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, row0, nb,
     h_out, bind_out, c_out, feas_out,
 ):  # fmt: skip
-    """Fill one (61d) row per obstacle: L_gh Delta_u >= -L_fh - phi h - min_i k J phi_i."""
+    """Fill one (61d) row per obstacle: L_gh Delta_u >= -L_fh - phi h - m, with
+    m = min_i k J phi_i over the estimates V_hat, then (if ``rp`` is not empty) the "full"
+    margin of :func:`packed_full_margin` subtracted in the order of
+    :func:`safety_filter.qp.apply_python_margins`."""
+    full = rp.shape[0] > 0
     for j in range(obs.shape[0]):
         h, _d, J, _J_dot, Lfh, Lgh = barrier_terms(eta, nu, obs[j], k, a, G)
         c = k * J  # dh/dnu
@@ -119,16 +149,23 @@ def _barrier_rows(
         bind_out[j] = arg
         c_out[j, 0], c_out[j, 1], c_out[j, 2] = c[0], c[1], c[2]
         feas_out[j] = best - lower
+        if full:  # as apply_python_margins: bl -= m; feas += m; binding = index
+            mf, argf = packed_full_margin(eta[2], nu, c_out[j], rp)
+            bl[nb + row] -= mf
+            feas_out[j] += mf
+            bind_out[j] = argf
 
 
 @njit(cache=True)
 def unified_qp_arrays(
-    s, eta_d, z, M, M_inv, D_l, thr, T, obs, k, phi, V_hat, P1, FP1, P2, FP2, gamma1, gamma2,
+    s, eta_d, z, M, M_inv, D_l, thr, T, obs, k, phi, V_hat, rp, P1, FP1, P2, FP2, gamma1, gamma2,
     wts, Hq, f, A, bu, bl, h_out, bind_out, c_out, feas_out, aux,
 ):  # fmt: skip
     """Write the unified QP (61a)-(61f) at the plant state s (13,) into the buffers.
 
-    z = (z_1, z_2) (3,) integral states; wts = (H1, Omega_mu, Omega_alpha, W);
+    z = (z_1, z_2) (3,) integral states; wts = (H1, Omega_mu, Omega_alpha, W); V_hat the
+    paper's estimates and rp the packed "full" term (either may be empty, see
+    :func:`_barrier_rows`);
     aux receives (y (3), V_1, V_2, L_fV_1, L_fV_2).
     """
     eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
@@ -171,7 +208,7 @@ def unified_qp_arrays(
     bl[nb + 0] = -INF
     bu[nb + 1] = -gamma2 * V2 - LfV2
     bl[nb + 1] = -INF
-    _barrier_rows(eta, nu, obs, k, phi, V_hat, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, 2, nb,
+    _barrier_rows(eta, nu, obs, k, phi, V_hat, rp, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, 2, nb,
                   h_out, bind_out, c_out, feas_out)  # fmt: skip
     aux[0:3] = y
     aux[3], aux[4], aux[5], aux[6] = V1, V2, LfV1, LfV2
@@ -179,7 +216,7 @@ def unified_qp_arrays(
 
 @njit(cache=True)
 def shield_qp_arrays(
-    s, cmd_nom, M, M_inv, D_l, thr, T, obs, k, phi, V_hat, wdiag, Hq, f, A, bu, bl,
+    s, cmd_nom, M, M_inv, D_l, thr, T, obs, k, phi, V_hat, rp, wdiag, Hq, f, A, bu, bl,
     h_out, bind_out, c_out, feas_out, du_nom,
 ):  # fmt: skip
     """Write the filter QP at the plant state s for the nominal command cmd_nom (4,).
@@ -205,7 +242,7 @@ def shield_qp_arrays(
             Hq[i, j] = 0.0
         Hq[i, i] = 2.0 * wdiag[i]
         f[i] = -2.0 * wdiag[i] * du_nom[i]
-    _barrier_rows(eta, nu, obs, k, phi, V_hat, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, 0, 4,
+    _barrier_rows(eta, nu, obs, k, phi, V_hat, rp, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, 0, 4,
                   h_out, bind_out, c_out, feas_out)  # fmt: skip
     worst = INF
     for j in range(obs.shape[0]):

@@ -168,10 +168,11 @@ def _solve_built(w: np.ndarray, n: int, n_clf: int, n_obs: int, mem: np.ndarray)
 
 
 @njit(cache=True)
-def filter_step(s, cmd, cst, obs, est, w, binding, mem, build_only):
+def filter_step(s, cmd, cst, obs, est, rp, w, binding, mem, build_only):
     """One sample of the filter in one call: build the QP at s for the nominal cmd, skip it
     when the projected nominal is safe (unless ``cst`` says always solve), solve it with
-    DAQP's C routine, clip, and write the applied command into ``out``.
+    DAQP's C routine, clip, and write the applied command into ``out``. ``est`` are the
+    paper's estimates and ``rp`` the packed "full" robust term (either may be empty).
 
     Returns (code, safe, exitflag, solve time s, violation), see the CODE_* constants;
     ``build_only`` stops after the build (for a robust term whose margins are added in
@@ -184,7 +185,7 @@ def filter_step(s, cmd, cst, obs, est, w, binding, mem, build_only):
     Hq, f, A, bu, bl, h, c, feas, _, du_nom, _, _, _, _, _ = buffer_views(w, 4, n_obs, n_obs)
     M, M_inv, D_l, thr, _ = _model(cst, 8)
     worst = shield_qp_arrays(
-        s, cmd, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], est, cst[4:8], Hq, f, A,
+        s, cmd, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], est, rp, cst[4:8], Hq, f, A,
         bu, bl, h, binding, c, feas, du_nom,
     )  # fmt: skip
     safe = worst >= 0.0 or n_obs == 0
@@ -216,7 +217,7 @@ def filter_finish(s, w, n_obs, mem, safe, always):
 
 
 @njit(cache=True)
-def unified_step(s, eta_d, z, cst, obs, est, w, binding, mem, build_only):
+def unified_step(s, eta_d, z, cst, obs, est, rp, w, binding, mem, build_only):
     """One sample of the unified QP (61) in one call: build at s, reference eta_d, integral
     z, solve with DAQP's C routine and clip. Returns (code, exitflag, solve time s,
     violation); ``build_only`` stops after the build (code 0)."""
@@ -229,7 +230,7 @@ def unified_step(s, eta_d, z, cst, obs, est, w, binding, mem, build_only):
     P2 = cst[o + 72 : o + 81].reshape((3, 3))
     FP2 = cst[o + 81 : o + 90].reshape((3, 3))
     unified_qp_arrays(
-        s, eta_d, z, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], est, P1, FP1, P2, FP2,
+        s, eta_d, z, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], est, rp, P1, FP1, P2, FP2,
         cst[3], cst[4], cst[5:9], Hq, f, A, bu, bl, h, binding, c, feas, aux,
     )  # fmt: skip
     if build_only:

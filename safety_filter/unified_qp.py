@@ -15,7 +15,14 @@ from safety_filter.clf import IntegralCLF
 from safety_filter.design_model import DesignModel
 from safety_filter.errors import ParameterError
 from safety_filter.params import CBFParams, CLFParams, QPWeights, RobustParams
-from safety_filter.qp import N_CLF_ROWS, QPBuffers, apply_python_margins, kernel_estimates
+from safety_filter.qp import (
+    N_CLF_ROWS,
+    QPBuffers,
+    apply_python_margins,
+    kernel_estimates,
+    kernel_full_params,
+    python_margin,
+)
 from safety_filter.qp_arrays import unified_qp_arrays
 from safety_filter.robust import RobustTerm
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
@@ -88,7 +95,8 @@ class UnifiedQP:
         self.obstacles = obs
         self.buf = QPBuffers(6, N_CLF_ROWS, obs.shape[0])
         self._estimates = kernel_estimates(self.robust)
-        self._python_margin = getattr(self.robust, "kernel_estimates", None) is None
+        self._full = kernel_full_params(self.robust)
+        self._python_margin = python_margin(self.robust)
         self.Delta_u = np.zeros(4)
         self.slack = np.zeros(2)
         self.status, self.found, self.fallback = "none", False, False
@@ -131,14 +139,14 @@ class UnifiedQP:
             return self._step_python(s, eta_d, z)
         b = self.buf
         if self._python_margin and b.n_obs:
-            unified_step(s, eta_d, z, self._cst, self.obstacles, self._estimates, b.work,
-                         b.binding, mem, True)  # fmt: skip
+            unified_step(s, eta_d, z, self._cst, self.obstacles, self._estimates, self._full,
+                         b.work, b.binding, mem, True)  # fmt: skip
             apply_python_margins(self.robust, s, b)
             code, flag, dt, viol = unified_finish(b.work, b.n_obs, mem)
         else:
             code, flag, dt, viol = unified_step(
-                s, eta_d, z, self._cst, self.obstacles, self._estimates, b.work, b.binding,
-                mem, False,
+                s, eta_d, z, self._cst, self.obstacles, self._estimates, self._full, b.work,
+                b.binding, mem, False,
             )  # fmt: skip
         self.n_steps += 1
         if code == CODE_SOLVED:
@@ -160,9 +168,9 @@ class UnifiedQP:
         m = self.model
         unified_qp_arrays(
             s, eta_d, z, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
-            self.cbf.phi, self._estimates, self.clf1.P, self.clf1.FP, self.clf2.P, self.clf2.FP,
-            self.clf1.gamma, self.clf2.gamma, self._wts, b.Hq, b.f, b.A, b.bu, b.bl, b.h,
-            b.binding, b.c, b.feas, b.aux,
+            self.cbf.phi, self._estimates, self._full, self.clf1.P, self.clf1.FP, self.clf2.P,
+            self.clf2.FP, self.clf1.gamma, self.clf2.gamma, self._wts, b.Hq, b.f, b.A, b.bu,
+            b.bl, b.h, b.binding, b.c, b.feas, b.aux,
         )  # fmt: skip
         if self._python_margin and b.n_obs:
             apply_python_margins(self.robust, s, b)

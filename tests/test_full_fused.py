@@ -1,0 +1,223 @@
+"""The "full" robust term fused into the compiled kernels equals its Python ``margin`` path.
+
+:class:`~safety_filter.mismatch.FullMismatchBound` exposes its arrays packed
+(``kernel_full_params``) and the QP kernels call the same ``margin_kernel`` on them; a
+third-party wrapper without that attribute goes through ``apply_python_margins``. Both must
+give the same QP data, the same commands and the same bookkeeping.
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import numpy as np
+import pytest
+
+from asv_gym.params import ThrusterParams, VesselParams
+from asv_gym.scenario import benchmark_scenario
+from baselines.clf_qp import CLFQP
+from baselines.rollout import rollout
+from baselines.two_stage import TwoStage
+from safety_filter.design_model import DesignModel
+from safety_filter.filter import RobustCBFFilter
+from safety_filter.mismatch import FullMismatchBound
+from safety_filter.params import CBFParams, ShieldParams
+from safety_filter.qp import filter_arrays, kernel_full_params, python_margin, unified_arrays
+from safety_filter.qp_arrays import packed_full_margin
+from safety_filter.robust import RobustTerm, make_robust
+from safety_filter.solvers import DaqpBackend
+from safety_filter.solvers import daqp_compiled as dc
+from safety_filter.unified_qp import UnifiedQP
+
+V, TH = VesselParams(), ThrusterParams()
+DM = DesignModel(V, TH)
+FULL = make_robust("full", V, TH, 0.01)
+WDIAG = ShieldParams().weights(0.01, TH.mu_rate, TH.alpha_rate)
+
+
+class _PythonFull:
+    """A third-party strategy: the same margin, through the Python Protocol only."""
+
+    name = "full-python"
+    kernel_estimates = None
+
+    def __init__(self, inner: FullMismatchBound) -> None:
+        self.inner = inner
+
+    def margin(self, psi: float, nu: np.ndarray, c: np.ndarray) -> tuple[float, int]:
+        return self.inner.margin(psi, nu, c)
+
+
+class _PythonDaqp(DaqpBackend):
+    """``daqp.solve`` from Python (a subclass, so the compiled path does not apply)."""
+
+
+def _random_state(rng: np.random.Generator, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ang = rng.uniform(-math.pi, math.pi)
+    rho = obs[0, 2] + rng.uniform(0.5, 30.0)
+    s = np.zeros(13)
+    s[0:2] = obs[0, :2] + rho * np.array([math.cos(ang), math.sin(ang)])
+    s[2] = math.remainder(ang + math.pi + rng.uniform(-0.6, 0.6), 2 * math.pi)
+    s[3:6] = [rng.uniform(-0.5, 2.5), rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.1)]
+    s[6:8] = rng.uniform(TH.mu_min, TH.mu_max, 2)
+    s[8:10] = rng.uniform(-math.pi, math.pi, 2)
+    cmd = np.concatenate([rng.uniform(TH.mu_min, TH.mu_max, 2), rng.uniform(-4, 4, 2)])
+    return s, cmd
+
+
+class _Recorder(TwoStage):
+    def __init__(self, *args: object) -> None:
+        super().__init__(*args)
+        self.items: list[tuple[float, np.ndarray, np.ndarray]] = []
+
+    def command(self, s: np.ndarray, eta_d: np.ndarray, t: float) -> np.ndarray:
+        nom = self.nominal.command(s, eta_d, t)
+        self.items.append((t, s.copy(), nom.copy()))
+        return self.filter.filter(s, nom)
+
+
+@pytest.fixture(scope="module")
+def cases() -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+    """(one obstacle, three obstacles, (state, nominal) pairs): the recorded avoidance of the
+    benchmark scenario with the "full" shield (175-215 s) and random states near it."""
+    sc = benchmark_scenario()
+    obs = np.array([[o.x, o.y, o.radius] for o in sc.obstacles])
+    rec = _Recorder(CLFQP(vessel=V, thrusters=TH), RobustCBFFilter(V, TH, obs, robust="full"))
+    rollout(rec, sc, V, TH, steps=21_500)
+    items = [(s, c) for t, s, c in rec.items if 175.0 <= t <= 215.0][::4]
+    rng = np.random.default_rng(5)
+    items += [_random_state(rng, obs) for _ in range(700)]
+    obs3 = np.vstack([obs, obs[0] + [25.0, 10.0, -4.0], obs[0] + [-20.0, 18.0, -6.0]])
+    return obs, obs3, items
+
+
+def test_packed_parameters_are_the_margin_arrays():
+    rp = FULL.kernel_full_params
+    assert rp.dtype == np.float64 and rp.ndim == 1 and rp.flags.c_contiguous
+    assert kernel_full_params(FULL) is rp and not python_margin(FULL)
+    assert python_margin(_PythonFull(FULL)) and kernel_full_params(_PythonFull(FULL)).size == 0
+    assert isinstance(FULL, RobustTerm) and FULL.kernel_estimates is None
+    assert not python_margin(make_robust("paper", V))
+    g = pickle.loads(pickle.dumps(FULL))
+    np.testing.assert_array_equal(g.kernel_full_params, rp)
+
+
+def test_packed_margin_is_bit_identical_to_margin(cases):
+    rng = np.random.default_rng(3)
+    variants = [FULL, FullMismatchBound(V, TH, U_c_hat=0.6, n_directions=17, n_speeds=3,
+                                        sample_margin=False, deadband_margin=False)]  # fmt: skip
+    for strat in variants:
+        for _ in range(1500):
+            psi = float(rng.uniform(-math.pi, math.pi))
+            nu = np.array([rng.uniform(-1, 3), rng.uniform(-0.5, 0.5), rng.uniform(-0.2, 0.2)])
+            c = rng.normal(size=3) * np.array([6.0, 6.0, 0.5])
+            want = strat.margin(psi, nu, c)
+            got = packed_full_margin(psi, nu, c, strat.kernel_full_params)
+            assert got[0] == want[0] and got[1] == want[1]
+
+
+@pytest.mark.parametrize("n_obs", [1, 3])
+def test_filter_arrays_fused_equal_python_margins(cases, n_obs):
+    obs1, obs3, items = cases
+    obs = obs1 if n_obs == 1 else obs3
+    slow_term = _PythonFull(FULL)
+    assert len(items) >= 1000
+    for s, c in items:
+        fast, du_f = filter_arrays(s, c, DM, CBFParams(), FULL, WDIAG, 0.01, obs)
+        slow, du_s = filter_arrays(s, c, DM, CBFParams(), slow_term, WDIAG, 0.01, obs)
+        for a, b in zip(fast, slow, strict=True):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(du_f, du_s)
+
+
+@pytest.mark.parametrize("n_obs", [1, 3])
+def test_unified_arrays_fused_equal_python_margins(cases, n_obs):
+    obs1, obs3, items = cases
+    obs = obs1 if n_obs == 1 else obs3
+    from safety_filter.clf import IntegralCLF
+    from safety_filter.params import CLFParams, QPWeights
+
+    cp = CLFParams()
+    clf1, clf2 = IntegralCLF(tuple(cp.Q1), 2), IntegralCLF(tuple(cp.Q2), 1)
+    slow_term = _PythonFull(FULL)
+    for i, (s, _) in enumerate(items):
+        eta_d, z = _reference(s, i)
+        args = (s, eta_d, z, DM, clf1, clf2, CBFParams())
+        fast = unified_arrays(*args, FULL, QPWeights(), 0.01, obs)
+        slow = unified_arrays(*args, slow_term, QPWeights(), 0.01, obs)
+        for a, b in zip(fast, slow, strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def _reference(s: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
+    eta_d = np.zeros((3, 3))
+    eta_d[0] = s[0:3] + np.array([5.0, -3.0, 0.1])
+    eta_d[1, :2] = [0.5, -0.8]
+    return eta_d, np.array([0.5, -0.3, 0.1]) * (i % 7)
+
+
+def _solvers() -> list[object]:
+    return ["daqp", _PythonDaqp()] if dc.compiled_available() else [_PythonDaqp()]
+
+
+@pytest.mark.parametrize("always", [False, True])
+@pytest.mark.parametrize("solver_index", [0, 1])
+def test_filter_fused_equals_python_margin_path(cases, always, solver_index):
+    obs1, obs3, items = cases
+    solvers = _solvers()
+    if solver_index >= len(solvers):
+        pytest.skip("compiled DAQP path off")
+    solver = solvers[solver_index]
+    for obs in (obs1, obs3):
+        p = ShieldParams(always_solve=always)
+        fast = RobustCBFFilter(V, TH, obs, params=p, robust="full", solver=solver)
+        slow = RobustCBFFilter(V, TH, obs, params=p, robust=_PythonFull(fast.robust),
+                               solver=solver)  # fmt: skip
+        assert not fast._python_margin and slow._python_margin
+        for s, c in items:
+            a, b = fast.filter(s, c), slow.filter(s, c)
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+            assert (fast.status, fast.found, fast.fallback, fast.intervened) == (
+                slow.status, slow.found, slow.fallback, slow.intervened)  # fmt: skip
+            assert fast.violation == pytest.approx(slow.violation, abs=1e-12)
+            assert (a is c) == (b is c)
+            np.testing.assert_array_equal(fast.h, slow.h)
+            np.testing.assert_array_equal(fast.binding, slow.binding)
+            np.testing.assert_array_equal(fast.buf.bl, slow.buf.bl)
+            np.testing.assert_array_equal(fast.buf.feas, slow.buf.feas)
+        assert fast.counters == slow.counters
+        assert fast.counters["interventions"] > 0
+
+
+@pytest.mark.parametrize("solver_index", [0, 1])
+def test_unified_qp_fused_equals_python_margin_path(cases, solver_index):
+    obs1, obs3, items = cases
+    solvers = _solvers()
+    if solver_index >= len(solvers):
+        pytest.skip("compiled DAQP path off")
+    solver = solvers[solver_index]
+    for obs in (obs1, obs3):
+        fast = UnifiedQP(V, TH, obs, robust="full", solver=solver)
+        slow = UnifiedQP(V, TH, obs, robust=_PythonFull(fast.robust), solver=solver)
+        assert not fast._python_margin and slow._python_margin
+        for i, (s, _) in enumerate(items):
+            eta_d, z = _reference(s, i)
+            a, b = fast.step(s, eta_d, z), slow.step(s, eta_d, z)
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(fast.slack, slow.slack, rtol=1e-12, atol=1e-12)
+            assert (fast.status, fast.found, fast.fallback) == (
+                slow.status, slow.found, slow.fallback)  # fmt: skip
+            np.testing.assert_array_equal(fast.buf.bl, slow.buf.bl)
+            np.testing.assert_array_equal(fast.buf.binding, slow.buf.binding)
+        assert (fast.n_fallback, fast.n_infeasible, fast.n_failed) == (
+            slow.n_fallback, slow.n_infeasible, slow.n_failed)  # fmt: skip
+
+
+def test_fused_filter_pickles(cases):
+    obs, _, items = cases
+    f = RobustCBFFilter(V, TH, obs, robust="full", params=ShieldParams(always_solve=True))
+    g = pickle.loads(pickle.dumps(f))
+    assert not g._python_margin
+    for s, c in items[:50]:
+        np.testing.assert_array_equal(f.filter(s, c), g.filter(s, c))
