@@ -300,3 +300,35 @@ def test_registry_and_protocol() -> None:
 def test_invalid_parameters_raise(kwargs: dict) -> None:
     with pytest.raises(ParameterError):
         FullMismatchBound(**kwargs)
+
+
+def test_stopping_curve_vs_barrier_set() -> None:
+    """Section 5 of the note: with the thrusters at rest {d >= k V0} is stoppable; with full
+    thrust ahead (mu0 = 500 N) the force reversal under 160 N/s makes some h >= 0 states
+    unstoppable (V0 = 1 m/s in a 1 m/s following current needs 9.1 m > k V0 = 6.7 m)."""
+    from benchmarks.sweep_currents import stopping_distance
+
+    vessel, thr = VesselParams(), ThrusterParams()
+
+    def best(V0: float, U_c: float, mu0: float) -> float:
+        return min(stopping_distance(V0, U_c, mu0, s, vessel, thr)
+                   for s in ("reverse", "rotate", "greedy"))  # fmt: skip
+
+    for V0 in (0.5, 1.0, 2.0, 2.5):
+        assert best(V0, 1.0, 0.0) < K_GAIN * V0
+    assert best(1.0, 1.0, 500.0) == pytest.approx(9.1, abs=0.1)
+    assert best(1.0, 1.0, 500.0) > K_GAIN * 1.0
+
+
+def test_shield_with_full_term_inside_the_stopping_curve() -> None:
+    """Shield around the adversarial nominal (full thrust straight at the obstacle) in a 1 m/s
+    current towards it: "full" keeps d > 0 from d0 = k V0 + 15 m (inside the stopping curve),
+    "paper" is pushed into the obstacle from the same start."""
+    from benchmarks.sweep_currents import run_shield
+
+    V0 = 1.0
+    d0 = K_GAIN * V0 + 15.0
+    full = run_shield(("full", "adversarial", d0, V0, 1.0, 0))
+    paper = run_shield(("paper", "adversarial", d0, V0, 1.0, 0))
+    assert full["min_d"] > 1.0
+    assert paper["min_d"] < 0.0
