@@ -134,7 +134,7 @@ class FullMismatchBound:
     sample_margin: bool = True
     linearisation_margin: bool = True
     deadband_margin: bool = True
-    phi: float = 0.1  # 1/s, sigma(h) = phi h (Table I)
+    phi: float = 0.1  # 1/s, sigma(h) = phi h (Table I); Lemma 3 needs phi dt < 1
     rho_min: float = 13.0  # m, lower bound of the distance to the obstacle centre
     #: registry name and the compiled fast path's estimates (none: the paper's maps are not
     #: used; the compiled path evaluates :attr:`kernel_full_params` instead)
@@ -165,6 +165,8 @@ class FullMismatchBound:
         for name in ("dt", "phi", "rho_min"):
             if _finite(name, getattr(self, name)) <= 0.0:
                 raise ParameterError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if self.phi * self.dt >= 1.0:  # Lemma 3 needs 1 - phi T > 0
+            raise ParameterError(f"need phi dt < 1, got phi={self.phi!r}, dt={self.dt!r}")
         for name in ("sample_margin", "linearisation_margin", "deadband_margin"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
