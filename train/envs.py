@@ -2,6 +2,7 @@
 
 :func:`make_env` returns (outermost first)::
 
+    TrackingBonus          training only: + w max(0, 1 - |p - p_d| / scale) (omitted: w = 0)
     RewardScale            training only: reward * reward_scale (omitted when 1)
     ActionRepeat(k)        one agent decision per k physics steps (asv_gym.wrappers)
     SafetyInfo             every physics step: info["safety"], intervention penalty
@@ -10,7 +11,7 @@
 
 The shield is inside the action repeat, so it filters every 0.01 s physics step even though
 the agent decides every k steps. The same stack, without the training-only parts (reward
-scale, penalty, randomisation, episode length, cross-track limit), is what
+scale, tracking bonus, penalty, randomisation, episode length, cross-track limit), is what
 :func:`train.agent.make_agent_env` rebuilds for evaluation from an agent's metadata.
 """
 
@@ -29,7 +30,7 @@ from asv_gym.scenario import Randomization, Scenario, benchmark_scenario
 from asv_gym.wrappers import ActionRepeat
 from safety_filter.shield import Shield
 from train.errors import ConfigError
-from train.wrappers import RewardScale, SafetyInfo
+from train.wrappers import RewardScale, SafetyInfo, TrackingBonus
 
 __all__ = [
     "ROBUST_TERMS",
@@ -117,6 +118,8 @@ class EnvSettings:
     - ``randomization``: the YAML mapping of :func:`parse_randomization`, or None.
     - ``intervention_penalty``: lambda of :class:`train.wrappers.SafetyInfo` (>= 0).
     - ``reward_scale``: factor on the agent-step reward; None means 1 / action_repeat.
+    - ``tracking_bonus``, ``tracking_scale``: weight and scale (m) of
+      :class:`train.wrappers.TrackingBonus` (0: off).
     """
 
     env_id: str = "ASVFerry-v0"
@@ -127,6 +130,8 @@ class EnvSettings:
     randomization: dict[str, Any] | None = field(default=None)
     intervention_penalty: float = 0.0
     reward_scale: float | None = None
+    tracking_bonus: float = 0.0
+    tracking_scale: float = 50.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.env_id, str) or not self.env_id:
@@ -142,6 +147,10 @@ class EnvSettings:
             v = getattr(self, name)
             if v is not None and _number(name, v) <= 0.0:
                 raise ConfigError(f"{name} must be positive (or null), got {v!r}")
+        if _number("tracking_bonus", self.tracking_bonus) < 0.0:
+            raise ConfigError(f"tracking_bonus must be >= 0, got {self.tracking_bonus!r}")
+        if _number("tracking_scale", self.tracking_scale) <= 0.0:
+            raise ConfigError(f"tracking_scale must be positive, got {self.tracking_scale!r}")
         p = _number("intervention_penalty", self.intervention_penalty)
         if p < 0.0:
             raise ConfigError(f"intervention_penalty must be >= 0, got {p!r}")
@@ -213,4 +222,6 @@ def make_env(
     scale = settings.effective_reward_scale if training else 1.0
     if scale != 1.0:
         env = RewardScale(env, scale)
+    if training and settings.tracking_bonus > 0.0:
+        env = TrackingBonus(env, settings.tracking_bonus, settings.tracking_scale)
     return env

@@ -21,6 +21,12 @@
   is exactly 0 in a physics step where the shield did not intervene, and at most lambda.
   It is reported per physics step in ``info["intervention_penalty"]``.
 
+:class:`TrackingBonus` (training-only shaping, outermost) adds, per agent step,
+``w * max(0, 1 - |p - p_d| / scale)``: the env's position term exp(-(|p - p_d| / 5 m)^2)
+vanishes beyond ~10 m, so an agent the current has pushed away from the reference gets no
+signal to come back; this linear term keeps a gradient up to ``scale`` (50 m by default). It
+is never negative, so ending an episode early (leaving the operating area) never pays.
+
 :class:`RewardScale` multiplies the reward (by default the trainer uses 1 / action_repeat, so an
 agent step's reward is the mean of its physics steps' rewards, bounded like the env's).
 """
@@ -35,7 +41,7 @@ import numpy as np
 
 from train.errors import ConfigError
 
-__all__ = ["SAFETY_COUNTERS", "RewardScale", "SafetyInfo", "action_gap"]
+__all__ = ["SAFETY_COUNTERS", "RewardScale", "SafetyInfo", "TrackingBonus", "action_gap"]
 
 #: Additive per-episode counters of ``info["safety"]``.
 SAFETY_COUNTERS = (
@@ -133,3 +139,26 @@ class RewardScale(gym.Wrapper):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         return obs, float(reward) * self.scale, terminated, truncated, info
+
+
+class TrackingBonus(gym.Wrapper):
+    """Add ``weight * max(0, 1 - |p - p_d| / scale)`` per step (training-only shaping).
+
+    p is the ferry's position and p_d the moving reference point (m), read from the base env
+    after the step. ``weight`` >= 0, ``scale`` > 0 (m).
+    """
+
+    def __init__(self, env: gym.Env, weight: float, scale: float = 50.0) -> None:
+        self.weight = _check_nonneg("tracking_bonus", weight)
+        self.scale = _check_nonneg("tracking_scale", scale)
+        if self.scale == 0.0:
+            raise ConfigError("tracking_scale must be positive, got 0")
+        super().__init__(env)
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        base = self.env.unwrapped
+        e = math.hypot(base.s[0] - base.eta_d[0, 0], base.s[1] - base.eta_d[0, 1])
+        bonus = self.weight * max(0.0, 1.0 - e / self.scale)
+        info["tracking_bonus"] = bonus
+        return obs, float(reward) + bonus, terminated, truncated, info
