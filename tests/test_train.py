@@ -28,7 +28,7 @@ from train.config import (
 )
 from train.envs import EnvSettings, make_env, parse_randomization
 from train.errors import AgentError, ConfigError, HyperparamsError, TrainError
-from train.wrappers import SafetyInfo, action_gap
+from train.wrappers import SafetyInfo, TrackingBonus, action_gap
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "agents" / "ppo_shielded_full.zip"
@@ -296,6 +296,29 @@ def test_intervention_penalty_exactly_when_intervened() -> None:
     assert action_gap([0, 0, 1, 0], [0, 0, -1, 0]) == 0.0
     assert action_gap([1, -1, 0, 0], [-1, 1, 0, 0]) == 0.5
     assert action_gap([0, 0, 0.5, 0], [0, 0, -0.5, 0]) == pytest.approx(1 / 16)
+
+
+def test_tracking_bonus_is_training_only_and_linear() -> None:
+    env = make_env(tracking_bonus=0.5, tracking_scale=20.0, reward_scale=1.0)
+    ref = make_env(tracking_bonus=0.0, reward_scale=1.0)
+    assert isinstance(env, TrackingBonus)
+    assert not isinstance(make_env(tracking_bonus=0.5, training=False), TrackingBonus)
+    start = {"start": StartState(eta=(6.0, 8.0, -1.0472))}  # 10 m from p_d = (0, 0)
+    env.reset(seed=0, options=start)
+    ref.reset(seed=0, options=start)
+    a = np.zeros(4, dtype=np.float32)
+    _, r1, *_, info = env.step(a)
+    _, r0, *_ = ref.step(a)
+    base = env.unwrapped
+    e = math.hypot(*(base.s[0:2] - base.eta_d[0, 0:2]))
+    assert 9.0 < e < 11.0
+    assert info["tracking_bonus"] == pytest.approx(0.5 * (1.0 - e / 20.0))
+    assert r1 - r0 == pytest.approx(info["tracking_bonus"])
+    far = make_env(tracking_bonus=0.5, tracking_scale=5.0)
+    far.reset(seed=0, options=start)
+    assert far.step(a)[4]["tracking_bonus"] == 0.0  # never negative beyond the scale
+    with pytest.raises(ConfigError, match="tracking_scale must be positive"):
+        EnvSettings(tracking_scale=0.0)
 
 
 def test_shield_sits_inside_the_action_repeat() -> None:
