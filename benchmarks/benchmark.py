@@ -11,11 +11,12 @@ Runs each selected controller (:mod:`benchmarks.controllers`) on the fixed paper
 and on ``--suite-size`` randomised scenarios (:mod:`benchmarks.suite`), episodes in parallel
 over ``--workers`` processes (:mod:`benchmarks.runner`); computes the metrics of
 :mod:`benchmarks.metrics`; prints two tables and writes to ``--out`` (default ``results/``):
-``summary.csv`` (one row per controller), ``episodes.csv`` (one row per episode),
-``benchmark.json`` (settings, cases, summary, episodes, skipped rows) and the plots
-``tracks_paper.png``, ``barrier_paper.png``, ``suite_bars.png``. PPO rows are skipped, with a
-logged reason, when the agent (``--agent``) or its loader is not available. The exit status
-is 0, 1 when some episode failed (its traceback is logged), 2 for bad arguments.
+``benchmark.csv`` (one row per controller: suite summary and paper episode), ``episodes.csv``
+(one row per episode), ``benchmark.json`` (settings, cases, summary, episodes, skipped rows)
+and the plots ``tracks_paper.png``, ``barrier_paper.png``, ``suite_bars.png``. PPO rows are
+skipped, with a logged reason, when the agent (``--agent``) or its loader is not available.
+The exit status is 0, 1 when some episode failed (its traceback is logged), 2 for bad
+arguments.
 """
 
 from __future__ import annotations
@@ -269,7 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     described = {c.name: c.describe() for c in cases}
     ep = [(r.controller, described[r.case], r.metrics) for r in results if r.metrics is not None]
     files = [
-        write_csv(out / "summary.csv", summary_rows(summary, paper)),
+        write_csv(out / "benchmark.csv", summary_rows(summary, paper)),
         write_csv(out / "episodes.csv", episode_rows(ep)),
     ]
     if not args.no_plots:

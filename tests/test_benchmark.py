@@ -295,7 +295,7 @@ def test_end_to_end_tiny_run(
     for f in ("tracks_paper.png", "barrier_paper.png", "suite_bars.png"):
         data = (out / f).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
-    with (out / "summary.csv").open() as fh:
+    with (out / "benchmark.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert [r["controller"] for r in rows] == names[:3]
     assert all(r["episodes"] == "1" and r["paper_physics_steps"] == "600" for r in rows)
