@@ -15,7 +15,7 @@ from scipy.linalg import solve_continuous_are
 
 from safety_filter.errors import ParameterError
 
-__all__ = ["IntegralCLF", "clf_terms"]
+__all__ = ["IntegralCLF", "clf_terms", "clf_terms_into"]
 
 
 @dataclass(frozen=True)
@@ -78,15 +78,39 @@ def clf_terms(
 
     G_i = [0; 0; I] selects the last k components of P xi.
     """
+    LgV = np.zeros(A_i.shape[1])
+    V, LfV = clf_terms_into(xi, P, FP, A_i, b_i, LgV)
+    return V, LfV, LgV
+
+
+@njit(cache=True)
+def clf_terms_into(
+    xi: np.ndarray, P: np.ndarray, FP: np.ndarray, A_i: np.ndarray, b_i: np.ndarray,
+    LgV: np.ndarray,
+) -> tuple[float, float]:  # fmt: skip
+    """:func:`clf_terms` as loop code without temporaries: (V_i, L_fV_i), with L_gV_i
+    written into ``LgV`` (A_i.shape[1],)."""
     k = b_i.shape[0]
-    Pxi = P @ xi
-    V = xi @ Pxi
-    LfV = xi @ (FP @ xi)
+    n = xi.shape[0]
     m = A_i.shape[1]
-    LgV = np.zeros(m)
+    V = 0.0
+    LfV = 0.0
+    for r in range(n):
+        Pr = 0.0
+        FPr = 0.0
+        for c in range(n):
+            Pr += P[r, c] * xi[c]
+            FPr += FP[r, c] * xi[c]
+        V += xi[r] * Pr
+        LfV += xi[r] * FPr
+    for c in range(m):
+        LgV[c] = 0.0
     for j in range(k):
-        w = Pxi[2 * k + j]  # (P G)^T xi, component j (P symmetric)
+        r = 2 * k + j
+        w = 0.0  # (P G)^T xi, component j (P symmetric): row 2k + j of P xi
+        for c in range(n):
+            w += P[r, c] * xi[c]
         LfV += 2.0 * w * b_i[j]
         for c in range(m):
             LgV[c] += 2.0 * w * A_i[j, c]
-    return V, LfV, LgV
+    return V, LfV

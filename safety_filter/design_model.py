@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["B_bar", "design_f", "design_nu_dot", "error_dynamics"]
+__all__ = ["B_bar", "design_f", "design_nu_dot", "design_nu_dot_into", "error_dynamics"]
 
 
 @njit(cache=True)
@@ -35,6 +35,49 @@ def B_bar(thr: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def design_nu_dot_into(
+    nu: np.ndarray,
+    mu0: np.ndarray,
+    alpha0: np.ndarray,
+    M: np.ndarray,
+    M_inv: np.ndarray,
+    D_l: np.ndarray,
+    thr: np.ndarray,
+    a: np.ndarray,
+    G: np.ndarray,
+) -> None:
+    """:func:`design_nu_dot` written into a (3,) and G (3x4): loop code, no temporaries."""
+    f0 = 0.0
+    f1 = 0.0
+    f2 = 0.0
+    for i in range(2):  # B(alpha0) mu0 and the columns of B_bar (18)
+        ca, sa = math.cos(alpha0[i]), math.sin(alpha0[i])
+        lx, ly = thr[i], thr[2 + i]
+        b2 = -ly * ca + lx * sa
+        d0 = -mu0[i] * sa  # d/d alpha_i of B_i(alpha_i) mu_i
+        d1 = mu0[i] * ca
+        d2 = mu0[i] * (ly * sa + lx * ca)
+        f0 += ca * mu0[i]
+        f1 += sa * mu0[i]
+        f2 += b2 * mu0[i]
+        for r in range(3):  # G = M^-1 B_bar
+            mr0, mr1, mr2 = M_inv[r, 0], M_inv[r, 1], M_inv[r, 2]
+            G[r, i] = mr0 * ca + mr1 * sa + mr2 * b2
+            G[r, 2 + i] = mr0 * d0 + mr1 * d1 + mr2 * d2
+    c13 = -M[1, 1] * nu[1] - M[1, 2] * nu[2]  # C(nu), see asv_gym.model.C_matrix
+    c23 = M[0, 0] * nu[0]
+    f0 -= c13 * nu[2]
+    f1 -= c23 * nu[2]
+    f2 += c13 * nu[0]
+    f2 += c23 * nu[1]
+    f0 -= D_l[0, 0] * nu[0] + D_l[0, 1] * nu[1] + D_l[0, 2] * nu[2]
+    f1 -= D_l[1, 0] * nu[0] + D_l[1, 1] * nu[1] + D_l[1, 2] * nu[2]
+    f2 -= D_l[2, 0] * nu[0] + D_l[2, 1] * nu[1] + D_l[2, 2] * nu[2]
+    for r in range(3):  # a = M^-1 f
+        a[r] = M_inv[r, 0] * f0 + M_inv[r, 1] * f1 + M_inv[r, 2] * f2
+
+
+@njit(cache=True)
 def design_nu_dot(
     nu: np.ndarray,
     mu0: np.ndarray,
@@ -48,17 +91,9 @@ def design_nu_dot(
 
     a = M^-1 (B(alpha0) mu0 - C(nu) nu - D_l nu) (3,), G = M^-1 B_bar(alpha0, mu0) (3x4).
     """
-    Bb = B_bar(thr, mu0, alpha0)
-    c13 = -M[1, 1] * nu[1] - M[1, 2] * nu[2]  # C(nu), see asv_gym.model.C_matrix
-    c23 = M[0, 0] * nu[0]
-    f = np.empty(3)
-    f[0] = Bb[0, 0] * mu0[0] + Bb[0, 1] * mu0[1] - c13 * nu[2]
-    f[1] = Bb[1, 0] * mu0[0] + Bb[1, 1] * mu0[1] - c23 * nu[2]
-    f[2] = Bb[2, 0] * mu0[0] + Bb[2, 1] * mu0[1] + c13 * nu[0] + c23 * nu[1]
-    for i in range(3):
-        f[i] -= D_l[i, 0] * nu[0] + D_l[i, 1] * nu[1] + D_l[i, 2] * nu[2]
-    a = M_inv @ f
-    G = M_inv @ Bb
+    a = np.empty(3)
+    G = np.empty((3, 4))
+    design_nu_dot_into(nu, mu0, alpha0, M, M_inv, D_l, thr, a, G)
     return a, G
 
 

@@ -42,7 +42,9 @@ from safety_filter.robust import RobustTerm
 from safety_filter.solution import STATUS_FALLBACK, STATUS_INACTIVE, QPSolution
 from safety_filter.solve import (
     CODE_BAD_COMMAND,
+    CODE_FAILED_APPLIED,
     CODE_FALLBACK,
+    CODE_FALLBACK_APPLIED,
     CODE_INACTIVE,
     CODE_INTERVENED,
     CODE_SOLVED,
@@ -230,7 +232,19 @@ class RobustCBFFilter:
             self.intervened, self.violation, self.Delta_u = True, viol, b.du
             self.n_interventions += 1
             return b.out.copy()
-        fb = code == CODE_FALLBACK or b.n_obs > 0
+        fb = code == CODE_FALLBACK or code == CODE_FALLBACK_APPLIED or b.n_obs > 0
+        if code == CODE_FALLBACK_APPLIED or code == CODE_FAILED_APPLIED:
+            # the kernel applied the fallback (one barrier row) or the hold: du, out, viol
+            status = STATUS_FALLBACK if code == CODE_FALLBACK_APPLIED else exitflag_status(flag)
+            self.status, self.found, self.fallback = status, False, fb
+            self.solve_time = 0.0 if code == CODE_FALLBACK_APPLIED else dt
+            self._count_unsolved(status, fb)
+            if safe:
+                self.intervened, self.violation, self.Delta_u = False, 0.0, b.du_nom
+                return cmd
+            self.intervened, self.violation, self.Delta_u = True, viol, b.du
+            self.n_interventions += 1
+            return b.out.copy()
         status = STATUS_FALLBACK if code == CODE_FALLBACK else exitflag_status(flag)
         du, viol = fallback_change(b.A, b.bu, b.bl, 0, b.n_obs, fb)
         return self._finish(s, cmd, safe, du, status, False, fb,
@@ -267,12 +281,10 @@ class RobustCBFFilter:
     ) -> np.ndarray:  # fmt: skip
         """Bookkeeping of a solved (or fallen-back) sample and the command to apply."""
         self.status, self.found, self.fallback, self.solve_time = status, found, fb, dt
-        self.n_fallback += fb
-        if not found:
-            if status in (STATUS_FALLBACK, STATUS_INFEASIBLE):
-                self.n_infeasible += 1
-            else:
-                self.n_failed += 1
+        if found:
+            self.n_fallback += fb
+        else:
+            self._count_unsolved(status, fb)
         if safe:
             self.intervened, self.violation, self.Delta_u = False, 0.0, self.buf.du_nom
             return cmd
@@ -285,6 +297,13 @@ class RobustCBFFilter:
             a = s[6 + i] + du[i]
             out[i] = a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
         return out
+
+    def _count_unsolved(self, status: str, fb: bool) -> None:
+        self.n_fallback += fb
+        if status in (STATUS_FALLBACK, STATUS_INFEASIBLE):
+            self.n_infeasible += 1
+        else:
+            self.n_failed += 1
 
     def solution(self) -> QPSolution:
         """The last sample as a record (allocates)."""

@@ -19,11 +19,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from safety_filter.cbf import barrier_terms
-from safety_filter.clf import clf_terms
-from safety_filter.design_model import design_nu_dot, error_dynamics
+from safety_filter.cbf import barrier_scalars
+from safety_filter.clf import clf_terms_into
+from safety_filter.design_model import design_nu_dot_into, error_dynamics
 from safety_filter.mismatch_kernels import margin_kernel
-from safety_filter.robust import estimates_margin
+from safety_filter.robust import estimates_margin_row
 
 __all__ = [
     "INF",
@@ -131,23 +131,24 @@ def _barrier_rows(
     margin of :func:`packed_full_margin` subtracted in the order of
     :func:`safety_filter.qp.apply_python_margins`."""
     full = rp.shape[0] > 0
+    ncol = A.shape[1]
     for j in range(obs.shape[0]):
-        h, _d, J, _J_dot, Lfh, Lgh = barrier_terms(eta, nu, obs[j], k, a, G)
-        c = k * J  # dh/dnu
-        m, arg = estimates_margin(eta[2], nu, c, V_hat, M, M_inv, D_l)
         row = row0 + j
-        for col in range(A.shape[1]):
-            A[row, col] = 0.0
+        Arow = A[row]
+        h, _d, J0, J1, _Jd0, _Jd1, Lfh = barrier_scalars(eta, nu, obs[j], k, a, G, Arow[:4])
+        c_out[j, 0], c_out[j, 1], c_out[j, 2] = k * J0, k * J1, k * 0.0  # c = dh/dnu = k J
+        m, arg = estimates_margin_row(eta[2], nu, c_out[j, 0], c_out[j, 1], c_out[j, 2], V_hat,
+                                      M, M_inv, D_l)  # fmt: skip
+        for col in range(4, ncol):
+            Arow[col] = 0.0
         best = 0.0
         for col in range(4):
-            A[row, col] = Lgh[col]
-            best += max(Lgh[col] * lo[col], Lgh[col] * hi[col])
+            best += max(Arow[col] * lo[col], Arow[col] * hi[col])
         lower = -Lfh - phi * h - m  # (61d)
         bl[nb + row] = lower
         bu[nb + row] = INF
         h_out[j] = h
         bind_out[j] = arg
-        c_out[j, 0], c_out[j, 1], c_out[j, 2] = c[0], c[1], c[2]
         feas_out[j] = best - lower
         if full:  # as apply_python_margins: bl -= m; feas += m; binding = index
             mf, argf = packed_full_margin(eta[2], nu, c_out[j], rp)
@@ -169,7 +170,9 @@ def unified_qp_arrays(
     aux receives (y (3), V_1, V_2, L_fV_1, L_fV_2).
     """
     eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
-    a, G = design_nu_dot(nu, mu0, alpha0, M, M_inv, D_l, thr)
+    a = np.empty(3)
+    G = np.empty((3, 4))
+    design_nu_dot_into(nu, mu0, alpha0, M, M_inv, D_l, thr, a, G)
     y, y_dot, Ae, be = error_dynamics(eta, nu, eta_d, a, G)
     # (61a): Delta_u^T (H + Omega) Delta_u + 2 u0^T H Delta_u + delta^T W delta
     for i in range(6):
@@ -190,18 +193,15 @@ def unified_qp_arrays(
     xi1[4:6] = y_dot[0:2]
     xi2 = np.empty(3)
     xi2[0], xi2[1], xi2[2] = z[2], y[2], y_dot[2]
-    V1, LfV1, LgV1 = clf_terms(xi1, P1, FP1, Ae[0:2, :], be[0:2])
-    V2, LfV2, LgV2 = clf_terms(xi2, P2, FP2, Ae[2:3, :], be[2:3])
+    V1, LfV1 = clf_terms_into(xi1, P1, FP1, Ae[0:2, :], be[0:2], A[0, 0:4])  # L_gV1 -> row 0
+    V2, LfV2 = clf_terms_into(xi2, P2, FP2, Ae[2:3, :], be[2:3], A[1, 0:4])  # L_gV2 -> row 1
     lo = bl[0:4]
     hi = bu[0:4]
     actuator_box(mu0, thr, T, lo, hi)
     nb = 4
-    for col in range(6):
+    for col in range(4, 6):
         A[0, col] = 0.0
         A[1, col] = 0.0
-    for col in range(4):
-        A[0, col] = LgV1[col]
-        A[1, col] = LgV2[col]
     A[0, 4] = -1.0  # (61b): L_fV1 + L_gV1 Delta_u <= -gamma_1 V_1 + delta_1
     A[1, 5] = -1.0  # (61c)
     bu[nb + 0] = -gamma1 * V1 - LfV1
@@ -227,7 +227,9 @@ def shield_qp_arrays(
     du_nom receives that projected change. Returns the smallest barrier residual at du_nom.
     """
     eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
-    a, G = design_nu_dot(nu, mu0, alpha0, M, M_inv, D_l, thr)
+    a = np.empty(3)
+    G = np.empty((3, 4))
+    design_nu_dot_into(nu, mu0, alpha0, M, M_inv, D_l, thr, a, G)
     lo = bl[0:4]
     hi = bu[0:4]
     actuator_box(mu0, thr, T, lo, hi)

@@ -8,7 +8,10 @@ and the barrier row (61d) adds -m to its right-hand side. A strategy is any obje
   index of the binding estimate (-1 when there is none);
 - ``kernel_estimates``: a (P, 2) array of NED current estimates whose margin is
   min_i c phi_i with phi_i of (27) (the compiled fast path evaluates it inline), or ``None``
-  when the fast path must call ``margin`` instead.
+  when the fast path must call ``margin`` instead;
+- optionally ``kernel_full_params``: the packed arrays of the "full" bound
+  (:class:`safety_filter.mismatch.FullMismatchBound`), which the compiled kernels evaluate
+  with the same ``margin_kernel`` instead of calling ``margin`` from Python.
 
 Built in: ``"paper"`` (:class:`PaperEstimates`, the P estimates (32)-(33) and maps (27)) and
 ``"none"`` (:class:`NoRobust`, phi_i = 0). Further strategies register a factory with
@@ -37,6 +40,7 @@ __all__ = [
     "current_estimates",
     "estimate_maps",
     "estimates_margin",
+    "estimates_margin_row",
     "make_robust",
     "register_robust",
     "robust_names",
@@ -141,20 +145,46 @@ def estimate_maps(
 
 
 @njit(cache=True)
+def estimates_margin_row(
+    psi: float, nu: np.ndarray, c0: float, c1: float, c2: float, V_hat: np.ndarray,
+    M: np.ndarray, M_inv: np.ndarray, D_l: np.ndarray,
+) -> tuple[float, int]:  # fmt: skip
+    """:func:`estimates_margin` for the row c = (c0, c1, c2) without temporaries: the maps
+    of :func:`estimate_maps` evaluated one estimate at a time, same operations."""
+    n = V_hat.shape[0]
+    if n == 0:
+        return 0.0, -1
+    c, s = math.cos(psi), math.sin(psi)
+    m11, m22, m23 = M[0, 0], M[1, 1], M[1, 2]
+    u, v, r = nu[0], nu[1], nu[2]
+    c13n, c23n = -m22 * v - m23 * r, m11 * u  # C(nu)
+    best, arg = np.inf, -1
+    for i in range(n):
+        uc = c * V_hat[i, 0] + s * V_hat[i, 1]
+        vc = -s * V_hat[i, 0] + c * V_hat[i, 1]
+        ur, vr, rr = u - uc, v - vc, r
+        c13c, c23c = -m22 * vc, m11 * uc  # C(nu_c_hat), r_c = 0
+        f0 = c13c * rr + D_l[0, 0] * uc + D_l[0, 1] * vc
+        f1 = c23c * rr + D_l[1, 0] * uc + D_l[1, 1] * vc
+        f2 = -c13n * uc - c23n * vc - c13c * ur - c23c * vr + D_l[2, 0] * uc + D_l[2, 1] * vc
+        p0 = M_inv[0, 0] * f0 + M_inv[0, 1] * f1 + M_inv[0, 2] * f2
+        p1 = M_inv[1, 0] * f0 + M_inv[1, 1] * f1 + M_inv[1, 2] * f2
+        p2 = M_inv[2, 0] * f0 + M_inv[2, 1] * f1 + M_inv[2, 2] * f2
+        p0 += r * vc
+        p1 -= r * uc
+        val = c0 * p0 + c1 * p1 + c2 * p2
+        if val < best:
+            best, arg = val, i
+    return best, arg
+
+
+@njit(cache=True)
 def estimates_margin(
     psi: float, nu: np.ndarray, c: np.ndarray, V_hat: np.ndarray, M: np.ndarray,
     M_inv: np.ndarray, D_l: np.ndarray,
 ) -> tuple[float, int]:  # fmt: skip
     """(min_i c phi_i, argmin) over the estimates, (61d); (0.0, -1) without estimates."""
-    if V_hat.shape[0] == 0:
-        return 0.0, -1
-    phi = estimate_maps(psi, nu, V_hat, M, M_inv, D_l)
-    best, arg = np.inf, -1
-    for i in range(phi.shape[0]):
-        val = c[0] * phi[i, 0] + c[1] * phi[i, 1] + c[2] * phi[i, 2]
-        if val < best:
-            best, arg = val, i
-    return best, arg
+    return estimates_margin_row(psi, nu, c[0], c[1], c[2], V_hat, M, M_inv, D_l)
 
 
 class PaperEstimates:

@@ -24,7 +24,9 @@ from safety_filter.solvers.daqp_compiled import daqp_quadprog_bound
 __all__ = [
     "CODE_BAD_COMMAND",
     "CODE_FAILED",
+    "CODE_FAILED_APPLIED",
     "CODE_FALLBACK",
+    "CODE_FALLBACK_APPLIED",
     "CODE_INACTIVE",
     "CODE_INTERVENED",
     "CODE_SOLVED",
@@ -43,6 +45,8 @@ CODE_SOLVED = 1  # DAQP found x; the applied change is in ``du`` (filter: nomina
 CODE_INTERVENED = 2  # filter only: solved and the command ``out`` differs from the nominal
 CODE_FALLBACK = 3  # a barrier row cannot be met in the box: the fallback is Python's
 CODE_FAILED = 4  # DAQP found no solution: fallback or hold, in Python
+CODE_FALLBACK_APPLIED = 5  # as CODE_FALLBACK, the one-row fallback applied in the kernel
+CODE_FAILED_APPLIED = 6  # as CODE_FAILED, the fallback (one row) or hold applied in the kernel
 CODE_BAD_COMMAND = -1  # the nominal command is not finite
 
 
@@ -144,16 +148,46 @@ def _model(cst: np.ndarray, o: int):
 
 
 @njit(cache=True)
+def _no_solution(w: np.ndarray, n: int, n_clf: int, n_obs: int, fallback: bool) -> float:
+    """:func:`fallback_change` in the kernel for at most one barrier row (the closed form of
+    :func:`safety_filter.fallback.max_effort`): writes du (and zero further variables),
+    returns the violation."""
+    m = n_clf + n_obs
+    _, _, A, bu, bl, _, _, _, _, _, du, rest, _, _, _ = buffer_views(w, n, m, n_obs)
+    for i in range(4):
+        lo, hi = bl[i], bu[i]
+        hold = min(max(0.0, lo), hi)
+        if fallback:
+            a = A[n_clf, i]
+            du[i] = hi if a > 0.0 else (lo if a < 0.0 else hold)
+        else:
+            du[i] = hold
+    for i in range(n - 4):
+        rest[i] = 0.0
+    if n_obs == 0:
+        return 0.0
+    r = n_clf
+    gap = bl[4 + r] - (A[r, 0] * du[0] + A[r, 1] * du[1] + A[r, 2] * du[2] + A[r, 3] * du[3])
+    return max(0.0, gap)
+
+
+@njit(cache=True)
 def _solve_built(w: np.ndarray, n: int, n_clf: int, n_obs: int, mem: np.ndarray):
     """(code, exitflag, solve time s, violation) for the QP in the block w (see
-    :func:`solve_arrays`; the Python fallbacks are signalled by the code)."""
+    :func:`solve_arrays`). Without a solution and with at most one barrier row, the
+    fallback (or hold) is applied here (CODE_*_APPLIED); with more rows the code asks
+    Python for it (the linear program)."""
     m = n_clf + n_obs
     _, _, A, bu, bl, _, _, feas, _, _, du, rest, _, x, _ = buffer_views(w, n, m, n_obs)
     for j in range(n_obs):
         if feas[j] < 0.0:
+            if n_obs == 1:
+                return CODE_FALLBACK_APPLIED, 0, 0.0, _no_solution(w, n, n_clf, n_obs, True)
             return CODE_FALLBACK, 0, 0.0, 0.0
     flag, dt = daqp_quadprog_bound(mem)
     if flag != 1 and flag != 2:
+        if n_obs <= 1:
+            return CODE_FAILED_APPLIED, flag, dt, _no_solution(w, n, n_clf, n_obs, n_obs > 0)
         return CODE_FAILED, flag, dt, 0.0
     for i in range(4):
         du[i] = min(max(x[i], bl[i]), bu[i])
@@ -199,7 +233,8 @@ def _filter_finish(s, w, n_obs, mem, safe, always):
     if safe and not always:
         return CODE_INACTIVE, safe, 0, 0.0, 0.0
     code, flag, dt, viol = _solve_built(w, 4, 0, n_obs, mem)
-    if code != CODE_SOLVED or safe:
+    applied = code == CODE_FALLBACK_APPLIED or code == CODE_FAILED_APPLIED
+    if (code != CODE_SOLVED and not applied) or safe:
         return code, safe, flag, dt, viol
     _, _, _, _, _, _, _, _, _, _, du, _, out, _, _ = buffer_views(w, 4, n_obs, n_obs)
     out[0] = s[6] + du[0]
@@ -207,7 +242,7 @@ def _filter_finish(s, w, n_obs, mem, safe, always):
     for i in (2, 3):
         a = s[6 + i] + du[i]
         out[i] = a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
-    return CODE_INTERVENED, safe, flag, dt, viol
+    return (code if applied else CODE_INTERVENED), safe, flag, dt, viol
 
 
 @njit(cache=True)

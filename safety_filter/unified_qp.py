@@ -27,7 +27,9 @@ from safety_filter.qp_arrays import unified_qp_arrays
 from safety_filter.robust import RobustTerm
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
 from safety_filter.solve import (
+    CODE_FAILED_APPLIED,
     CODE_FALLBACK,
+    CODE_FALLBACK_APPLIED,
     CODE_SOLVED,
     fallback_change,
     solve_arrays,
@@ -155,11 +157,14 @@ class UnifiedQP:
             self.status, self.found, self.fallback = exitflag_status(flag), True, False
             self.solve_time, self.violation = dt, viol
             return du
-        fb = code == CODE_FALLBACK or b.n_obs > 0
-        status = STATUS_FALLBACK if code == CODE_FALLBACK else exitflag_status(flag)
-        du, viol = fallback_change(b.A, b.bu, b.bl, N_CLF_ROWS, b.n_obs, fb)
-        self._record(du, np.zeros(2), status, False, fb, 0.0 if code == CODE_FALLBACK else dt,
-                     viol)  # fmt: skip
+        infeasible = code == CODE_FALLBACK or code == CODE_FALLBACK_APPLIED
+        fb = infeasible or b.n_obs > 0
+        status = STATUS_FALLBACK if infeasible else exitflag_status(flag)
+        if code == CODE_FALLBACK_APPLIED or code == CODE_FAILED_APPLIED:
+            du = b.du.copy()  # the kernel applied the fallback (one row) or the hold
+        else:
+            du, viol = fallback_change(b.A, b.bu, b.bl, N_CLF_ROWS, b.n_obs, fb)
+        self._record(du, np.zeros(2), status, False, fb, 0.0 if infeasible else dt, viol)
         return du
 
     def _step_python(self, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray) -> np.ndarray:

@@ -187,7 +187,46 @@ def test_filter_fused_equals_python_margin_path(cases, always, solver_index):
             np.testing.assert_array_equal(fast.buf.bl, slow.buf.bl)
             np.testing.assert_array_equal(fast.buf.feas, slow.buf.feas)
         assert fast.counters == slow.counters
-        assert fast.counters["interventions"] > 0
+        assert fast.counters["interventions"] > 0 and fast.counters["fallbacks"] > 0
+
+
+@pytest.mark.skipif(not dc.compiled_available(), reason="compiled DAQP path off")
+def test_compiled_fused_filter_equals_the_all_python_path(cases):
+    """Compiled build, margin, solve and one-row fallback vs daqp.solve, Python margins and
+    safety_filter.fallback.max_effort from Python."""
+    obs1, obs3, items = cases
+    for obs in (obs1, obs3):
+        fast = RobustCBFFilter(V, TH, obs, robust="full")
+        slow = RobustCBFFilter(V, TH, obs, robust=_PythonFull(fast.robust), solver=_PythonDaqp())
+        assert fast._mem is not None and slow._mem is None
+        for s, c in items:
+            a, b = fast.filter(s, c), slow.filter(s, c)
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9)
+            assert (fast.status, fast.found, fast.fallback, fast.intervened) == (
+                slow.status, slow.found, slow.fallback, slow.intervened)  # fmt: skip
+            assert fast.violation == pytest.approx(slow.violation, abs=1e-9)
+            np.testing.assert_allclose(fast.Delta_u, slow.Delta_u, rtol=1e-10, atol=1e-9)
+        assert fast.counters == slow.counters
+        assert fast.counters["fallbacks"] > 0
+
+
+@pytest.mark.skipif(not dc.compiled_available(), reason="compiled DAQP path off")
+def test_compiled_fused_unified_qp_equals_the_all_python_path(cases):
+    obs1, obs3, items = cases
+    for obs in (obs1, obs3):
+        fast = UnifiedQP(V, TH, obs, robust="full")
+        slow = UnifiedQP(V, TH, obs, robust=_PythonFull(fast.robust), solver=_PythonDaqp())
+        for i, (s, _) in enumerate(items):
+            eta_d, z = _reference(s, i)
+            a, b = fast.step(s, eta_d, z), slow.step(s, eta_d, z)
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9)
+            np.testing.assert_allclose(fast.slack, slow.slack, rtol=1e-10, atol=1e-9)
+            assert (fast.status, fast.found, fast.fallback) == (
+                slow.status, slow.found, slow.fallback)  # fmt: skip
+            assert fast.violation == pytest.approx(slow.violation, abs=1e-9)
+        assert (fast.n_fallback, fast.n_infeasible, fast.n_failed) == (
+            slow.n_fallback, slow.n_infeasible, slow.n_failed)  # fmt: skip
+        assert fast.n_fallback > 0
 
 
 @pytest.mark.parametrize("solver_index", [0, 1])
