@@ -16,7 +16,13 @@ from numba import njit
 
 from asv_gym.errors import ActionError
 
-__all__ = ["action_to_command", "check_action", "command_to_action"]
+__all__ = [
+    "action_to_command",
+    "action_to_command_into",
+    "check_action",
+    "command_to_action",
+    "command_to_action_into",
+]
 
 
 def check_action(action: object) -> np.ndarray:
@@ -30,6 +36,25 @@ def check_action(action: object) -> np.ndarray:
     if not np.isfinite(a).all():
         raise ActionError(f"action must be finite with shape (4,), got {a.tolist()}")
     return np.clip(a, -1.0, 1.0)
+
+
+@njit(cache=True)
+def action_to_command_into(a: np.ndarray, thr: np.ndarray, cmd: np.ndarray) -> None:
+    """:func:`action_to_command` written into cmd (4,) = (mu1, mu2, alpha1, alpha2)."""
+    for i in range(2):
+        cmd[i] = a[i] * thr[5] if a[i] >= 0.0 else -a[i] * thr[4]
+        cmd[2 + i] = math.pi * a[2 + i]
+
+
+@njit(cache=True)
+def command_to_action_into(cmd: np.ndarray, thr: np.ndarray, a: np.ndarray) -> None:
+    """:func:`command_to_action` of cmd (4,) = (mu1, mu2, alpha1, alpha2) written into a."""
+    for i in range(2):
+        m = min(max(cmd[i], thr[4]), thr[5])
+        a[i] = m / thr[5] if m >= 0.0 else -m / thr[4]
+        al = cmd[2 + i]
+        w = al - 2.0 * math.pi * math.ceil((al - math.pi) / (2.0 * math.pi))
+        a[2 + i] = w / math.pi
 
 
 @njit(cache=True)

@@ -213,6 +213,14 @@ class RobustCBFFilter:
                 s, cmd, self._cst, self.obstacles, self._estimates, self._full, b.work,
                 b.binding, mem, False,
             )  # fmt: skip
+        return self._book(s, cmd, code, safe, flag, dt, viol)
+
+    def _book(
+        self, s: np.ndarray, cmd: np.ndarray, code: int, safe: bool, flag: int, dt: float,
+        viol: float,
+    ) -> np.ndarray:  # fmt: skip
+        """Bookkeeping of a compiled step's result and the command to apply."""
+        b = self.buf
         if code == CODE_INACTIVE:
             self.n_steps += 1
             self.intervened, self.status, self.found, self.fallback = False, STATUS_INACTIVE, \

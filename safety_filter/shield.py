@@ -32,9 +32,19 @@ from safety_filter.errors import CommandError
 from safety_filter.filter import RobustCBFFilter
 from safety_filter.params import CBFParams, RobustParams, ShieldParams
 from safety_filter.robust import RobustTerm
+from safety_filter.solve import (
+    CODE_BAD_ACTION,
+    CODE_FAILED_APPLIED,
+    CODE_FALLBACK_APPLIED,
+    CODE_INTERVENED,
+    shield_step,
+)
 from safety_filter.solvers import DEFAULT_SOLVER, QPBackend
 
 __all__ = ["Shield", "check_action"]
+
+#: codes of solve.shield_step after which it wrote the applied action itself
+_KERNEL_OUT = (CODE_INTERVENED, CODE_FALLBACK_APPLIED, CODE_FAILED_APPLIED)
 
 
 def check_action(action: object) -> np.ndarray:
@@ -93,14 +103,36 @@ class Shield(gym.Wrapper):
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        a = check_action(action)
-        mu, alpha = action_to_command(a, self._thr)
-        nominal = np.empty(4)
-        nominal[0:2], nominal[2:4] = mu, alpha
         f = self.filter
-        applied = f.filter(self.env.unwrapped.s, nominal)
-        intervened = f.intervened
-        act = command_to_action(applied[0:2], applied[2:4], self._thr) if intervened else a
+        if f._mem is not None and not f._python_margin:
+            # compiled: check, clip, map, filter and map back in one call (solve.shield_step)
+            if type(action) is np.ndarray and action.shape == (4,) and action.dtype == np.float64:
+                src = action  # only read
+            else:
+                src = check_action(action)  # the errors of check_action; a fresh copy
+            a, nominal, act = np.empty(4), np.empty(4), np.empty(4)
+            b = f.buf
+            s = self.env.unwrapped.s
+            code, safe, flag, dt, viol = shield_step(
+                src, self._thr, s, f._cst, f.obstacles, f._estimates, f._full, b.work,
+                b.binding, f._mem, a, nominal, act,
+            )  # fmt: skip
+            if code == CODE_BAD_ACTION:
+                check_action(action)  # raises
+            applied = f._book(s, nominal, code, safe, flag, dt, viol)
+            intervened = f.intervened
+            if not intervened:
+                act = a
+            elif code not in _KERNEL_OUT:  # the fallback LP ran in Python
+                act = command_to_action(applied[0:2], applied[2:4], self._thr)
+        else:
+            a = check_action(action)
+            mu, alpha = action_to_command(a, self._thr)
+            nominal = np.empty(4)
+            nominal[0:2], nominal[2:4] = mu, alpha
+            applied = f.filter(self.env.unwrapped.s, nominal)
+            intervened = f.intervened
+            act = command_to_action(applied[0:2], applied[2:4], self._thr) if intervened else a
         obs, reward, terminated, truncated, info = self.env.step(act)
         # the report of RobustCBFFilter.info, built without its defensive copies: nominal,
         # a and a corrected applied/act are fresh arrays of this step

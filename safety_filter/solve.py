@@ -15,6 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
+from asv_gym.actions import action_to_command_into, command_to_action_into
 from safety_filter.fallback import max_effort
 from safety_filter.qp_arrays import buffer_views, shield_qp_arrays, unified_qp_arrays
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
@@ -22,6 +23,7 @@ from safety_filter.solvers.base import QPBackend
 from safety_filter.solvers.daqp_compiled import daqp_quadprog_bound
 
 __all__ = [
+    "CODE_BAD_ACTION",
     "CODE_BAD_COMMAND",
     "CODE_FAILED",
     "CODE_FAILED_APPLIED",
@@ -33,6 +35,7 @@ __all__ = [
     "fallback_change",
     "filter_constants",
     "filter_step",
+    "shield_step",
     "solve_arrays",
     "solve_qp",
     "unified_constants",
@@ -48,6 +51,7 @@ CODE_FAILED = 4  # DAQP found no solution: fallback or hold, in Python
 CODE_FALLBACK_APPLIED = 5  # as CODE_FALLBACK, the one-row fallback applied in the kernel
 CODE_FAILED_APPLIED = 6  # as CODE_FAILED, the fallback (one row) or hold applied in the kernel
 CODE_BAD_COMMAND = -1  # the nominal command is not finite
+CODE_BAD_ACTION = -2  # shield_step: the normalised action is not finite
 
 
 def solve_arrays(
@@ -243,6 +247,29 @@ def _filter_finish(s, w, n_obs, mem, safe, always):
         a = s[6 + i] + du[i]
         out[i] = a - 2.0 * math.pi * math.ceil((a - math.pi) / (2.0 * math.pi))
     return (code if applied else CODE_INTERVENED), safe, flag, dt, viol
+
+
+@njit(cache=True)
+def shield_step(a_in, thr, s, cst, obs, est, rp, w, binding, mem, a, cmd, act):
+    """One ``Shield.step`` in one call: the action a_in (4,) checked finite and clipped to
+    [-1, 1] into ``a``, mapped to the nominal command ``cmd`` (asv_gym.actions), filtered by
+    :func:`filter_step`, and, when the kernel wrote an applied command that differs from the
+    nominal, mapped back into ``act``. Returns filter_step's tuple (CODE_BAD_ACTION when a_in
+    is not finite; a_in is never written)."""
+    for i in range(4):
+        if not math.isfinite(a_in[i]):
+            return CODE_BAD_ACTION, False, 0, 0.0, 0.0
+    for i in range(4):
+        a[i] = min(max(a_in[i], -1.0), 1.0)
+    action_to_command_into(a, thr, cmd)
+    code, safe, flag, dt, viol = filter_step(s, cmd, cst, obs, est, rp, w, binding, mem, False)
+    kernel_out = code == CODE_INTERVENED or code == CODE_FALLBACK_APPLIED \
+        or code == CODE_FAILED_APPLIED  # fmt: skip
+    if kernel_out and not safe:
+        n_obs = obs.shape[0]
+        out = buffer_views(w, 4, n_obs, n_obs)[12]
+        command_to_action_into(out, thr, act)
+    return code, safe, flag, dt, viol
 
 
 @njit(cache=True)

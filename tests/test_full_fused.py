@@ -260,3 +260,77 @@ def test_fused_filter_pickles(cases):
     assert not g._python_margin
     for s, c in items[:50]:
         np.testing.assert_array_equal(f.filter(s, c), g.filter(s, c))
+
+
+# ------------------------------------------------------------------ Shield.step in one call
+def _shield_pair(robust: str, obstacle_shift: float = 0.0):
+    from asv_gym.env import ASVFerryEnv
+    from safety_filter.shield import Shield
+
+    fast = Shield(ASVFerryEnv(), robust=robust)
+    term = make_robust(robust, V, TH, 0.01)
+    slow = Shield(ASVFerryEnv(), robust=_PythonFull(term) if robust == "full" else term,
+                  solver=_PythonDaqp())  # fmt: skip
+    return fast, slow
+
+
+@pytest.mark.skipif(not dc.compiled_available(), reason="compiled DAQP path off")
+@pytest.mark.parametrize("robust", ["paper", "full"])
+def test_shield_step_in_one_call_equals_the_python_glue(robust):
+    """Shield.step through solve.shield_step vs check_action + action maps + the Python
+    filter path: same actions, commands, reports; the caller's array is never written."""
+    fast, slow = _shield_pair(robust)
+    assert fast.filter._mem is not None and slow.filter._mem is None
+    rng = np.random.default_rng(1 if robust == "paper" else 2)
+    fast.reset(seed=0)
+    slow.reset(seed=0)
+    obstacles = np.asarray(fast.env.unwrapped.obstacles, dtype=float).reshape(-1, 3)
+    n_int = 0
+    for i in range(1500):
+        state, _ = _random_state(rng, obstacles)  # near the obstacle: interventions
+        for env in (fast, slow):
+            env.env.unwrapped.s[0:10] = state[0:10]
+        action = rng.uniform(-1.3, 1.3, 4)
+        if i % 7 == 0:
+            action = action.tolist()  # the generic conversion path
+        keep = np.array(action, dtype=float)
+        out_f = fast.step(action)
+        out_s = slow.step(action)
+        np.testing.assert_array_equal(np.asarray(action, dtype=float), keep)
+        np.testing.assert_allclose(out_f[0], out_s[0], rtol=1e-9, atol=1e-9)
+        rf, rs = out_f[4]["shield"], out_s[4]["shield"]
+        assert rf.keys() == rs.keys()
+        for key in rf:
+            if key == "solve_time":
+                continue
+            if isinstance(rf[key], np.ndarray):
+                np.testing.assert_allclose(rf[key], rs[key], rtol=1e-9, atol=1e-9)
+                assert rf[key] is not action
+            else:
+                assert rf[key] == (pytest.approx(rs[key], abs=1e-9)
+                                   if isinstance(rs[key], float) else rs[key])  # fmt: skip
+        keys = ("nominal_action", "applied_action", "nominal_command", "applied_command")
+        for k1 in keys:
+            for k2 in keys:
+                if k1 != k2:
+                    assert not np.shares_memory(rf[k1], rf[k2])
+        n_int += rf["intervened"]
+        if out_f[2] or out_f[3]:
+            fast.reset(seed=i)
+            slow.reset(seed=i)
+    assert n_int > 0
+
+
+@pytest.mark.parametrize("bad", [np.array([0.0, np.inf, 0.0, 0.0]), np.array([np.nan] * 4)])
+def test_shield_step_in_one_call_rejects_non_finite_actions(bad):
+    from asv_gym.env import ASVFerryEnv
+    from safety_filter.errors import CommandError
+    from safety_filter.shield import Shield
+
+    env = Shield(ASVFerryEnv(), robust="full")
+    env.reset(seed=0)
+    keep = bad.copy()
+    with pytest.raises(CommandError, match="action must be finite"):
+        env.step(bad)
+    np.testing.assert_array_equal(bad, keep)
+    assert env.filter.n_steps == 0
