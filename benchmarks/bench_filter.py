@@ -9,11 +9,16 @@ Every figure is the median over ``--rounds`` repetitions (the machine may be sha
    (kernel + solve + bookkeeping) next to a bare ``daqp.solve`` of the same QPs (Python
    API) and the compiled ``daqp_quadprog`` call alone; the same for the robust term
    "full"; the native Clarabel backend per step (median and p99 of single steps).
+   The filter / daqp.solve ratio is the median over rounds in which the two are timed in
+   alternation (robust against a changing load), next to the ratio of the medians.
 2. ``Shield.step`` minus the inner ``env.step`` (CLF-QP nominal agent through the whole
-   benchmark scenario), default and ``always_solve``.
+   benchmark scenario) for the robust terms "paper" and "full", default and
+   ``always_solve``.
 3. Wall time of the benchmark closed loop with the paper's controller: through
    ``ASVFerry-v0`` (``env.step`` + ``predict``) and on the plant core (``rollout``), for the
    robust terms "paper" and "full".
+
+A summary table of both robust variants closes the output.
 """
 
 from __future__ import annotations
@@ -84,25 +89,49 @@ def _recorded(v: VesselParams, th: ThrusterParams, obs: np.ndarray) -> list:
     return [(s, c) for t, s, c in rec.items if 175.0 <= t <= 215.0]
 
 
-def bench_filter(v: VesselParams, th: ThrusterParams, obs: np.ndarray, items: list) -> None:
+def _interleaved(fn_a, items_a, fn_b, items_b) -> tuple[float, float, float]:
+    """(median s per item of a, of b, median of the per-round ratios a / b): a and b timed
+    in alternation, so a change of the machine's load hits both within a round."""
+    ta, tb = [], []
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        for it in items_a:
+            fn_a(it)
+        t1 = time.perf_counter()
+        for it in items_b:
+            fn_b(it)
+        t2 = time.perf_counter()
+        ta.append((t1 - t0) / len(items_a))
+        tb.append((t2 - t1) / len(items_b))
+    ta, tb = np.array(ta), np.array(tb)
+    return float(np.median(ta)), float(np.median(tb)), float(np.median(ta / tb))
+
+
+def bench_filter(v: VesselParams, th: ThrusterParams, obs: np.ndarray, items: list) -> dict:
+    summary = {}
     for robust in ("paper", "full"):
         f = RobustCBFFilter(v, th, obs, params=ShieldParams(always_solve=True), robust=robust)
-        step = _per_call(lambda it, f=f: f.filter(it[0], it[1]), items)
         problems = []
         for s, c in items:
             f.filter(s, c)
             problems.append(tuple(np.array(x) for x in f.buf.arrays()[:5]))
         sense = np.zeros(problems[0][3].shape[0], dtype=np.int32)
-        native = _per_call(lambda p, sn=sense: daqp.solve(*p, sn), problems)
+        step, native, ratio = _interleaved(
+            lambda it, f=f: f.filter(it[0], it[1]), items,
+            lambda p, sn=sense: daqp.solve(*p, sn), problems,
+        )  # fmt: skip
         mem = getattr(f, "_mem", None)
         path = "compiled" if mem is not None else "python"
-        print(f"filter[daqp, robust={robust}, {path} path]: {step * 1e6:.2f} us per step")
+        fused = ", margin in Python" if getattr(f, "_python_margin", False) else ""
+        print(f"filter[daqp, robust={robust}, {path} path{fused}]: {step * 1e6:.2f} us per step")
         print(f"  bare daqp.solve (Python API) of the same QPs: {native * 1e6:.2f} us; "
-              f"ratio filter / daqp.solve = {step / native:.2f}")  # fmt: skip
+              f"ratio filter / daqp.solve = {ratio:.2f} (median of {ROUNDS} interleaved "
+              f"rounds; ratio of the medians {step / native:.2f})")  # fmt: skip
         if mem is not None:
             alone = _per_call(lambda p, mem=mem: daqp_quadprog_bound(mem), problems)
             print(f"  compiled daqp_quadprog call alone: {alone * 1e6:.2f} us; "
                   f"ratio filter / compiled solve = {step / alone:.2f}")  # fmt: skip
+        summary[robust] = {"filter_us": step * 1e6, "ratio": ratio}
     f = RobustCBFFilter(v, th, obs, params=ShieldParams(always_solve=True), solver="clarabel")
     _per_call(lambda it: f.filter(it[0], it[1]), items[:200], repeat=1)  # warm up
     runs = [_single_calls(lambda it: f.filter(it[0], it[1]), items) for _ in range(3)]
@@ -112,45 +141,52 @@ def bench_filter(v: VesselParams, th: ThrusterParams, obs: np.ndarray, items: li
     print(f"filter[clarabel]: median {med * 1e6:.1f} us per step, p99 {p99 * 1e6:.1f} us "
           f"(its solver call median {np.median(solve) * 1e6:.1f} us, p99 "
           f"{np.percentile(solve, 99) * 1e6:.1f} us)")  # fmt: skip
+    return summary
 
 
-def bench_shield(v: VesselParams, th: ThrusterParams, steps: int) -> None:
+def bench_shield(v: VesselParams, th: ThrusterParams, steps: int) -> dict:
     """Shield.step minus the inner env.step, with a CLF-QP agent through the scenario."""
-    for always in (False, True):
-        per_round = []
-        for _ in range(3):
-            env = Shield(ASVFerryEnv(vessel=v, thrusters=th),
-                         params=ShieldParams(always_solve=always))  # fmt: skip
-            inner = env.env
-            spent = [0.0]
-            raw_step = inner.step
+    summary = {}
+    for robust in ("paper", "full"):
+        for always in (False, True):
+            per_round = []
+            for _ in range(3):
+                env = Shield(ASVFerryEnv(vessel=v, thrusters=th), robust=robust,
+                             params=ShieldParams(always_solve=always))  # fmt: skip
+                inner = env.env
+                spent = [0.0]
+                raw_step = inner.step
 
-            def timed(a, raw_step=raw_step, spent=spent):
-                t0 = time.perf_counter()
-                out = raw_step(a)
-                spent[0] += time.perf_counter() - t0
-                return out
+                def timed(a, raw_step=raw_step, spent=spent):
+                    t0 = time.perf_counter()
+                    out = raw_step(a)
+                    spent[0] += time.perf_counter() - t0
+                    return out
 
-            inner.step = timed
-            obs, _ = env.reset(seed=0)
-            agent = CLFQP(inner)
-            total = 0.0
-            for _ in range(steps):
-                a, _ = agent.predict(obs)
-                t0 = time.perf_counter()
-                obs, _, term, trunc, _ = env.step(a)
-                total += time.perf_counter() - t0
-                if term or trunc:
-                    obs, _ = env.reset(seed=0)
-            per_round.append((total / steps, (total - spent[0]) / steps))
-        tot, own = np.median(np.array(per_round), axis=0)
-        print(f"Shield.step (always_solve={always}): {tot * 1e6:.1f} us per step, of which "
-              f"{own * 1e6:.1f} us outside env.step (filter, action maps, info)")  # fmt: skip
+                inner.step = timed
+                obs, _ = env.reset(seed=0)
+                agent = CLFQP(inner)
+                total = 0.0
+                for _ in range(steps):
+                    a, _ = agent.predict(obs)
+                    t0 = time.perf_counter()
+                    obs, _, term, trunc, _ = env.step(a)
+                    total += time.perf_counter() - t0
+                    if term or trunc:
+                        obs, _ = env.reset(seed=0)
+                per_round.append((total / steps, (total - spent[0]) / steps))
+            tot, own = np.median(np.array(per_round), axis=0)
+            print(f"Shield.step (robust={robust}, always_solve={always}): {tot * 1e6:.1f} us "
+                  f"per step, of which {own * 1e6:.1f} us outside env.step (filter, action "
+                  f"maps, info)")  # fmt: skip
+            summary[(robust, always)] = own * 1e6
+    return summary
 
 
-def bench_closed_loop(v: VesselParams, th: ThrusterParams, steps: int) -> None:
+def bench_closed_loop(v: VesselParams, th: ThrusterParams, steps: int) -> dict:
     sc = benchmark_scenario()
     obstacles = np.array([[o.x, o.y, o.radius] for o in sc.obstacles])
+    summary = {}
     for robust in ("paper", "full"):
         env = ASVFerryEnv(vessel=v, thrusters=th)
         pol = CLFCBFQP(env, robust=robust)
@@ -171,9 +207,11 @@ def bench_closed_loop(v: VesselParams, th: ThrusterParams, steps: int) -> None:
         for _ in range(3):
             ctl = CLFCBFQP(vessel=v, thrusters=th, obstacles=obstacles, robust=robust)
             walls.append(rollout(ctl, sc, v, th, steps=steps).wall_time)
-        wall = float(np.median(walls))
+        wall_core = float(np.median(walls))
         print(f"closed loop via rollout (plant core), robust={robust}: {steps} steps in "
-              f"{wall:.2f} s ({wall / steps * 1e6:.1f} us/step)")  # fmt: skip
+              f"{wall_core:.2f} s ({wall_core / steps * 1e6:.1f} us/step)")  # fmt: skip
+        summary[robust] = (wall, wall_core)
+    return summary
 
 
 def main() -> None:
@@ -185,9 +223,16 @@ def main() -> None:
     v, th = VesselParams(), ThrusterParams()
     sc = benchmark_scenario()
     obs = np.array([[o.x, o.y, o.radius] for o in sc.obstacles])
-    bench_filter(v, th, obs, _recorded(v, th, obs))
-    bench_shield(v, th, min(args.steps, 22_000))
-    bench_closed_loop(v, th, args.steps)
+    flt = bench_filter(v, th, obs, _recorded(v, th, obs))
+    shd = bench_shield(v, th, min(args.steps, 22_000))
+    loop = bench_closed_loop(v, th, args.steps)
+    print(f"\nsummary (medians; {args.rounds} filter rounds, 3 Shield and closed-loop rounds)")
+    print(f"{'robust':<8}{'filter us/step':>16}{'/ daqp.solve':>14}{'Shield - env us':>17}"
+          f"{'(always_solve)':>16}{f'loop {args.steps} env s':>18}{'core s':>9}")  # fmt: skip
+    for robust in ("paper", "full"):
+        print(f"{robust:<8}{flt[robust]['filter_us']:>16.2f}{flt[robust]['ratio']:>14.2f}"
+              f"{shd[(robust, False)]:>17.1f}{shd[(robust, True)]:>16.1f}"
+              f"{loop[robust][0]:>18.2f}{loop[robust][1]:>9.2f}")  # fmt: skip
 
 
 if __name__ == "__main__":
