@@ -106,8 +106,8 @@ class Shield(gym.Wrapper):
         f = self.filter
         if f._mem is not None and not f._python_margin:
             # compiled: check, clip, map, filter and map back in one call (solve.shield_step)
-            if type(action) is np.ndarray and action.shape == (4,) and action.dtype == np.float64:
-                src = action  # only read
+            if type(action) is np.ndarray and action.shape == (4,) and action.dtype.char in "fd":
+                src = action  # only read (float32 is widened exactly, as by check_action)
             else:
                 src = check_action(action)  # the errors of check_action; a fresh copy
             a, nominal, act = np.empty(4), np.empty(4), np.empty(4)

@@ -293,6 +293,8 @@ def test_shield_step_in_one_call_equals_the_python_glue(robust):
         action = rng.uniform(-1.3, 1.3, 4)
         if i % 7 == 0:
             action = action.tolist()  # the generic conversion path
+        elif i % 5 == 0:
+            action = action.astype(np.float32)  # a PPO agent's dtype
         keep = np.array(action, dtype=float)
         out_f = fast.step(action)
         out_s = slow.step(action)
