@@ -3,7 +3,8 @@
 Each sample: Delta_u from :class:`safety_filter.unified_qp.UnifiedQP` at u0 = the actual
 thruster state (equal to the previous command while commands respect the rates), the
 command u = u0 + Delta_u (azimuths wrapped), then the integral states z_i (43) advance by
-T y_i (forward Euler). As in the paper there is no anti-windup.
+T y_i (forward Euler). As in the paper there is no anti-windup by default;
+``CLFParams(integrate_below=(e_p, e_psi))`` enables conditional integration.
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ class CLFCBFQP(PlantPolicy):
             self.vessel, self.thrusters, self.obstacles, T=self.T, clf=clf, cbf=cbf,
             robust=robust, weights=weights, solver=solver, use_barrier=self.use_barrier,
         )  # fmt: skip
+        aw = self.qp.clf_params.integrate_below
+        self._aw_p, self._aw_psi = (None, None) if aw is None else (float(aw[0]), float(aw[1]))
         self.z = np.zeros(3)  # integral states (z_1 m s, z_1 m s, z_2 rad s) of (43)
         self._cmd = np.zeros(4)
 
@@ -68,9 +71,11 @@ class CLFCBFQP(PlantPolicy):
             a = s[6 + i] + du[i]
             cmd[i] = a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
         y = self.qp.y
-        self.z[0] += self.T * y[0]  # z_dot = y (43)
-        self.z[1] += self.T * y[1]
-        self.z[2] += self.T * y[2]
+        if self._aw_p is None or math.hypot(y[0], y[1]) <= self._aw_p:
+            self.z[0] += self.T * y[0]  # z_dot = y (43)
+            self.z[1] += self.T * y[1]
+        if self._aw_psi is None or abs(y[2]) <= self._aw_psi:
+            self.z[2] += self.T * y[2]
         return cmd
 
     @property

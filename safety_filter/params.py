@@ -44,10 +44,22 @@ class CLFParams:
 
     Q1: tuple[float, ...] = (0.01, 0.01, 200.0, 200.0, 400.0, 400.0)  # diag Q_1, 1/(unit)^2
     Q2: tuple[float, ...] = (0.1, 400.0, 800.0)  # diag Q_2, 1/(unit)^2
+    #: Anti-windup by conditional integration (not in the paper; ``None``: integrate always,
+    #: as the paper does). With (e_p m, e_psi rad), z_1 advances only while |y_1| <= e_p
+    #: and z_2 only while |y_2| <= e_psi, so the integrals keep cancelling the current's
+    #: bias but do not wind up while the barrier holds the vessel off the path.
+    integrate_below: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         _check_diag("Q1", tuple(self.Q1), 6)
         _check_diag("Q2", tuple(self.Q2), 3)
+        if self.integrate_below is not None:
+            if len(self.integrate_below) != 2:
+                raise ParameterError(
+                    f"integrate_below must be (e_p m, e_psi rad), got {self.integrate_below!r}"
+                )
+            _check_positive("integrate_below[0] (m)", self.integrate_below[0])
+            _check_positive("integrate_below[1] (rad)", self.integrate_below[1])
 
 
 @dataclass(frozen=True)
