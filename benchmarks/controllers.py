@@ -7,6 +7,7 @@ bound valid for every current direction). Nominal policies:
 
 - ``clf-cbf-qp/<robust>``: the paper's unified robust CLF-CBF-QP (61)
   (:class:`baselines.clf_cbf_qp.CLFCBFQP`), robust term "paper", "full" or "none";
+  ``clf-cbf-qp/full+aw`` adds the anti-windup of :data:`ANTI_WINDUP` (not in the paper);
 - ``clf-qp``: the CLF-QP tracker alone, no barrier (:class:`baselines.clf_qp.CLFQP`);
 - ``dp-allocation``: decoupled DP PID + pseudo-inverse allocation
   (:class:`baselines.dp_allocation.DPAllocation`);
@@ -22,6 +23,7 @@ physics steps, and the policy (SB3's ``predict`` seam).
 from __future__ import annotations
 
 import fnmatch
+import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +47,9 @@ __all__ = [
     "select_controllers",
 ]
 
+#: Conditional integration of the "+aw" controller: integrate while |y_1| <= 1 m, |y_2| <= 5 deg.
+ANTI_WINDUP = (1.0, math.radians(5.0))
+
 #: Hold time (s) of each random action: long enough to move the thrusters (30 deg/s).
 RANDOM_HOLD = 2.0
 
@@ -59,14 +64,18 @@ class ControllerSpec:
     robust: str | None = None
     shield: str | None = None
     description: str = ""
+    anti_windup: bool = False
 
     @property
     def needs_agent(self) -> bool:
         return self.nominal == "ppo"
 
 
-def _spec(nominal: str, shield: str | None = None, robust: str | None = None) -> ControllerSpec:
+def _spec(
+    nominal: str, shield: str | None = None, robust: str | None = None, aw: bool = False
+) -> ControllerSpec:
     base = f"{nominal}/{robust}" if robust else nominal
+    base += "+aw" if aw else ""
     name = f"shield({shield})+{base}" if shield else base
     desc = {
         "clf-cbf-qp": f"unified robust CLF-CBF-QP (61), robust term {robust!r}",
@@ -75,9 +84,11 @@ def _spec(nominal: str, shield: str | None = None, robust: str | None = None) ->
         "ppo": "shipped PPO agent",
         "random": f"uniform random actions held {RANDOM_HOLD:g} s",
     }[nominal]
+    if aw:
+        desc += ", anti-windup by conditional integration"
     if shield:
         desc += f", shield with robust term {shield!r}"
-    return ControllerSpec(name, nominal, robust, shield, desc)
+    return ControllerSpec(name, nominal, robust, shield, desc, aw)
 
 
 #: Every controller of the benchmark, in table order.
@@ -86,6 +97,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
     for s in (
         _spec("clf-cbf-qp", robust="paper"),
         _spec("clf-cbf-qp", robust="full"),
+        _spec("clf-cbf-qp", robust="full", aw=True),
         _spec("clf-cbf-qp", robust="none"),
         _spec("clf-qp"),
         _spec("clf-qp", shield="paper"),
@@ -180,7 +192,10 @@ def _model_based(spec: ControllerSpec, scenario: Scenario, seed: int) -> Rig:
     if spec.shield:
         env = Shield(env, robust=spec.shield)
     if spec.nominal == "clf-cbf-qp":
-        pol: Any = CLFCBFQP(env, robust=spec.robust)
+        from safety_filter.params import CLFParams
+
+        clf = CLFParams(integrate_below=ANTI_WINDUP) if spec.anti_windup else None
+        pol: Any = CLFCBFQP(env, robust=spec.robust, clf=clf)
     elif spec.nominal == "clf-qp":
         pol = CLFQP(env)
     elif spec.nominal == "dp-allocation":

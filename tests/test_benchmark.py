@@ -21,6 +21,7 @@ if str(ROOT) not in sys.path:  # benchmarks/ is a top-level directory, not an in
 from asv_gym.plotting import K_BARRIER, History  # noqa: E402
 from benchmarks import benchmark  # noqa: E402
 from benchmarks.controllers import (  # noqa: E402
+    ANTI_WINDUP,
     CONTROLLERS,
     RandomPolicy,
     build_rig,
@@ -180,13 +181,18 @@ def test_suite_is_seeded_prefix_stable_and_in_range() -> None:
 # ----------------------------------------------------------------------------- controllers
 def test_controller_names_and_selection() -> None:
     expected = {
-        "clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/none", "clf-qp",
-        "shield(paper)+clf-qp", "shield(full)+clf-qp", "dp-allocation", "ppo",
+        "clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/full+aw", "clf-cbf-qp/none",
+        "clf-qp", "shield(paper)+clf-qp", "shield(full)+clf-qp", "dp-allocation", "ppo",
         "shield(full)+ppo", "shield(paper)+ppo", "shield(full)+random", "shield(paper)+random",
     }  # fmt: skip
     assert set(CONTROLLERS) == expected
     got = [s.name for s in select_controllers(["clf-cbf-qp/*", "dp-allocation"])]
-    assert got == ["clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/none", "dp-allocation"]
+    assert got == [
+        "clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/full+aw", "clf-cbf-qp/none",
+        "dp-allocation",
+    ]  # fmt: skip
+    aw = build_rig(CONTROLLERS["clf-cbf-qp/full+aw"], paper_case(5.0).scenario, seed=0)
+    assert aw.policy.qp.clf_params.integrate_below == ANTI_WINDUP
     assert [s.name for s in select_controllers(["shield(full)+*"])] == [
         "shield(full)+clf-qp", "shield(full)+ppo", "shield(full)+random"
     ]  # fmt: skip
