@@ -3,7 +3,7 @@
 # the command line: --hyperparams learning_rate=1e-4 env_wrapper.action_repeat=5
 ASVFerry-v0:
   n_envs: 4
-  n_timesteps: 1900000
+  n_timesteps: 1300000
   policy: MlpPolicy
   n_steps: 1024          # per env: 4 x 1024 = 4096 agent steps (410 s of ferry time) a rollout
   batch_size: 256
@@ -25,8 +25,8 @@ ASVFerry-v0:
     max_cross_track: 40.0  # m: end hopeless episodes early
     intervention_penalty: 0.0
     reward_scale: null     # null: 1 / action_repeat (mean physics-step reward)
-    tracking_bonus: 1.0    # training-only shaping: + 1.0 max(0, 1 - |p - p_d| / 100 m)
-    tracking_scale: 100.0
+    tracking_bonus: 1.0    # training-only shaping: + 1.0 max(0, 1 - |p - p_d| / 50 m)
+    tracking_scale: 50.0
     randomization:
       beta_c_deg: [-180.0, 180.0]   # every current direction
       U_c: [0.0, 1.1]               # every speed up to the bound U_c_hat
