@@ -43,15 +43,20 @@ R_OBS = 13.0  # m
 
 # ----------------------------------------------------------------------------- controller
 def run_controller(job: tuple[str, float, float]) -> dict[str, float | str]:
-    """One closed-loop run of the paper's CLF-CBF-QP with robust term ``name``."""
+    """One closed-loop run of the paper's CLF-CBF-QP with robust term ``name`` (a suffix
+    "+aw" adds the anti-windup of :data:`benchmarks.controllers.ANTI_WINDUP`)."""
     from baselines.clf_cbf_qp import CLFCBFQP
     from baselines.rollout import barrier_values, rollout
+    from benchmarks.controllers import ANTI_WINDUP
+    from safety_filter.params import CLFParams
 
     name, U_c, beta_deg = job
+    robust, _, variant = name.partition("+")
+    clf = CLFParams(integrate_below=ANTI_WINDUP) if variant == "aw" else None
     sc = benchmark_scenario(U_c=U_c, beta_c=math.radians(beta_deg))
     vessel, thr = VesselParams(), ThrusterParams()
     obs = obstacle_array(sc.obstacles)
-    pol = CLFCBFQP(vessel=vessel, thrusters=thr, obstacles=obs, robust=name)
+    pol = CLFCBFQP(vessel=vessel, thrusters=thr, obstacles=obs, robust=robust, clf=clf)
     tr = rollout(pol, sc, vessel, thr)
     h, d = barrier_values(tr.s, obs[0], K_BARRIER)
     err = np.hypot(tr.s[:, 0] - tr.eta_d[:, 0], tr.s[:, 1] - tr.eta_d[:, 1])
