@@ -25,6 +25,13 @@ class ActionRepeat(gym.Wrapper):
     termination or truncation. The returned info is the last substep's, with ``"cost"`` the
     sum, ``"d_min"`` the minimum over the substeps (m), ``"collision"`` True if any substep
     collided, and ``"substeps"`` the number of inner steps taken.
+
+    Substep protocol: when the env directly inside defines ``substep(action, last)`` (e.g.
+    :class:`train.wrappers.SafetyInfo`), it is called instead of ``step``, with ``last`` True
+    for the final planned substep. It returns what ``step`` would, except that the info of a
+    substep with ``last`` False that neither terminates nor truncates (of which only
+    ``"cost"``, ``"d_min"`` and ``"collision"`` are read here before it is discarded) may
+    omit what the wrapper materialises only for the returned info.
     """
 
     def __init__(self, env: gym.Env, repeat: int) -> None:
@@ -42,8 +49,14 @@ class ActionRepeat(gym.Wrapper):
         obs: Any = None
         terminated = truncated = False
         info: dict[str, Any] = {}
-        for _ in range(self.repeat):
-            obs, r, terminated, truncated, info = self.env.step(action)
+        env = self.env
+        sub = getattr(type(env), "substep", None)
+        last = self.repeat - 1
+        for i in range(self.repeat):
+            if sub is None:
+                obs, r, terminated, truncated, info = env.step(action)
+            else:
+                obs, r, terminated, truncated, info = sub(env, action, i == last)
             n += 1
             total += float(r)
             cost += float(info.get("cost", 0.0))

@@ -22,6 +22,7 @@ backend drops its solver object and rebuilds it).
 
 from __future__ import annotations
 
+import copy
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -32,19 +33,50 @@ from safety_filter.errors import CommandError
 from safety_filter.filter import RobustCBFFilter
 from safety_filter.params import CBFParams, RobustParams, ShieldParams
 from safety_filter.robust import RobustTerm
+from safety_filter.solution import STATUS_INACTIVE
 from safety_filter.solve import (
     CODE_BAD_ACTION,
     CODE_FAILED_APPLIED,
     CODE_FALLBACK_APPLIED,
+    CODE_INACTIVE,
     CODE_INTERVENED,
     shield_step,
 )
 from safety_filter.solvers import DEFAULT_SOLVER, QPBackend
 
-__all__ = ["Shield", "check_action"]
+__all__ = ["Shield", "ShieldReport", "check_action"]
 
 #: codes of solve.shield_step after which it wrote the applied action itself
 _KERNEL_OUT = (CODE_INTERVENED, CODE_FALLBACK_APPLIED, CODE_FAILED_APPLIED)
+
+
+class ShieldReport(dict):
+    """``info[info_key]``: a plain dict (see the module docstring) with a fast deepcopy.
+
+    stable-baselines3's DummyVecEnv deep-copies every agent step's infos; the generic
+    ``copy.deepcopy`` of this dict of small arrays and a counters dict costs about as much
+    as the shield's Python per physics step. ``__deepcopy__`` copies numeric arrays and flat
+    dicts directly (the same independent copy) and defers anything else to ``deepcopy``.
+    """
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> ShieldReport:
+        out = ShieldReport()
+        memo[id(self)] = out
+        for k, v in self.items():
+            t = type(v)
+            if t is np.ndarray and v.dtype.kind in "biuf":
+                v = v.copy()
+            elif t is dict and all(type(x) in _ATOMIC for x in v.values()):
+                v = dict(v)
+            elif t not in _ATOMIC:
+                v = copy.deepcopy(v, memo)
+            out[k] = v
+        return out
+
+
+_ATOMIC = (bool, int, float, str, type(None))
 
 
 def check_action(action: object) -> np.ndarray:
@@ -82,6 +114,7 @@ class Shield(gym.Wrapper):
         base = env.unwrapped
         self._kwargs = {"cbf": cbf, "robust": robust, "params": params, "solver": solver}
         self.info_key = info_key
+        self._base = base  # env.unwrapped, cached: the per-step lookup walks every wrapper
         self._build(base)
 
     def _build(self, base: Any) -> None:
@@ -90,10 +123,11 @@ class Shield(gym.Wrapper):
             base.vessel, base.thruster_params, base.obstacles, T=base.dt, **self._kwargs
         )
         self._thr = np.ascontiguousarray(base.thruster_params.array())
+        self._act = np.empty(4)  # shield_step's applied-action output (scratch, see step)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
-        base = self.env.unwrapped
+        base = self._base = self.env.unwrapped
         if (base.vessel, base.thruster_params, base.dt) != (
             self._vessel, self._thrusters, self._dt,
         ):  # fmt: skip
@@ -104,50 +138,95 @@ class Shield(gym.Wrapper):
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         f = self.filter
-        if f._mem is not None and not f._python_margin:
-            # compiled: check, clip, map, filter and map back in one call (solve.shield_step)
-            if type(action) is np.ndarray and action.shape == (4,) and action.dtype.char in "fd":
-                src = action  # only read (float32 is widened exactly, as by check_action)
-            else:
-                src = check_action(action)  # the errors of check_action; a fresh copy
-            a, nominal, act = np.empty(4), np.empty(4), np.empty(4)
-            b = f.buf
-            s = self.env.unwrapped.s
-            code, safe, flag, dt, viol = shield_step(
-                src, self._thr, s, f._cst, f.obstacles, f._estimates, f._full, b.work,
-                b.binding, f._mem, a, nominal, act,
-            )  # fmt: skip
-            if code == CODE_BAD_ACTION:
-                check_action(action)  # raises
-            applied = f._book(s, nominal, code, safe, flag, dt, viol)
-            intervened = f.intervened
-            if not intervened:
-                act = a
-            elif code not in _KERNEL_OUT:  # the fallback LP ran in Python
-                act = command_to_action(applied[0:2], applied[2:4], self._thr)
+        if f._mem is None or f._python_margin:
+            return self._step_python(action)
+        # compiled: check, clip, map, filter and map back in one call (solve.shield_step)
+        if type(action) is np.ndarray and action.shape == (4,) and action.dtype.char in "fd":
+            src = action  # only read (float32 is widened exactly, as by check_action)
         else:
-            a = check_action(action)
-            mu, alpha = action_to_command(a, self._thr)
-            nominal = np.empty(4)
-            nominal[0:2], nominal[2:4] = mu, alpha
-            applied = f.filter(self.env.unwrapped.s, nominal)
-            intervened = f.intervened
-            act = command_to_action(applied[0:2], applied[2:4], self._thr) if intervened else a
+            src = check_action(action)  # the errors of check_action; a fresh copy
+        # a and nominal are reported (fresh arrays of this step); the kernel writes the
+        # mapped-back applied action into the scratch self._act, copied when it is reported
+        a, nominal, act = np.empty(4), np.empty(4), self._act
+        b = f.buf
+        s = self._base.s
+        code, safe, flag, dt, viol = shield_step(
+            src, self._thr, s, f._cst, f.obstacles, f._estimates, f._full, b.work,
+            b.binding, f._mem, a, nominal, act,
+        )  # fmt: skip
+        if code == CODE_INACTIVE:
+            # the common case, the bookkeeping of RobustCBFFilter._book for CODE_INACTIVE
+            # inlined (tests/test_shield.py checks that the two agree)
+            f.n_steps += 1
+            f.intervened = f.found = f.fallback = False
+            f.status = STATUS_INACTIVE
+            f.solve_time = f.violation = 0.0
+            f.Delta_u = b.du_nom
+            obs, reward, terminated, truncated, info = self.env.step(a)
+            info[self.info_key] = ShieldReport({
+                "nominal_command": nominal,
+                "applied_command": nominal.copy(),
+                "intervened": False,
+                "qp_status": STATUS_INACTIVE,
+                "solve_time": 0.0,
+                "slack": 0.0,
+                "h": b.h.copy(),
+                "binding_estimate": b.binding.copy(),
+                "fallback": False,
+                "counters": {
+                    "steps": f.n_steps, "interventions": f.n_interventions,
+                    "fallbacks": f.n_fallback, "infeasible": f.n_infeasible,
+                    "solver_failures": f.n_failed,
+                },
+                "nominal_action": a,
+                "applied_action": a.copy(),
+            })  # fmt: skip
+            return obs, reward, terminated, truncated, info
+        if code == CODE_BAD_ACTION:
+            check_action(action)  # raises
+        applied = f._book(s, nominal, code, safe, flag, dt, viol)
+        intervened = f.intervened
+        if not intervened:
+            act = a
+        elif code in _KERNEL_OUT:
+            act = act.copy()  # the scratch: reported and passed on, so a fresh copy
+        else:  # the fallback LP ran in Python
+            act = command_to_action(applied[0:2], applied[2:4], self._thr)
+        return self._finish(act, a, nominal, applied, intervened)
+
+    def _step_python(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        f = self.filter
+        a = check_action(action)
+        mu, alpha = action_to_command(a, self._thr)
+        nominal = np.empty(4)
+        nominal[0:2], nominal[2:4] = mu, alpha
+        applied = f.filter(self._base.s, nominal)
+        intervened = f.intervened
+        act = command_to_action(applied[0:2], applied[2:4], self._thr) if intervened else a
+        return self._finish(act, a, nominal, applied, intervened)
+
+    def _finish(
+        self, act: np.ndarray, a: np.ndarray, nominal: np.ndarray, applied: np.ndarray,
+        intervened: bool,
+    ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:  # fmt: skip
+        f = self.filter
         obs, reward, terminated, truncated, info = self.env.step(act)
         # the report of RobustCBFFilter.info, built without its defensive copies: nominal,
         # a and a corrected applied/act are fresh arrays of this step
-        info[self.info_key] = {
-            "nominal_command": nominal,
-            "applied_command": applied if intervened else nominal.copy(),
-            "intervened": intervened,
-            "qp_status": f.status,
-            "solve_time": f.solve_time,
-            "slack": f.violation,
-            "h": f.buf.h.copy(),
-            "binding_estimate": f.buf.binding.copy(),
-            "fallback": f.fallback,
-            "counters": f.counters,
-            "nominal_action": a,
-            "applied_action": act if intervened else a.copy(),
-        }
+        info[self.info_key] = ShieldReport(
+            {
+                "nominal_command": nominal,
+                "applied_command": applied if intervened else nominal.copy(),
+                "intervened": intervened,
+                "qp_status": f.status,
+                "solve_time": f.solve_time,
+                "slack": f.violation,
+                "h": f.buf.h.copy(),
+                "binding_estimate": f.buf.binding.copy(),
+                "fallback": f.fallback,
+                "counters": f.counters,
+                "nominal_action": a,
+                "applied_action": act if intervened else a.copy(),
+            }
+        )
         return obs, reward, terminated, truncated, info

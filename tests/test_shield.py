@@ -164,3 +164,49 @@ def test_shielded_policy_filters_any_predict():
     assert ab.shape == (1, 4)
     with pytest.raises(SafetyFilterError):
         ShieldedPolicy(object(), env)
+
+
+def test_inactive_fast_path_books_like_the_filter():
+    """Shield.step's inlined bookkeeping of an inactive step equals RobustCBFFilter.filter's."""
+    env = Shield(ASVFerryEnv())
+    env.reset(seed=0)
+    f = env.filter
+    a = np.array([0.3, 0.3, 0.0, 0.0])
+    for _ in range(3):
+        s = env.unwrapped.s.copy()
+        _, _, _, _, info = env.step(a)
+        rep = info["shield"]
+        assert rep["qp_status"] == "inactive" and not rep["intervened"]
+        got = (f.intervened, f.status, f.found, f.fallback, f.solve_time, f.violation)
+        du, counters = f.Delta_u.copy(), f.counters
+        assert rep["counters"] == counters
+        ref = Shield(ASVFerryEnv())
+        ref.reset(seed=0)
+        g = ref.filter
+        out = g.filter(s, rep["nominal_command"])
+        assert np.array_equal(out, rep["applied_command"])
+        assert got == (g.intervened, g.status, g.found, g.fallback, g.solve_time, g.violation)
+        assert np.array_equal(du, g.Delta_u) and g.Delta_u is g.buf.du_nom
+        assert f.Delta_u is f.buf.du_nom
+
+
+def test_report_values_do_not_change_after_the_step():
+    """Every array of a step's report is its own: later steps (inactive or intervening, the
+    latter writing the shield's scratch action) leave it as it was returned."""
+    env = Shield(ASVFerryEnv())
+    env.reset(seed=0)
+    reps, snaps = [], []
+    for i in range(6):
+        if i == 2:
+            _heading_at_obstacle(env)
+        _, _, _, _, info = env.step(np.array([1.0, 1.0, 0.0, 0.0]))
+        rep = info["shield"]
+        reps.append(rep)
+        snaps.append({k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in rep.items()})
+    assert any(r["intervened"] for r in reps) and not reps[0]["intervened"]
+    for rep, snap in zip(reps, snaps, strict=True):
+        for k, v in snap.items():
+            assert np.array_equal(rep[k], v) if isinstance(v, np.ndarray) else rep[k] == v
+        arrays = [v for v in rep.values() if isinstance(v, np.ndarray)]
+        assert len({id(v) for v in arrays}) == len(arrays)  # no two keys share an array
+        assert all(v is not env._act for v in arrays)

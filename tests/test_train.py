@@ -354,3 +354,65 @@ def test_shipped_agent_finishes_the_paper_scenario_safely() -> None:
     assert res["t"] == pytest.approx(420.0) and res["termination"] == "time_limit"
     assert res["infeasible"] == 0
     json.dumps(res)
+
+
+def test_action_repeat_substep_protocol_keeps_the_episode_statistics():
+    """ActionRepeat(SafetyInfo) materialises info["safety"] once per agent step (the substep
+    protocol); it equals the per-physics-step SafetyInfo's after the same substeps, also at
+    an episode end inside an agent step, and the discarded substeps carry no "safety"."""
+    k = 7  # 5 s = 500 physics steps: the episode ends inside an agent step
+    rep = _collision_course(action_repeat=k, intervention_penalty=0.5)
+    ref = _collision_course(action_repeat=1, intervention_penalty=0.5)
+    assert type(rep.env.env).__name__ == "SafetyInfo" and hasattr(type(ref), "substep")
+    _, i_rep = rep.reset(seed=0)
+    _, i_ref = ref.reset(seed=0)
+    assert i_rep["safety"] == i_ref["safety"]
+    rng = np.random.default_rng(1)
+    done, n_agent = False, 0
+    while not done:
+        a = rng.uniform(-1.2, 1.2, 4).astype(np.float32)
+        _, r_rep, te, tr, i_rep = rep.step(a)
+        r_ref = 0.0
+        for _ in range(k):
+            _, r, te_ref, tr_ref, i_ref = ref.step(a)
+            r_ref += r
+            if te_ref or tr_ref:
+                break
+        assert (te, tr) == (te_ref, tr_ref)
+        assert r_rep == pytest.approx(r_ref / k, abs=1e-12)
+        assert i_rep["safety"] == i_ref["safety"]
+        assert i_rep["substeps"] == i_ref["safety"]["steps"] - n_agent * k
+        assert i_rep["intervention_penalty"] == i_ref["intervention_penalty"]
+        n_agent += 1
+        done = te or tr
+    assert i_rep["safety"]["interventions"] > 0 and i_rep["safety"]["steps"] == 500
+    # the protocol's discarded substeps: no "safety"; the final one and step(): a fresh dict
+    inner = rep.env.env
+    inner.reset(seed=0)
+    *_, i0 = inner.substep(np.zeros(4), False)
+    *_, i1 = inner.substep(np.zeros(4), True)
+    *_, i2 = inner.step(np.zeros(4))
+    assert "safety" not in i0 and i1["safety"]["steps"] == 2 and i2["safety"]["steps"] == 3
+    assert i1["safety"]["steps"] == 2  # not changed by the later step
+
+
+def test_agent_step_infos_deepcopy_independently():
+    """DummyVecEnv deep-copies every agent step's infos: the fast deepcopies of the shield
+    report and the safety statistics give equal, independent copies."""
+    import copy
+
+    env = _collision_course(action_repeat=5)
+    env.reset(seed=0)
+    for _ in range(20):
+        *_, info = env.step(np.array([1.0, 1.0, 0.0, 0.0], dtype=np.float32))
+    dup = copy.deepcopy([info])[0]
+    assert set(dup) == set(info) and type(dup["safety"]) is type(info["safety"])
+    assert isinstance(dup["shield"], dict) and isinstance(dup["safety"], dict)
+    assert dup["safety"] == info["safety"] and dup["safety"] is not info["safety"]
+    for key, v in info["shield"].items():
+        if isinstance(v, np.ndarray):
+            assert np.array_equal(dup["shield"][key], v) and dup["shield"][key] is not v
+        else:
+            assert dup["shield"][key] == v
+    assert dup["shield"]["counters"] is not info["shield"]["counters"]
+    assert pickle.loads(pickle.dumps(info))["shield"]["counters"] == info["shield"]["counters"]

@@ -5,9 +5,11 @@
 
 - accumulates the episode's safety statistics in ``info["safety"]`` (a fresh dict every step,
   so the last substep's info that :class:`~asv_gym.wrappers.ActionRepeat` returns carries the
-  episode totals so far): ``steps`` (physics steps), ``collisions`` (sum of ``info["cost"]``,
-  i.e. physics steps with some d_j < 0), ``interventions``, ``fallbacks``, ``infeasible`` and
-  ``solver_failures`` (the shield's counters), ``min_h`` (m, the smallest barrier value h (58)
+  episode totals so far; under ActionRepeat's substep protocol only the substep infos it
+  returns carry it, see :meth:`SafetyInfo.substep`): ``steps`` (physics steps),
+  ``collisions`` (sum of ``info["cost"]``, i.e. physics steps with some d_j < 0),
+  ``interventions``, ``fallbacks``, ``infeasible`` and ``solver_failures`` (the shield's
+  counters), ``min_h`` (m, the smallest barrier value h (58)
   seen, ``inf`` without a shield or obstacles), ``min_d`` (m, the smallest distance d_j (57))
   and ``penalty`` (the summed intervention penalty);
 - optionally subtracts the intervention penalty (training-only reward shaping)::
@@ -33,6 +35,7 @@ agent step's reward is the mean of its physics steps' rewards, bounded like the 
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any, SupportsFloat
 
@@ -41,7 +44,14 @@ import numpy as np
 
 from train.errors import ConfigError
 
-__all__ = ["SAFETY_COUNTERS", "RewardScale", "SafetyInfo", "TrackingBonus", "action_gap"]
+__all__ = [
+    "SAFETY_COUNTERS",
+    "RewardScale",
+    "SafetyInfo",
+    "SafetyStats",
+    "TrackingBonus",
+    "action_gap",
+]
 
 #: Additive per-episode counters of ``info["safety"]``.
 SAFETY_COUNTERS = (
@@ -82,6 +92,7 @@ class SafetyInfo(gym.Wrapper):
         self.intervention_penalty = _check_nonneg("intervention_penalty", intervention_penalty)
         self.info_key = info_key
         self._stats: dict[str, float] = {}
+        self._counters: dict[str, int] | None = None
         self._clear()
 
     def _clear(self) -> None:
@@ -90,16 +101,29 @@ class SafetyInfo(gym.Wrapper):
         self._stats["collisions"] = 0.0
         self._stats["min_h"] = math.inf
         self._stats["min_d"] = math.inf
+        self._counters = None
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
         self._clear()
         info = dict(info)
         self._stats["min_d"] = float(info.get("d_min", math.inf))
-        info["safety"] = dict(self._stats)
+        info["safety"] = SafetyStats(self._stats)
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        return self.substep(action, True)
+
+    def substep(
+        self, action: Any, last: bool
+    ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """``step`` under the substep protocol of :class:`asv_gym.wrappers.ActionRepeat`.
+
+        The statistics are updated every physics step; ``info["safety"]`` (and the shield's
+        cumulative counters copied into it) is materialised only when ``last`` is True or
+        the step terminates or truncates, i.e. in every info ActionRepeat returns. The other
+        substeps' infos, which ActionRepeat discards, carry no ``"safety"`` key.
+        """
         obs, reward, terminated, truncated, info = self.env.step(action)
         st = self._stats
         st["steps"] += 1
@@ -113,17 +137,43 @@ class SafetyInfo(gym.Wrapper):
                 if self.intervention_penalty > 0.0:
                     gap = action_gap(rep["applied_action"], rep["nominal_action"])
                     penalty = self.intervention_penalty * gap
-            c = rep["counters"]
-            st["fallbacks"] = c["fallbacks"]
-            st["infeasible"] = c["infeasible"]
-            st["solver_failures"] = c["solver_failures"]
+            self._counters = rep["counters"]  # cumulative: the latest is copied on report
             h = rep["h"]
             if len(h):
-                st["min_h"] = min(st["min_h"], float(np.min(h)))
+                # min over a few values: np.min's call overhead dominates, so min() of the
+                # list; a NaN (its sum is NaN) takes np.min's path, which propagates it
+                hl = h.tolist() if type(h) is np.ndarray else list(h)
+                t = sum(hl)
+                m = min(hl) if t == t else float(np.min(h))
+                st["min_h"] = min(st["min_h"], m)
         st["penalty"] += penalty
         info["intervention_penalty"] = penalty
-        info["safety"] = dict(st)
+        if last or terminated or truncated:
+            c = self._counters
+            if c is not None:
+                st["fallbacks"] = c["fallbacks"]
+                st["infeasible"] = c["infeasible"]
+                st["solver_failures"] = c["solver_failures"]
+            info["safety"] = SafetyStats(st)
         return obs, float(reward) - penalty, terminated, truncated, info
+
+
+class SafetyStats(dict):
+    """``info["safety"]``: a plain dict of numbers with a fast deepcopy (a shallow copy).
+
+    stable-baselines3's DummyVecEnv deep-copies every agent step's infos; the values are
+    immutable numbers, so a shallow copy is an independent copy (anything else: deepcopy).
+    """
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> dict[str, Any]:
+        if all(type(v) in (int, float, bool) for v in self.values()):
+            out = SafetyStats(self)
+        else:
+            out = SafetyStats({k: copy.deepcopy(v, memo) for k, v in self.items()})
+        memo[id(self)] = out
+        return out
 
 
 class RewardScale(gym.Wrapper):
