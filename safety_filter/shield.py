@@ -137,6 +137,19 @@ class Shield(gym.Wrapper):
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        return self.substep(action, True)
+
+    def substep(
+        self, action: Any, last: bool
+    ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """``step`` under the substep protocol of :class:`asv_gym.wrappers.ActionRepeat`.
+
+        With ``last`` False, on a step that neither terminates nor truncates and where the
+        QP was inactive (no intervention), the report is only ``{"intervened": False, "h":
+        h}`` with ``h`` a view of the filter's buffer, valid until the next step: for a
+        wrapper that consumes it at once (:class:`train.wrappers.SafetyInfo`); any other
+        step gets the full report of the module docstring.
+        """
         f = self.filter
         if f._mem is None or f._python_margin:
             return self._step_python(action)
@@ -163,6 +176,9 @@ class Shield(gym.Wrapper):
             f.solve_time = f.violation = 0.0
             f.Delta_u = b.du_nom
             obs, reward, terminated, truncated, info = self.env.step(a)
+            if not (last or terminated or truncated):
+                info[self.info_key] = {"intervened": False, "h": b.h}
+                return obs, reward, terminated, truncated, info
             info[self.info_key] = ShieldReport({
                 "nominal_command": nominal,
                 "applied_command": nominal.copy(),

@@ -210,3 +210,21 @@ def test_report_values_do_not_change_after_the_step():
         arrays = [v for v in rep.values() if isinstance(v, np.ndarray)]
         assert len({id(v) for v in arrays}) == len(arrays)  # no two keys share an array
         assert all(v is not env._act for v in arrays)
+
+
+def test_substep_protocol_short_report_only_for_discarded_inactive_substeps():
+    env = Shield(ASVFerryEnv())
+    env.reset(seed=0)
+    a = np.array([0.3, 0.3, 0.0, 0.0])
+    *_, i0 = env.substep(a, False)
+    assert set(i0["shield"]) == {"intervened", "h"} and not i0["shield"]["intervened"]
+    assert np.array_equal(i0["shield"]["h"], env.filter.buf.h)
+    *_, i1 = env.substep(a, True)
+    assert INFO_KEYS <= set(i1["shield"]) and i1["shield"]["counters"]["steps"] == 2
+    _heading_at_obstacle(env)
+    *_, i2 = env.substep(np.array([1.0, 1.0, 0.0, 0.0]), False)
+    assert i2["shield"]["intervened"] and INFO_KEYS <= set(i2["shield"])  # full when acting
+    rep = ActionRepeat(Shield(ASVFerryEnv()), 4)
+    rep.reset(seed=0)
+    *_, info = rep.step(a)
+    assert INFO_KEYS <= set(info["shield"]) and info["shield"]["counters"]["steps"] == 4

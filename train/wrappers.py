@@ -92,7 +92,6 @@ class SafetyInfo(gym.Wrapper):
         self.intervention_penalty = _check_nonneg("intervention_penalty", intervention_penalty)
         self.info_key = info_key
         self._stats: dict[str, float] = {}
-        self._counters: dict[str, int] | None = None
         self._clear()
 
     def _clear(self) -> None:
@@ -101,7 +100,6 @@ class SafetyInfo(gym.Wrapper):
         self._stats["collisions"] = 0.0
         self._stats["min_h"] = math.inf
         self._stats["min_d"] = math.inf
-        self._counters = None
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
@@ -122,9 +120,17 @@ class SafetyInfo(gym.Wrapper):
         The statistics are updated every physics step; ``info["safety"]`` (and the shield's
         cumulative counters copied into it) is materialised only when ``last`` is True or
         the step terminates or truncates, i.e. in every info ActionRepeat returns. The other
-        substeps' infos, which ActionRepeat discards, carry no ``"safety"`` key.
+        substeps' infos, which ActionRepeat discards, carry no ``"safety"`` key. The protocol
+        is passed on: an inner env with ``substep`` (:class:`~safety_filter.shield.Shield`)
+        gets the same ``last``, and its short report of such a substep (``"intervened"``,
+        ``"h"``) is read here at once; the counters come from the full report of the last.
         """
-        obs, reward, terminated, truncated, info = self.env.step(action)
+        env = self.env
+        sub = getattr(type(env), "substep", None)  # the shield's side of the protocol
+        if sub is None:
+            obs, reward, terminated, truncated, info = env.step(action)
+        else:
+            obs, reward, terminated, truncated, info = sub(env, action, last)
         st = self._stats
         st["steps"] += 1
         st["collisions"] += float(info.get("cost", 0.0))
@@ -137,7 +143,6 @@ class SafetyInfo(gym.Wrapper):
                 if self.intervention_penalty > 0.0:
                     gap = action_gap(rep["applied_action"], rep["nominal_action"])
                     penalty = self.intervention_penalty * gap
-            self._counters = rep["counters"]  # cumulative: the latest is copied on report
             h = rep["h"]
             if len(h):
                 # min over a few values: np.min's call overhead dominates, so min() of the
@@ -149,8 +154,8 @@ class SafetyInfo(gym.Wrapper):
         st["penalty"] += penalty
         info["intervention_penalty"] = penalty
         if last or terminated or truncated:
-            c = self._counters
-            if c is not None:
+            if rep is not None:  # a full report (the shield's side of the protocol)
+                c = rep["counters"]
                 st["fallbacks"] = c["fallbacks"]
                 st["infeasible"] = c["infeasible"]
                 st["solver_failures"] = c["solver_failures"]
