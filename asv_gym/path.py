@@ -3,8 +3,9 @@
 The path p_d(theta) = (x_d, y_d) passes through the waypoints; theta is the spline parameter,
 chosen as the cumulative chord length between waypoints (metres): |p_d'(theta)| = 1 on a
 straight leg and stays of order 1 on gentle curves (0.7-2.4 measured on a zig-zag path), and
-(37) divides it out, so u_d is the reference's ground speed either way. psi_d is the tangent angle (36). The path speed follows (37) and the speed reference
-u_d comes from the second-order filter (38). The reference state is
+(37) divides it out, so u_d is the reference's ground speed either way. psi_d is the
+tangent angle (36). The path speed follows (37) and the speed reference u_d comes from the
+second-order filter (38). The reference state is
 ``ref = (theta, u_d, u_d_dot)``; :func:`reference` turns it into eta_d, eta_d_dot and
 eta_d_ddot (36), (39), (40). The spline is built once with scipy; evaluation runs in numba.
 """
