@@ -57,7 +57,11 @@ from safety_filter.solve import (
 from safety_filter.solvers import DEFAULT_SOLVER, QPBackend, make_backend
 from safety_filter.solvers.base import STATUS_INFEASIBLE
 from safety_filter.solvers.daqp_backend import DaqpBackend, exitflag_status
-from safety_filter.solvers.daqp_compiled import DaqpBinding, compiled_available
+from safety_filter.solvers.daqp_compiled import (
+    DaqpBinding,
+    RebindsOnUnpickle,
+    compiled_available,
+)
 
 __all__ = ["RobustCBFFilter", "check_command"]
 
@@ -81,7 +85,7 @@ def check_command(cmd: object, name: str = "nominal command") -> np.ndarray:
     return a
 
 
-class RobustCBFFilter:
+class RobustCBFFilter(RebindsOnUnpickle):
     """The filter for one vessel, thruster set and static obstacles ((n, 3) rows x, y, r).
 
     After each :meth:`filter` call the attributes ``intervened``, ``status``, ``found``,
@@ -148,15 +152,6 @@ class RobustCBFFilter:
         self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
                                  x=b.x, lam=b.lam)  # fmt: skip
         self._mem = self._daqp.mem
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        state["_daqp"] = state["_mem"] = None  # raw addresses: rebuilt on load
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._bind()
 
     def reset_counters(self) -> None:
         self.n_steps = 0  # filtered samples

@@ -40,12 +40,16 @@ from safety_filter.solve import (
 from safety_filter.solvers import DEFAULT_SOLVER, QPBackend, make_backend
 from safety_filter.solvers.base import STATUS_INFEASIBLE
 from safety_filter.solvers.daqp_backend import DaqpBackend, exitflag_status
-from safety_filter.solvers.daqp_compiled import DaqpBinding, compiled_available
+from safety_filter.solvers.daqp_compiled import (
+    DaqpBinding,
+    RebindsOnUnpickle,
+    compiled_available,
+)
 
 __all__ = ["UnifiedQP"]
 
 
-class UnifiedQP:
+class UnifiedQP(RebindsOnUnpickle):
     """The QP (61a)-(61f) for a vessel, thrusters and static obstacles ((n, 3) rows).
 
     ``use_barrier=False`` drops the barrier rows (61d): the CLF-QP nominal controller.
@@ -119,15 +123,6 @@ class UnifiedQP:
         self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
                                  x=b.x, lam=b.lam)  # fmt: skip
         self._mem = self._daqp.mem
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        state["_daqp"] = state["_mem"] = None  # raw addresses: rebuilt on load
-        return state
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._bind()
 
     @property
     def y(self) -> np.ndarray:

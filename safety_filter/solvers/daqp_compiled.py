@@ -38,6 +38,7 @@ from numba.extending import intrinsic
 __all__ = [
     "VERIFIED_VERSIONS",
     "DaqpBinding",
+    "RebindsOnUnpickle",
     "compiled_available",
     "daqp_quadprog_bound",
     "probe",
@@ -166,6 +167,23 @@ def _library() -> ctypes.CDLL:
 
 def _pointer(a: np.ndarray | None) -> int | None:
     return None if a is None or a.size == 0 else a.ctypes.data
+
+
+class RebindsOnUnpickle:
+    """Mixin for owners of a :class:`DaqpBinding` in ``_daqp`` (and its block in ``_mem``):
+    raw addresses do not survive pickling, so they are dropped and ``_bind()`` rebuilds them."""
+
+    def _bind(self) -> None:
+        raise NotImplementedError
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_daqp"] = state["_mem"] = None  # raw addresses: rebuilt on load
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
 
 class DaqpBinding:
