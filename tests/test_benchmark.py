@@ -359,9 +359,9 @@ def test_ppo_rows_use_the_agent_loader_and_its_action_repeat(tmp_path: Path) -> 
     assert not bare.shielded and "shield" not in repr(bare.env).lower()
     from gymnasium.wrappers import TimeLimit
 
-    x = bare.env
-    while isinstance(x, gym.Wrapper):
-        assert not isinstance(x, TimeLimit)  # the env truncates itself at the duration
-        x = x.env
-    with_cap = make_env(settings, scenario=case.scenario, training=False)
-    assert "TimeLimit" in repr(with_cap)  # what the registration alone would add
+    for stack in (bare.env, make_env(settings, scenario=case.scenario, training=False)):
+        x = stack
+        while isinstance(x, gym.Wrapper):
+            if isinstance(x, TimeLimit):  # never shorter than the scenario: the env ends it
+                assert x._max_episode_steps * 0.01 >= case.scenario.duration
+            x = x.env

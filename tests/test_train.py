@@ -416,3 +416,19 @@ def test_agent_step_infos_deepcopy_independently():
             assert dup["shield"][key] == v
     assert dup["shield"]["counters"] is not info["shield"]["counters"]
     assert pickle.loads(pickle.dumps(info))["shield"]["counters"] == info["shield"]["counters"]
+
+
+def test_step_limit_follows_the_scenario_duration() -> None:
+    """A 440 s scenario runs past the registered 42,000-step TimeLimit (420 s at 0.01 s):
+    the env itself truncates at the duration, reason "time_limit" (the reference reaches
+    the end of the 450 m path only at about 457 s)."""
+    settings = EnvSettings(action_repeat=50, robust=None)
+    env = make_env(settings, scenario=benchmark_scenario(duration=440.0))
+    env.reset(seed=0)
+    steps, truncated, terminated, info = 0, False, False, {}
+    while not (truncated or terminated):
+        _, _, terminated, truncated, info = env.step(np.zeros(4, dtype=np.float32))
+        steps += 1
+    assert truncated and not terminated
+    assert info["termination"] == "time_limit"
+    assert env.unwrapped.t == pytest.approx(440.0)

@@ -32,6 +32,9 @@ from safety_filter.shield import Shield
 from train.errors import ConfigError
 from train.wrappers import RewardScale, SafetyInfo, TrackingBonus
 
+#: Physics sample of the env as built here (s): ASVFerry-v0's default, the paper's T.
+PHYSICS_DT = 0.01
+
 __all__ = [
     "ROBUST_TERMS",
     "EnvSettings",
@@ -206,12 +209,14 @@ def make_env(
     if changes:
         scenario = scenario.replace(**changes)
     randomization = parse_randomization(settings.randomization) if training else None
+    # The env ends itself at scenario.duration; the registered 42,000-step TimeLimit (420 s at
+    # 0.01 s) must not cut a longer scenario short, so the limit follows the duration.
     env = gym.make(
         settings.env_id,
         scenario=scenario,
         randomization=randomization,
         render_mode=render_mode,
-        max_episode_steps=None,
+        max_episode_steps=math.ceil(scenario.duration / PHYSICS_DT) + 1,
         disable_env_checker=True,
     )
     if settings.shielded:
