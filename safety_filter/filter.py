@@ -147,7 +147,8 @@ class RobustCBFFilter(RebindsOnUnpickle):
             return
         b = self.buf
         m = self.model
-        self._cst = filter_constants(m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.wdiag,
+        self._cst = filter_constants(m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.cbf.k_tau,
+                                     self.wdiag,
                                      self._always)  # fmt: skip
         self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
                                  x=b.x, lam=b.lam)  # fmt: skip
@@ -259,7 +260,7 @@ class RobustCBFFilter(RebindsOnUnpickle):
         m = self.model
         worst = shield_qp_arrays(
             s, cmd, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
-            self.cbf.phi, self._estimates, self._full, self.wdiag, b.Hq, b.f, b.A, b.bu, b.bl,
+            self.cbf.phi, self.cbf.k_tau, self._estimates, self._full, self.wdiag, b.Hq, b.f, b.A, b.bu, b.bl,
             b.h, b.binding, b.c, b.feas, b.du_nom,
         )  # fmt: skip
         if self._python_margin and b.n_obs:

@@ -68,10 +68,17 @@ class CBFParams:
 
     k: float = 20.0 / 3.0  # s, look-ahead gain of (58)
     phi: float = 0.1  # 1/s, slope of the linear extended class-K function sigma
+    #: s^2, thrust-lag gain (not in the paper; 0: the paper's barrier (58)). With k_tau > 0
+    #: the barrier includes the thruster state, h_tau = h + k_tau (J a_tau - a_b), see
+    #: :mod:`safety_filter.thrust_lag`.
+    k_tau: float = 0.0
 
     def __post_init__(self) -> None:
         _check_positive("k", self.k)
         _check_positive("phi", self.phi)
+        _check_finite("k_tau", self.k_tau)
+        if self.k_tau < 0.0:
+            raise ParameterError(f"k_tau must be >= 0 (s^2), got {self.k_tau!r}")
 
 
 @dataclass(frozen=True)

@@ -157,7 +157,7 @@ def unified_arrays(
     unified_qp_arrays(
         np.asarray(s, dtype=float), np.asarray(eta_d, dtype=float), np.asarray(z, dtype=float),
         model.M, model.M_inv, model.D_l, model.thr, float(T), obs, cbf.k, cbf.phi,
-        kernel_estimates(robust), kernel_full_params(robust), clf1.P, clf1.FP, clf2.P,
+        cbf.k_tau, kernel_estimates(robust), kernel_full_params(robust), clf1.P, clf1.FP, clf2.P,
         clf2.FP, clf1.gamma, clf2.gamma,
         np.array([weights.H1, weights.Omega_mu, weights.Omega_alpha, weights.W]),
         buf.Hq, buf.f, buf.A, buf.bu, buf.bl, buf.h, buf.binding, buf.c, buf.feas, buf.aux,
@@ -204,7 +204,7 @@ def filter_arrays(
     s = np.asarray(s, dtype=float)
     shield_qp_arrays(
         s, np.asarray(cmd_nom, dtype=float), model.M, model.M_inv, model.D_l, model.thr,
-        float(T), obs, cbf.k, cbf.phi, kernel_estimates(robust), kernel_full_params(robust),
+        float(T), obs, cbf.k, cbf.phi, cbf.k_tau, kernel_estimates(robust), kernel_full_params(robust),
         np.asarray(wdiag, dtype=float), buf.Hq, buf.f, buf.A, buf.bu, buf.bl, buf.h,
         buf.binding, buf.c, buf.feas, buf.du_nom,
     )  # fmt: skip

@@ -24,6 +24,7 @@ from safety_filter.clf import clf_terms_into
 from safety_filter.design_model import design_nu_dot_into, error_dynamics
 from safety_filter.mismatch_kernels import margin_kernel
 from safety_filter.robust import estimates_margin_row
+from safety_filter.thrust_lag import thrust_lag_terms
 
 __all__ = [
     "INF",
@@ -123,19 +124,27 @@ def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray
 
 @njit(cache=True)
 def _barrier_rows(
-    eta, nu, obs, k, phi, V_hat, rp, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, row0, nb,
-    h_out, bind_out, c_out, feas_out,
+    eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a, G, lo, hi,
+    A, bl, bu, row0, nb, h_out, bind_out, c_out, feas_out,
 ):  # fmt: skip
     """Fill one (61d) row per obstacle: L_gh Delta_u >= -L_fh - phi h - m, with
     m = min_i k J phi_i over the estimates V_hat, then (if ``rp`` is not empty) the "full"
     margin of :func:`packed_full_margin` subtracted in the order of
-    :func:`safety_filter.qp.apply_python_margins`."""
+    :func:`safety_filter.qp.apply_python_margins`. With k_tau > 0 the row is the thrust-lag
+    barrier's (:mod:`safety_filter.thrust_lag`): h, L_fh and L_gh of h_tau."""
     full = rp.shape[0] > 0
     ncol = A.shape[1]
     for j in range(obs.shape[0]):
         row = row0 + j
         Arow = A[row]
-        h, _d, J0, J1, _Jd0, _Jd1, Lfh = barrier_scalars(eta, nu, obs[j], k, a, G, Arow[:4])
+        h, _d, J0, J1, Jd0, Jd1, Lfh = barrier_scalars(eta, nu, obs[j], k, a, G, Arow[:4])
+        if k_tau > 0.0:
+            Ja, Jda, a_b, a_b_dot = thrust_lag_terms(J0, J1, Jd0, Jd1, mu0, alpha0, M_inv, thr)
+            h += k_tau * (Ja - a_b)
+            Lfh += k_tau * (Jda - a_b_dot)
+            scale = 1.0 + k_tau / (k * T)
+            for col in range(4):
+                Arow[col] *= scale
         c_out[j, 0], c_out[j, 1], c_out[j, 2] = k * J0, k * J1, k * 0.0  # c = dh/dnu = k J
         m, arg = estimates_margin_row(eta[2], nu, c_out[j, 0], c_out[j, 1], c_out[j, 2], V_hat,
                                       M, M_inv, D_l)  # fmt: skip
@@ -159,8 +168,8 @@ def _barrier_rows(
 
 @njit(cache=True)
 def unified_qp_arrays(
-    s, eta_d, z, M, M_inv, D_l, thr, T, obs, k, phi, V_hat, rp, P1, FP1, P2, FP2, gamma1, gamma2,
-    wts, Hq, f, A, bu, bl, h_out, bind_out, c_out, feas_out, aux,
+    s, eta_d, z, M, M_inv, D_l, thr, T, obs, k, phi, k_tau, V_hat, rp, P1, FP1, P2, FP2, gamma1,
+    gamma2, wts, Hq, f, A, bu, bl, h_out, bind_out, c_out, feas_out, aux,
 ):  # fmt: skip
     """Write the unified QP (61a)-(61f) at the plant state s (13,) into the buffers.
 
@@ -208,15 +217,15 @@ def unified_qp_arrays(
     bl[nb + 0] = -INF
     bu[nb + 1] = -gamma2 * V2 - LfV2
     bl[nb + 1] = -INF
-    _barrier_rows(eta, nu, obs, k, phi, V_hat, rp, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, 2, nb,
-                  h_out, bind_out, c_out, feas_out)  # fmt: skip
+    _barrier_rows(eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a,
+                  G, lo, hi, A, bl, bu, 2, nb, h_out, bind_out, c_out, feas_out)  # fmt: skip
     aux[0:3] = y
     aux[3], aux[4], aux[5], aux[6] = V1, V2, LfV1, LfV2
 
 
 @njit(cache=True)
 def shield_qp_arrays(
-    s, cmd_nom, M, M_inv, D_l, thr, T, obs, k, phi, V_hat, rp, wdiag, Hq, f, A, bu, bl,
+    s, cmd_nom, M, M_inv, D_l, thr, T, obs, k, phi, k_tau, V_hat, rp, wdiag, Hq, f, A, bu, bl,
     h_out, bind_out, c_out, feas_out, du_nom,
 ):  # fmt: skip
     """Write the filter QP at the plant state s for the nominal command cmd_nom (4,).
@@ -244,8 +253,8 @@ def shield_qp_arrays(
             Hq[i, j] = 0.0
         Hq[i, i] = 2.0 * wdiag[i]
         f[i] = -2.0 * wdiag[i] * du_nom[i]
-    _barrier_rows(eta, nu, obs, k, phi, V_hat, rp, M, M_inv, D_l, a, G, lo, hi, A, bl, bu, 0, 4,
-                  h_out, bind_out, c_out, feas_out)  # fmt: skip
+    _barrier_rows(eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a,
+                  G, lo, hi, A, bl, bu, 0, 4, h_out, bind_out, c_out, feas_out)  # fmt: skip
     worst = INF
     for j in range(obs.shape[0]):
         res = -bl[4 + j]

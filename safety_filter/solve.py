@@ -122,22 +122,22 @@ _THR = 9  # length of ThrusterParams.array()
 
 
 def filter_constants(model: object, thr: np.ndarray, T: float, k: float, phi: float,
-                     wdiag: np.ndarray, always: bool) -> np.ndarray:  # fmt: skip
+                     k_tau: float, wdiag: np.ndarray, always: bool) -> np.ndarray:  # fmt: skip
     """The filter's constants packed for :func:`filter_step`."""
     if thr.shape != (_THR,):
         raise ValueError(f"thruster array must have {_THR} entries, got {thr.shape}")
-    head = np.array([T, k, phi, float(always)])
+    head = np.array([T, k, phi, float(always), k_tau])
     parts = (head, wdiag, model.M, model.M_inv, model.D_l, thr)
     return np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=float)
 
 
 def unified_constants(model: object, thr: np.ndarray, T: float, k: float, phi: float,
-                      gamma1: float, gamma2: float, wts: np.ndarray, P1: np.ndarray,
+                      k_tau: float, gamma1: float, gamma2: float, wts: np.ndarray, P1: np.ndarray,
                       FP1: np.ndarray, P2: np.ndarray, FP2: np.ndarray) -> np.ndarray:  # fmt: skip
     """The unified QP's constants packed for :func:`unified_step`."""
     if thr.shape != (_THR,) or P1.shape != (6, 6) or P2.shape != (3, 3):
         raise ValueError("unexpected thruster array or CLF matrix shapes")
-    head = np.array([T, k, phi, gamma1, gamma2])
+    head = np.array([T, k, phi, gamma1, gamma2, k_tau])
     parts = (head, wts, model.M, model.M_inv, model.D_l, thr, P1, FP1, P2, FP2)
     return np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=float)
 
@@ -221,10 +221,10 @@ def filter_step(s, cmd, cst, obs, est, rp, w, binding, mem, build_only):
             return CODE_BAD_COMMAND, False, 0, 0.0, 0.0
     n_obs = obs.shape[0]
     Hq, f, A, bu, bl, h, c, feas, _, du_nom, _, _, _, _, _ = buffer_views(w, 4, n_obs, n_obs)
-    M, M_inv, D_l, thr, _ = _model(cst, 8)
+    M, M_inv, D_l, thr, _ = _model(cst, 9)
     worst = shield_qp_arrays(
-        s, cmd, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], est, rp, cst[4:8], Hq, f, A,
-        bu, bl, h, binding, c, feas, du_nom,
+        s, cmd, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], cst[4], est, rp, cst[5:9], Hq,
+        f, A, bu, bl, h, binding, c, feas, du_nom,
     )  # fmt: skip
     safe = worst >= 0.0 or n_obs == 0
     if build_only:
@@ -286,14 +286,14 @@ def unified_step(s, eta_d, z, cst, obs, est, rp, w, binding, mem, build_only):
     n_obs = obs.shape[0]
     m = 2 + n_obs
     Hq, f, A, bu, bl, h, c, feas, aux, _, _, _, _, _, _ = buffer_views(w, 6, m, n_obs)
-    M, M_inv, D_l, thr, o = _model(cst, 9)
+    M, M_inv, D_l, thr, o = _model(cst, 10)
     P1 = cst[o : o + 36].reshape((6, 6))
     FP1 = cst[o + 36 : o + 72].reshape((6, 6))
     P2 = cst[o + 72 : o + 81].reshape((3, 3))
     FP2 = cst[o + 81 : o + 90].reshape((3, 3))
     unified_qp_arrays(
-        s, eta_d, z, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], est, rp, P1, FP1, P2, FP2,
-        cst[3], cst[4], cst[5:9], Hq, f, A, bu, bl, h, binding, c, feas, aux,
+        s, eta_d, z, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], cst[5], est, rp, P1, FP1,
+        P2, FP2, cst[3], cst[4], cst[6:10], Hq, f, A, bu, bl, h, binding, c, feas, aux,
     )  # fmt: skip
     if build_only:
         return 0, 0, 0.0, 0.0

@@ -117,7 +117,7 @@ class UnifiedQP(RebindsOnUnpickle):
             return
         b, m = self.buf, self.model
         self._cst = unified_constants(
-            m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.clf1.gamma, self.clf2.gamma,
+            m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.cbf.k_tau, self.clf1.gamma, self.clf2.gamma,
             self._wts, self.clf1.P, self.clf1.FP, self.clf2.P, self.clf2.FP,
         )  # fmt: skip
         self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
@@ -168,7 +168,7 @@ class UnifiedQP(RebindsOnUnpickle):
         m = self.model
         unified_qp_arrays(
             s, eta_d, z, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
-            self.cbf.phi, self._estimates, self._full, self.clf1.P, self.clf1.FP, self.clf2.P,
+            self.cbf.phi, self.cbf.k_tau, self._estimates, self._full, self.clf1.P, self.clf1.FP, self.clf2.P,
             self.clf2.FP, self.clf1.gamma, self.clf2.gamma, self._wts, b.Hq, b.f, b.A, b.bu,
             b.bl, b.h, b.binding, b.c, b.feas, b.aux,
         )  # fmt: skip

@@ -1,0 +1,82 @@
+"""The thrust-lag term of the collision barrier: a barrier that includes the thruster state.
+
+The paper's barrier h = d + k d_dot (58) has relative degree one in the *applied* thrust,
+but the thrust itself is a state: it moves at most T mu_rate and T alpha_rate per sample
+(61f). A ferry at full thrust towards an obstacle needs 3-5 s to reverse it, and h does not
+see that time, so its row can become infeasible inside the actuator box (design note,
+``docs/robust_barrier.md``, Sections 5 and 9). The thrust-lag barrier
+
+    h_tau = h + k_tau (J a_tau - a_b)
+
+adds the along-J acceleration that the applied thrust gives, a_tau = M^-1 B(alpha0) mu0,
+measured from the largest braking acceleration the thrusters can give along J,
+
+    a_b(J) = mu_max sum_i |w_i|,  w_i = (g_0 - l_yi g_2, g_1 + l_xi g_2),  g = M^-T J^T,
+
+which bounds J a_tau from above (any thruster reaches mu_max in any direction), so
+h_tau <= h: the set {h_tau >= 0} lies inside {h >= 0}, by k_tau (a_b - J a_tau) metres,
+the more the thrust points at the obstacle. Its derivative has the thrust *rate* in it:
+
+    h_tau_dot = h_dot + k_tau (J_dot a_tau - a_b_dot) + (k_tau / T) J G Delta_u,
+
+with J a_tau after one sample = J a_tau + J G Delta_u (18), so the row of (61d) keeps its form
+L_fh + L_gh Delta_u >= -phi h - m with
+
+    h -> h_tau,  L_fh -> L_fh + k_tau (J_dot a_tau - a_b_dot),  L_gh -> (1 + k_tau/(k T)) L_gh.
+
+The current enters h_tau only through nu, exactly as in h (dh_tau/dnu = dh/dnu = k J): the
+robust terms of (61d) are unchanged. k_tau = 0 is the paper's barrier.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["thrust_lag_terms"]
+
+
+@njit(cache=True)
+def thrust_lag_terms(
+    J0: float, J1: float, Jd0: float, Jd1: float, mu0: np.ndarray, alpha0: np.ndarray,
+    M_inv: np.ndarray, thr: np.ndarray,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    """(J a_tau, J_dot a_tau, a_b, a_b_dot) (m/s^2, m/s^3) for the barrier row
+    J = (J0, J1, 0) and its time derivative J_dot = (Jd0, Jd1, 0), at the applied thrust
+    (mu0 (N), alpha0 (rad)); ``thr`` is :meth:`asv_gym.params.ThrusterParams.array`."""
+    f0 = 0.0
+    f1 = 0.0
+    f2 = 0.0
+    for i in range(2):  # tau = B(alpha0) mu0 (16)
+        ca, sa = math.cos(alpha0[i]), math.sin(alpha0[i])
+        f0 += ca * mu0[i]
+        f1 += sa * mu0[i]
+        f2 += (-thr[2 + i] * ca + thr[i] * sa) * mu0[i]
+    Ja = 0.0
+    Jda = 0.0
+    for c in range(3):  # J a_tau = g . tau with g = M^-T J^T
+        g = J0 * M_inv[0, c] + J1 * M_inv[1, c]
+        gd = Jd0 * M_inv[0, c] + Jd1 * M_inv[1, c]
+        tc = f0 if c == 0 else (f1 if c == 1 else f2)
+        Ja += g * tc
+        Jda += gd * tc
+    g0 = J0 * M_inv[0, 0] + J1 * M_inv[1, 0]
+    g1 = J0 * M_inv[0, 1] + J1 * M_inv[1, 1]
+    g2 = J0 * M_inv[0, 2] + J1 * M_inv[1, 2]
+    gd0 = Jd0 * M_inv[0, 0] + Jd1 * M_inv[1, 0]
+    gd1 = Jd0 * M_inv[0, 1] + Jd1 * M_inv[1, 1]
+    gd2 = Jd0 * M_inv[0, 2] + Jd1 * M_inv[1, 2]
+    mu_max = thr[5]
+    a_b = 0.0
+    a_b_dot = 0.0
+    for i in range(2):  # per thruster: force (Fx, Fy) at (l_x, l_y) -> g0 Fx + g1 Fy + g2 N
+        lx, ly = thr[i], thr[2 + i]
+        wx, wy = g0 - ly * g2, g1 + lx * g2
+        wdx, wdy = gd0 - ly * gd2, gd1 + lx * gd2
+        n = math.sqrt(wx * wx + wy * wy)
+        a_b += mu_max * n
+        if n > 1e-12:
+            a_b_dot += mu_max * (wx * wdx + wy * wdy) / n
+    return Ja, Jda, a_b, a_b_dot
