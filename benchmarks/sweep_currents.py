@@ -5,7 +5,7 @@ Usage::
 
     python -m benchmarks.sweep_currents                 # 72 directions x {0.5, 1.0, 1.1} m/s
     python -m benchmarks.sweep_currents --quick         # 12 directions x {1.0, 1.1} m/s
-    python -m benchmarks.sweep_currents --part shield   # shield runs and braking curves
+    python -m benchmarks.sweep_currents --part shield   # shield sweep and braking curves
     python -m benchmarks.sweep_currents --directions 36 --speeds 1.1 --workers 2
 
 Controller sweep: :func:`asv_gym.scenario.benchmark_scenario` (U_c, beta_c) closed loop with
@@ -14,12 +14,18 @@ term: collisions (min d < 0), min d and min h (worst, median), infeasible-barrie
 (max-effort fallback), position error |p - p_d| while d < 20 m (the avoidance), and the
 mean error over the last 30 s.
 
-Shield study: an obstacle of radius 13 m at the origin, the ferry on the -x axis heading
-straight at it (psi = 0) at speed V0 with both thrusters at mu0 = 500 N (alpha = 0), a current
-U_c towards the obstacle; nominal policy "adversarial" (full thrust ahead, always) or
-"random" (uniform command in the box, redrawn every 2 s). The braking curve is the distance
-the ferry needs to stop (ground speed 0) from V0 with the best of three braking manoeuvres
-under the force and rate limits; start states beyond it can avoid collision.
+Robust-term names take suffixes: "+aw" adds the anti-windup of
+:data:`benchmarks.controllers.ANTI_WINDUP` (controller sweep), "+lag" the thrust-lag barrier
+with k_tau = :data:`safety_filter.thrust_lag.K_TAU` (:mod:`safety_filter.thrust_lag`).
+
+Shield study (the same current sweep): an obstacle of radius 13 m at the origin, the ferry on
+the -x axis heading straight at it (psi = 0) at speed V0 (up to the path speed 1 m/s) with
+both thrusters at mu0 = 500 N (alpha = 0, full thrust at the obstacle), at the distance d0
+where its barrier is zero (h0 = 0: the hardest start state in the safe set), in the current
+(U_c, beta_c); nominal policy "adversarial" (full thrust ahead, always) or "random" (uniform
+command in the box, redrawn every 2 s), 120 s. The braking curve is the distance the ferry
+needs to stop (ground speed 0) from V0 with the best of three braking manoeuvres under the
+force and rate limits.
 """
 
 from __future__ import annotations
@@ -39,6 +45,24 @@ from asv_gym.state import STATE_SIZE, physics_step
 
 K_BARRIER = 20.0 / 3.0  # s, k of (58)
 R_OBS = 13.0  # m
+SHIELD_V0 = (0.0, 0.5, 1.0)  # m/s, start speeds of the shield study (up to the path speed)
+
+
+def parse_name(name: str) -> tuple[str, bool, bool]:
+    """(robust term, anti-windup, thrust lag) of a name such as "full+aw+lag"."""
+    robust, *variants = name.split("+")
+    unknown = set(variants) - {"aw", "lag"}
+    if unknown:
+        raise ValueError(f"unknown variant(s) {sorted(unknown)} in {name!r}; expected +aw, +lag")
+    return robust, "aw" in variants, "lag" in variants
+
+
+def cbf_params(lag: bool):
+    """The barrier parameters of a sweep name: the paper's (58) or the thrust-lag barrier."""
+    from safety_filter.params import CBFParams
+    from safety_filter.thrust_lag import K_TAU
+
+    return CBFParams(k_tau=K_TAU if lag else 0.0)
 
 
 # ----------------------------------------------------------------------------- controller
@@ -51,12 +75,13 @@ def run_controller(job: tuple[str, float, float]) -> dict[str, float | str]:
     from safety_filter.params import CLFParams
 
     name, U_c, beta_deg = job
-    robust, _, variant = name.partition("+")
-    clf = CLFParams(integrate_below=ANTI_WINDUP) if variant == "aw" else None
+    robust, aw, lag = parse_name(name)
+    clf = CLFParams(integrate_below=ANTI_WINDUP) if aw else None
     sc = benchmark_scenario(U_c=U_c, beta_c=math.radians(beta_deg))
     vessel, thr = VesselParams(), ThrusterParams()
     obs = obstacle_array(sc.obstacles)
-    pol = CLFCBFQP(vessel=vessel, thrusters=thr, obstacles=obs, robust=robust, clf=clf)
+    pol = CLFCBFQP(vessel=vessel, thrusters=thr, obstacles=obs, robust=robust, clf=clf,
+                   cbf=cbf_params(lag))  # fmt: skip
     tr = rollout(pol, sc, vessel, thr)
     h, d = barrier_values(tr.s, obs[0], K_BARRIER)
     err = np.hypot(tr.s[:, 0] - tr.eta_d[:, 0], tr.s[:, 1] - tr.eta_d[:, 1])
@@ -158,68 +183,93 @@ def braking_table(vessel: VesselParams, thr: ThrusterParams) -> tuple[str, dict]
 
 
 # ----------------------------------------------------------------------------- shield
+def _start_state(V0: float, d0: float, mu0: float) -> np.ndarray:
+    s = np.zeros(STATE_SIZE)
+    s[0] = -(R_OBS + d0)
+    s[3] = V0
+    s[6:8] = mu0
+    return s
+
+
+def boundary_distance(filt: object, V0: float, mu0: float) -> float:
+    """The start distance d0 (m) at which the filter's barrier is zero (h0 = 0), by bisection
+    (h grows with d0 for a fixed speed and thrust)."""
+    nom = np.array([mu0, mu0, 0.0, 0.0])
+    lo, hi = 0.0, 200.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        filt.filter(_start_state(V0, mid, mu0), nom)
+        lo, hi = (lo, mid) if filt.h[0] >= 0.0 else (mid, hi)
+    return hi
+
+
 def run_shield(job: tuple[str, str, float, float, float, int]) -> dict[str, float | str]:
-    """One shield run: nominal ``kind`` from distance d0 (m) at speed V0 (m/s), current U_c."""
+    """One shield run: nominal ``kind`` from the barrier's zero at speed V0 (m/s) with full
+    thrust at the obstacle, in the current (U_c m/s, beta_c deg), 120 s."""
     from safety_filter.filter import RobustCBFFilter
 
-    name, kind, d0, V0, U_c, seed = job
+    name, kind, V0, U_c, beta_deg, seed = job
+    robust, _, lag = parse_name(name)
     vessel, thr = VesselParams(), ThrusterParams()
     M, M_inv, D_l, dd = vessel.arrays()
     tha = thr.array()
     obs = np.array([[0.0, 0.0, R_OBS]])
-    filt = RobustCBFFilter(vessel, thr, obs, T=0.01, robust=name)
+    filt = RobustCBFFilter(vessel, thr, obs, T=0.01, robust=robust, cbf=cbf_params(lag))
+    d0 = boundary_distance(filt, V0, thr.mu_max)
+    filt.reset_counters()
     rng = np.random.default_rng(seed)
-    s = np.zeros(STATE_SIZE)
-    s[0] = -(R_OBS + d0)
-    s[3] = V0
-    s[6:8] = thr.mu_max
-    V_c = np.array([U_c, 0.0])
+    s = _start_state(V0, d0, thr.mu_max)
+    beta = math.radians(beta_deg)
+    V_c = U_c * np.array([math.cos(beta), math.sin(beta)])
     # the benchmark path only advances the reference state (unused by the filter)
     sc = benchmark_scenario()
     br, coef, spd = sc.path.breaks, sc.path.coef, sc.speed.array()
     eta_d = reference(br, coef, s[10:13])
     tau = np.zeros(3)
     nom = np.array([thr.mu_max, thr.mu_max, 0.0, 0.0])
-    min_d = math.inf
+    min_d, min_h = math.inf, math.inf
     for i in range(int(120.0 / 0.01)):
         if kind == "random" and i % 200 == 0:
             mu_n = rng.uniform(thr.mu_min, thr.mu_max, 2)
             nom = np.array([*mu_n, *rng.uniform(-np.pi, np.pi, 2)])
         cmd = filt.filter(s, nom)
+        min_h = min(min_h, float(filt.h[0]))
         physics_step(s, cmd, V_c, 0.01, M, M_inv, D_l, dd, tha, br, coef, spd, eta_d, tau)
         min_d = min(min_d, math.hypot(s[0], s[1]) - R_OBS)
     c = filt.counters
-    return {"name": name, "kind": kind, "d0": d0, "V0": V0, "U_c": U_c, "min_d": min_d,
-            "infeasible": c["infeasible"], "interventions": c["interventions"],
-            "steps": c["steps"]}  # fmt: skip
+    return {"name": name, "kind": kind, "d0": d0, "V0": V0, "U_c": U_c, "beta": beta_deg,
+            "min_d": min_d, "min_h": min_h, "infeasible": c["infeasible"],
+            "interventions": c["interventions"], "steps": c["steps"]}  # fmt: skip
 
 
-def shield_jobs(names: list[str], quick: bool) -> list[tuple]:
-    """Start states: V0 x d0 with h0 = d0 - k V0 >= 0, U_c in {0, 1} m/s."""
-    jobs = []
-    V0s = [0.5, 1.0, 1.5] if quick else [0.5, 1.0, 1.5, 2.0]
-    for name in names:
-        for U_c in (0.0, 1.0):
-            for V0 in V0s:
-                for extra in (0.0, 5.0, 15.0, 30.0):
-                    d0 = K_BARRIER * V0 + extra
-                    jobs.append((name, "adversarial", d0, V0, U_c, 0))
-                    jobs.append((name, "random", d0, V0, U_c, 1))
-    return jobs
+def shield_jobs(names: list[str], speeds: list[float], betas: list[float]) -> list[tuple]:
+    """Every name x nominal x V0 in SHIELD_V0 x current (U_c, beta_c)."""
+    return [(name, kind, V0, U_c, beta, seed)
+            for name in names for kind, seed in (("adversarial", 0), ("random", 1))
+            for V0 in SHIELD_V0 for U_c in speeds for beta in betas]  # fmt: skip
 
 
-def shield_table(rows: list[dict], curves: dict) -> str:
-    lines = [f"{'robust':>6} {'nominal':>11} {'U_c':>4} {'V0':>4} {'d0':>6} {'d_stop':>6} "
-             f"{'inside':>6} {'min d':>7} {'coll':>4} {'infeas':>6} {'interv %':>8}"]  # fmt: skip
-    for r in rows:
-        sp, ds = curves[(r["U_c"], 500.0)]
-        d_stop = float(np.interp(r["V0"], sp, ds))
-        lines.append(
-            f"{r['name']:>6} {r['kind']:>11} {r['U_c']:4.1f} {r['V0']:4.1f} {r['d0']:6.1f} "
-            f"{d_stop:6.1f} {('yes' if r['d0'] > d_stop else 'no'):>6} {r['min_d']:7.2f} "
-            f"{int(r['min_d'] < 0):4d} {r['infeasible']:6d} "
-            f"{100.0 * r['interventions'] / r['steps']:8.1f}"
-        )
+def shield_table(rows: list[dict], names: list[str]) -> str:
+    """Per robust name, nominal and V0: the start distance, collisions over the current
+    sweep, min d (worst, median), min h worst, infeasible samples and interventions."""
+    lines = [f"{'robust':>13} {'nominal':>11} {'V0':>4} {'d0':>6} {'runs':>4} {'coll':>4} "
+             f"{'min d worst':>11} {'min d med':>9} {'min h worst':>11} {'infeas tot':>10} "
+             f"{'infeas max':>10} {'interv %':>8}"]  # fmt: skip
+    for n in names:
+        for kind in ("adversarial", "random"):
+            for V0 in SHIELD_V0:
+                r = [x for x in rows if x["name"] == n and x["kind"] == kind and x["V0"] == V0]
+                if not r:
+                    continue
+                md = np.array([x["min_d"] for x in r])
+                inf = np.array([x["infeasible"] for x in r])
+                iv = sum(x["interventions"] for x in r) / sum(x["steps"] for x in r)
+                lines.append(
+                    f"{n:>13} {kind:>11} {V0:4.1f} {r[0]['d0']:6.2f} {len(r):4d} "
+                    f"{int((md < 0).sum()):4d} {md.min():11.2f} {np.median(md):9.2f} "
+                    f"{min(x['min_h'] for x in r):11.2f} {int(inf.sum()):10d} "
+                    f"{int(inf.max()):10d} {100.0 * iv:8.1f}"
+                )
     return "\n".join(lines)
 
 
@@ -228,7 +278,18 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--directions", type=int, default=72, help="current directions beta_c")
     ap.add_argument("--speeds", type=float, nargs="+", default=[0.5, 1.0, 1.1], help="U_c (m/s)")
-    ap.add_argument("--robust", nargs="+", default=["paper", "full"], help="robust term names")
+    ap.add_argument(
+        "--robust",
+        nargs="+",
+        default=["paper", "full"],
+        help="robust term names of the controller sweep (suffixes +aw, +lag)",
+    )
+    ap.add_argument(
+        "--shield-robust",
+        nargs="+",
+        default=["paper", "full", "full+lag"],
+        help="robust term names of the shield sweep (suffix +lag)",
+    )
     ap.add_argument("--quick", action="store_true", help="12 directions x {1.0, 1.1} m/s")
     ap.add_argument("--workers", type=int, default=2, help="processes")
     ap.add_argument("--part", choices=["controller", "shield", "all"], default="controller")
@@ -258,13 +319,21 @@ def main(argv: list[str] | None = None) -> None:
                     f.write(",".join(str(r[k]) for k in keys) + "\n")
     if a.part in ("shield", "all"):
         vessel, thr = VesselParams(), ThrusterParams()
-        text, curves = braking_table(vessel, thr)
+        text, _ = braking_table(vessel, thr)
         print("stopping distance (m), heading into a following current U_c, from mu0:")
         print(text)
-        jobs = shield_jobs(a.robust, a.quick)
+        names = a.shield_robust
+        jobs = shield_jobs(names, speeds, [-180.0 + 360.0 * i / n_dir for i in range(n_dir)])
+        t0 = time.perf_counter()
         with ctx.Pool(a.workers) as pool:
-            rows = pool.map(run_shield, jobs, chunksize=1)
-        print(shield_table(rows, curves))
+            rows = pool.map(run_shield, jobs, chunksize=4)
+        print(f"shield sweep: {n_dir} directions x U_c {speeds} x V0 {list(SHIELD_V0)}, "
+              f"{len(jobs)} runs, {time.perf_counter() - t0:.0f} s wall")  # fmt: skip
+        print(shield_table(rows, names))
+        for n in names:
+            bad = [(x["kind"], x["V0"], x["U_c"], x["beta"]) for x in rows
+                   if x["name"] == n and x["min_d"] < 0]  # fmt: skip
+            print(f"collisions ({n}): {len(bad)}" + (f", e.g. {bad[:6]}" if bad else ""))
 
 
 if __name__ == "__main__":

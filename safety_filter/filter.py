@@ -260,8 +260,8 @@ class RobustCBFFilter(RebindsOnUnpickle):
         m = self.model
         worst = shield_qp_arrays(
             s, cmd, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
-            self.cbf.phi, self.cbf.k_tau, self._estimates, self._full, self.wdiag, b.Hq, b.f, b.A, b.bu, b.bl,
-            b.h, b.binding, b.c, b.feas, b.du_nom,
+            self.cbf.phi, self.cbf.k_tau, self._estimates, self._full, self.wdiag, b.Hq, b.f,
+            b.A, b.bu, b.bl, b.h, b.binding, b.c, b.feas, b.du_nom,
         )  # fmt: skip
         if self._python_margin and b.n_obs:
             apply_python_margins(self.robust, s, b)

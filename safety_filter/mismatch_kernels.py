@@ -33,6 +33,7 @@ __all__ = [
     "linearisation_bound",
     "margin_kernel",
     "pack_vessel",
+    "sample_bounds",
     "sample_data_bound",
     "vartheta_full",
 ]
@@ -260,22 +261,13 @@ def _force_bounds(
 
 
 @njit(cache=True)
-def sample_data_bound(
-    nu: np.ndarray,
-    k: float,
-    rho_min: float,
-    U: float,
-    dt: float,
-    p: np.ndarray,
-    M_inv: np.ndarray,
-    tb: np.ndarray,
-) -> float:
-    """(dt / 2) sup |h_ddot| over one zero-order-hold sample, eqs. (S1)-(S6) (m/s).
-
-    h = d + k d_dot (58); the distance to the obstacle centre stays >= rho_min; tau is
-    constant over the sample with |tau_j| <= tb[j]; every current |V_c| <= U. The NED
-    acceleration is bounded in the form (S3), in which the kinematic and Coriolis terms
-    cancel up to the added-mass difference m22 - m11.
+def sample_bounds(
+    nu: np.ndarray, U: float, dt: float, p: np.ndarray, M_inv: np.ndarray, tb: np.ndarray
+) -> tuple[float, float, float, float, float]:
+    """Bounds over one zero-order-hold sample, eqs. (S1)-(S5): (V, r_b, a_n, j_n, r_dot_b) =
+    sup |p_dot| (m/s), sup |r| (rad/s), sup |p_ddot| (m/s^2), sup |p_dddot| (m/s^3) and
+    sup |r_dot| (rad/s^2), with |tau_j| <= tb[j] constant over the sample and every current
+    |V_c| <= U. All inf when the box (S1) does not close within one sample.
     """
     Mia = np.abs(M_inv)
     m11, m22, m23 = p[_M11], p[_M22], p[_M23]
@@ -295,7 +287,7 @@ def sample_data_bound(
             break
         eu, ev, er = 1.25 * dt * A0 + 1e-12, 1.25 * dt * A1 + 1e-12, 1.25 * dt * A2 + 1e-12
     if not ok:
-        return math.inf
+        return math.inf, math.inf, math.inf, math.inf, math.inf
     ub, vb, rb = u0 + eu, v0 + ev, r0 + er
     urb, vrb = ub + U, vb + U
     V = math.hypot(ub, vb)  # |p_dot|
@@ -328,6 +320,30 @@ def sample_data_bound(
     ad0 = G00 * F0 + G01 * F1 + G02 * F2  # |d a_b / dt| along nu_r_dot = M^-1 (tau - n)
     ad1 = G10 * F0 + G11 * F1 + G12 * F2
     j_n = math.hypot(ad0, ad1) + rb * a_n  # (S5): p_dddot = R2 (a_b_dot + r S a_b)
+    return V, rb, a_n, j_n, F2
+
+
+@njit(cache=True)
+def sample_data_bound(
+    nu: np.ndarray,
+    k: float,
+    rho_min: float,
+    U: float,
+    dt: float,
+    p: np.ndarray,
+    M_inv: np.ndarray,
+    tb: np.ndarray,
+) -> float:
+    """(dt / 2) sup |h_ddot| over one zero-order-hold sample, eqs. (S1)-(S6) (m/s).
+
+    h = d + k d_dot (58); the distance to the obstacle centre stays >= rho_min; tau is
+    constant over the sample with |tau_j| <= tb[j]; every current |V_c| <= U. The NED
+    acceleration is bounded in the form (S3), in which the kinematic and Coriolis terms
+    cancel up to the added-mass difference m22 - m11 (:func:`sample_bounds`).
+    """
+    V, _rb, a_n, j_n, _rd = sample_bounds(nu, U, dt, p, M_inv, tb)
+    if not math.isfinite(V):
+        return math.inf
     dd2 = a_n + V * V / rho_min  # |d_ddot|
     dd3 = j_n + 3.0 * V * a_n / rho_min + 3.0 * _CS2 * V * V * V / (rho_min * rho_min)
     # (S6): h_ddot = d_ddot + k d_dddot; half a sample of it suffices (docs, Lemma 3)

@@ -204,9 +204,9 @@ def filter_arrays(
     s = np.asarray(s, dtype=float)
     shield_qp_arrays(
         s, np.asarray(cmd_nom, dtype=float), model.M, model.M_inv, model.D_l, model.thr,
-        float(T), obs, cbf.k, cbf.phi, cbf.k_tau, kernel_estimates(robust), kernel_full_params(robust),
-        np.asarray(wdiag, dtype=float), buf.Hq, buf.f, buf.A, buf.bu, buf.bl, buf.h,
-        buf.binding, buf.c, buf.feas, buf.du_nom,
+        float(T), obs, cbf.k, cbf.phi, cbf.k_tau, kernel_estimates(robust),
+        kernel_full_params(robust), np.asarray(wdiag, dtype=float), buf.Hq, buf.f, buf.A,
+        buf.bu, buf.bl, buf.h, buf.binding, buf.c, buf.feas, buf.du_nom,
     )  # fmt: skip
     if python_margin(robust):
         apply_python_margins(robust, s, buf)

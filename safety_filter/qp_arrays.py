@@ -22,9 +22,9 @@ from numba import njit
 from safety_filter.cbf import barrier_scalars
 from safety_filter.clf import clf_terms_into
 from safety_filter.design_model import design_nu_dot_into, error_dynamics
-from safety_filter.mismatch_kernels import margin_kernel
+from safety_filter.mismatch_kernels import margin_kernel, sample_bounds
 from safety_filter.robust import estimates_margin_row
-from safety_filter.thrust_lag import thrust_lag_terms
+from safety_filter.thrust_lag import lag_sample_margin, thrust_lag_terms
 
 __all__ = [
     "INF",
@@ -123,6 +123,27 @@ def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray
 
 
 @njit(cache=True)
+def packed_lag_margin(nu: np.ndarray, rho: float, J0: float, J1: float, k_tau: float,
+                      rp: np.ndarray) -> float:  # fmt: skip
+    """:func:`safety_filter.thrust_lag.lag_sample_margin` with the bounds of the packed "full"
+    term (0 when its sample-data margin is off)."""
+    nd, nr = int(rp[0]), int(rp[1])
+    o = 2
+    p = rp[o : o + 19]
+    o += 19
+    M_inv = rp[o : o + 9].reshape((3, 3))
+    o += 9 + 2 * nd + 4 * nr + 2
+    thr = rp[o : o + 9]
+    tb = rp[o + 9 : o + 12]
+    flags = rp[o + 12 : o + 15]
+    cfg = rp[o + 15 : o + 19]
+    if flags[0] <= 0.0:
+        return 0.0
+    V, rb, a_n, _j, rd = sample_bounds(nu, cfg[3], cfg[0], p, M_inv, tb)
+    return lag_sample_margin(k_tau, cfg[0], J0, J1, rho, V, rb, a_n, rd, M_inv, thr)
+
+
+@njit(cache=True)
 def _barrier_rows(
     eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a, G, lo, hi,
     A, bl, bu, row0, nb, h_out, bind_out, c_out, feas_out,
@@ -164,6 +185,10 @@ def _barrier_rows(
             bl[nb + row] -= mf
             feas_out[j] += mf
             bind_out[j] = argf
+            if k_tau > 0.0:
+                ml = packed_lag_margin(nu, _d + obs[j, 2], J0, J1, k_tau, rp)
+                bl[nb + row] += ml
+                feas_out[j] -= ml
 
 
 @njit(cache=True)

@@ -26,6 +26,16 @@ L_fh + L_gh Delta_u >= -phi h - m with
 
 The current enters h_tau only through nu, exactly as in h (dh_tau/dnu = dh/dnu = k J): the
 robust terms of (61d) are unchanged. k_tau = 0 is the paper's barrier.
+
+Over one sample, with L = J a_tau - a_b and the thrust u0 -> u0 + Delta_u held on the sample,
+
+    L(t+T) - L(t) = T (J_dot a_tau - a_b_dot) + J G Delta_u + e,
+    |e| <= sum_i |w_i| (mu_bar da^2/2 + dmu da) + T |J_dot| |Delta a_tau|
+           + T^2/2 (|J_ddot| |a_tau| + |a_b_ddot|),
+
+(da = T alpha_rate, dmu = T mu_rate, the linearisation (18) of B(alpha) mu, the change of J
+during the sample and the curvature of J and a_b); :func:`lag_sample_margin` is k_tau |e| / T,
+subtracted from the row with the "full" robust term (docs, Section 9).
 """
 
 from __future__ import annotations
@@ -35,7 +45,11 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["thrust_lag_terms"]
+__all__ = ["K_TAU", "lag_sample_margin", "thrust_lag_terms"]
+
+#: s^2, the thrust-lag gain the shield sweep validates for milliAmpere (docs, Section 9):
+#: ``CBFParams(k_tau=K_TAU)``.
+K_TAU = 10.0
 
 
 @njit(cache=True)
@@ -80,3 +94,48 @@ def thrust_lag_terms(
         if n > 1e-12:
             a_b_dot += mu_max * (wx * wdx + wy * wdy) / n
     return Ja, Jda, a_b, a_b_dot
+
+
+@njit(cache=True)
+def _norms_2x2(a: float, b: float, c: float, d: float) -> tuple[float, float]:
+    """(largest, smallest) singular value of [[a, b], [c, d]]."""
+    s1 = a * a + b * b + c * c + d * d
+    det = abs(a * d - b * c)
+    root = math.sqrt(max(s1 * s1 - 4.0 * det * det, 0.0))
+    big = math.sqrt(0.5 * (s1 + root))
+    return big, (det / big if big > 0.0 else 0.0)
+
+
+@njit(cache=True)
+def lag_sample_margin(
+    k_tau: float, T: float, J0: float, J1: float, rho: float, V: float, rb: float, a_n: float,
+    rdot_b: float, M_inv: np.ndarray, thr: np.ndarray,
+) -> float:  # fmt: skip
+    """k_tau |e| / T (m/s): the sampled-data and linearisation error of the thrust-lag term
+    over one sample (module docstring). V, rb, a_n, rdot_b bound |p_dot|, |r|, |p_ddot|,
+    |r_dot| over the sample (:func:`safety_filter.mismatch_kernels.sample_bounds`); rho is
+    the distance to the obstacle centre (m) at the sample."""
+    if not (math.isfinite(V) and math.isfinite(a_n)):
+        return math.inf
+    mu_bar = max(abs(thr[4]), abs(thr[5]))
+    dmu, da = T * thr[6], T * thr[7]
+    rho_s = max(rho - T * V, 1e-3)  # the centre distance over the sample
+    n_dot = V / rho_s
+    Jd = n_dot + rb  # |J_dot|
+    Jdd = a_n / rho_s + 3.0 * n_dot * n_dot + 2.0 * rb * n_dot + rdot_b + rb * rb  # |J_ddot|
+    lin, da_tau, a_tau, abdd = 0.0, 0.0, 0.0, 0.0
+    for i in range(2):  # w_i = W_i (J0, J1); the 2-D thrust acceleration is W_i^T F_i
+        lx, ly = thr[i], thr[2 + i]
+        W00, W01 = M_inv[0, 0] - ly * M_inv[0, 2], M_inv[1, 0] - ly * M_inv[1, 2]
+        W10, W11 = M_inv[0, 1] + lx * M_inv[0, 2], M_inv[1, 1] + lx * M_inv[1, 2]
+        big, small = _norms_2x2(W00, W01, W10, W11)
+        w = math.hypot(W00 * J0 + W01 * J1, W10 * J0 + W11 * J1)
+        lin += w * (0.5 * mu_bar * da * da + dmu * da)  # (18), as in (E2)
+        da_tau += big * (dmu + mu_bar * da)
+        a_tau += big * mu_bar
+        if small > 0.0:
+            abdd += thr[5] * (big * Jdd + big * big * Jd * Jd / small)
+        else:
+            return math.inf
+    e = lin + T * Jd * da_tau + 0.5 * T * T * (Jdd * a_tau + abdd)
+    return k_tau * e / T

@@ -117,8 +117,8 @@ class UnifiedQP(RebindsOnUnpickle):
             return
         b, m = self.buf, self.model
         self._cst = unified_constants(
-            m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.cbf.k_tau, self.clf1.gamma, self.clf2.gamma,
-            self._wts, self.clf1.P, self.clf1.FP, self.clf2.P, self.clf2.FP,
+            m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.cbf.k_tau, self.clf1.gamma,
+            self.clf2.gamma, self._wts, self.clf1.P, self.clf1.FP, self.clf2.P, self.clf2.FP,
         )  # fmt: skip
         self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
                                  x=b.x, lam=b.lam)  # fmt: skip
@@ -168,9 +168,9 @@ class UnifiedQP(RebindsOnUnpickle):
         m = self.model
         unified_qp_arrays(
             s, eta_d, z, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
-            self.cbf.phi, self.cbf.k_tau, self._estimates, self._full, self.clf1.P, self.clf1.FP, self.clf2.P,
-            self.clf2.FP, self.clf1.gamma, self.clf2.gamma, self._wts, b.Hq, b.f, b.A, b.bu,
-            b.bl, b.h, b.binding, b.c, b.feas, b.aux,
+            self.cbf.phi, self.cbf.k_tau, self._estimates, self._full, self.clf1.P, self.clf1.FP,
+            self.clf2.P, self.clf2.FP, self.clf1.gamma, self.clf2.gamma, self._wts, b.Hq, b.f,
+            b.A, b.bu, b.bl, b.h, b.binding, b.c, b.feas, b.aux,
         )  # fmt: skip
         if self._python_margin and b.n_obs:
             apply_python_margins(self.robust, s, b)

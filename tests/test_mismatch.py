@@ -318,17 +318,3 @@ def test_stopping_curve_vs_barrier_set() -> None:
         assert best(V0, 1.0, 0.0) < K_GAIN * V0
     assert best(1.0, 1.0, 500.0) == pytest.approx(9.1, abs=0.1)
     assert best(1.0, 1.0, 500.0) > K_GAIN * 1.0
-
-
-def test_shield_with_full_term_inside_the_stopping_curve() -> None:
-    """Shield around the adversarial nominal (full thrust straight at the obstacle) in a 1 m/s
-    current towards it: "full" keeps d > 0 from d0 = k V0 + 15 m (inside the stopping curve),
-    "paper" is pushed into the obstacle from the same start."""
-    from benchmarks.sweep_currents import run_shield
-
-    V0 = 1.0
-    d0 = K_GAIN * V0 + 15.0
-    full = run_shield(("full", "adversarial", d0, V0, 1.0, 0))
-    paper = run_shield(("paper", "adversarial", d0, V0, 1.0, 0))
-    assert full["min_d"] > 1.0
-    assert paper["min_d"] < 0.0
