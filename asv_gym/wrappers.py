@@ -32,6 +32,13 @@ class ActionRepeat(gym.Wrapper):
     substep with ``last`` False that neither terminates nor truncates (of which only
     ``"cost"``, ``"d_min"`` and ``"collision"`` are read here before it is discarded) may
     omit what the wrapper materialises only for the returned info.
+
+    Delegation protocol: when the env directly inside defines ``repeat_step(action, n)``
+    (:class:`train.wrappers.SafetyInfo`, which runs the substeps in one compiled loop when
+    the chain below allows it), it is called first; a result other than None is returned as
+    is, and must be exactly what the loop here would return (trajectory, summed reward,
+    termination and truncation at the same substep, the returned info). None means nothing
+    was done, and the loop here runs.
     """
 
     def __init__(self, env: gym.Env, repeat: int) -> None:
@@ -41,6 +48,12 @@ class ActionRepeat(gym.Wrapper):
         self.repeat = int(repeat)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        env = self.env
+        fused = getattr(type(env), "repeat_step", None)
+        if fused is not None:
+            out = fused(env, action, self.repeat)
+            if out is not None:
+                return out
         total = 0.0
         cost = 0.0
         d_min = math.inf
@@ -49,7 +62,6 @@ class ActionRepeat(gym.Wrapper):
         obs: Any = None
         terminated = truncated = False
         info: dict[str, Any] = {}
-        env = self.env
         sub = getattr(type(env), "substep", None)
         last = self.repeat - 1
         for i in range(self.repeat):

@@ -179,33 +179,53 @@ class Shield(gym.Wrapper):
             if not (last or terminated or truncated):
                 info[self.info_key] = {"intervened": False, "h": b.h}
                 return obs, reward, terminated, truncated, info
-            info[self.info_key] = ShieldReport({
-                "nominal_command": nominal,
-                "applied_command": nominal.copy(),
-                "intervened": False,
-                "qp_status": STATUS_INACTIVE,
-                "solve_time": 0.0,
-                "slack": 0.0,
-                "h": b.h.copy(),
-                "binding_estimate": b.binding.copy(),
-                "fallback": False,
-                "counters": {
-                    "steps": f.n_steps, "interventions": f.n_interventions,
-                    "fallbacks": f.n_fallback, "infeasible": f.n_infeasible,
-                    "solver_failures": f.n_failed,
-                },
-                "nominal_action": a,
-                "applied_action": a.copy(),
-            })  # fmt: skip
+            info[self.info_key] = self._inactive_report(a, nominal)
             return obs, reward, terminated, truncated, info
+        return self._after_kernel(action, code, safe, flag, dt, viol, a, nominal)
+
+    def _inactive_report(self, a: np.ndarray, nominal: np.ndarray) -> ShieldReport:
+        """The full report of a step whose QP was inactive (a, nominal: this step's arrays).
+
+        Reads the filter's buffers and counters after the step's bookkeeping.
+        """
+        f = self.filter
+        b = f.buf
+        return ShieldReport({
+            "nominal_command": nominal,
+            "applied_command": nominal.copy(),
+            "intervened": False,
+            "qp_status": STATUS_INACTIVE,
+            "solve_time": 0.0,
+            "slack": 0.0,
+            "h": b.h.copy(),
+            "binding_estimate": b.binding.copy(),
+            "fallback": False,
+            "counters": {
+                "steps": f.n_steps, "interventions": f.n_interventions,
+                "fallbacks": f.n_fallback, "infeasible": f.n_infeasible,
+                "solver_failures": f.n_failed,
+            },
+            "nominal_action": a,
+            "applied_action": a.copy(),
+        })  # fmt: skip
+
+    def _after_kernel(
+        self, action: Any, code: int, safe: bool, flag: int, dt: float, viol: float,
+        a: np.ndarray, nominal: np.ndarray,
+    ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:  # fmt: skip
+        """The rest of a compiled step whose ``shield_step`` returned another code than
+        CODE_INACTIVE: bookkeeping, the env step and the full report (a, nominal: this
+        step's clipped action and nominal command, written by shield_step; the applied
+        action, if the kernel wrote it, is in the scratch ``self._act``)."""
+        f = self.filter
         if code == CODE_BAD_ACTION:
             check_action(action)  # raises
-        applied = f._book(s, nominal, code, safe, flag, dt, viol)
+        applied = f._book(self._base.s, nominal, code, safe, flag, dt, viol)
         intervened = f.intervened
         if not intervened:
             act = a
         elif code in _KERNEL_OUT:
-            act = act.copy()  # the scratch: reported and passed on, so a fresh copy
+            act = self._act.copy()  # the scratch: reported and passed on, so a fresh copy
         else:  # the fallback LP ran in Python
             act = command_to_action(applied[0:2], applied[2:4], self._thr)
         return self._finish(act, a, nominal, applied, intervened)

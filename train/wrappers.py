@@ -42,6 +42,21 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from safety_filter.repeat import (
+    STOP_DONE,
+    STOP_SHIELD,
+    T_COLLISION,
+    T_COLLISIONS,
+    T_COST,
+    T_DMIN,
+    T_MIN_D,
+    T_MIN_H,
+    T_REWARD,
+    T_STEPS,
+    T_SUBSTEPS,
+    FusedChain,
+    new_tally,
+)
 from train.errors import ConfigError
 
 __all__ = [
@@ -86,11 +101,20 @@ class SafetyInfo(gym.Wrapper):
     """
 
     def __init__(
-        self, env: gym.Env, intervention_penalty: float = 0.0, info_key: str = "shield"
+        self,
+        env: gym.Env,
+        intervention_penalty: float = 0.0,
+        info_key: str = "shield",
+        fused: bool = True,
     ) -> None:
         super().__init__(env)
         self.intervention_penalty = _check_nonneg("intervention_penalty", intervention_penalty)
         self.info_key = info_key
+        if not isinstance(fused, (bool, np.bool_)):
+            raise ConfigError(f"fused must be a bool, got {fused!r}")
+        self.fused = bool(fused)
+        self._chain: FusedChain | None = None  # found on the first fused decision
+        self._chain_checked = False
         self._stats: dict[str, float] = {}
         self._clear()
 
@@ -131,6 +155,13 @@ class SafetyInfo(gym.Wrapper):
             obs, reward, terminated, truncated, info = env.step(action)
         else:
             obs, reward, terminated, truncated, info = sub(env, action, last)
+        return self._account(obs, reward, terminated, truncated, info, last)
+
+    def _account(
+        self, obs: Any, reward: SupportsFloat, terminated: bool, truncated: bool,
+        info: dict[str, Any], last: bool,
+    ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:  # fmt: skip
+        """The statistics and penalty of one inner step's result (see :meth:`substep`)."""
         st = self._stats
         st["steps"] += 1
         st["collisions"] += float(info.get("cost", 0.0))
@@ -154,13 +185,96 @@ class SafetyInfo(gym.Wrapper):
         st["penalty"] += penalty
         info["intervention_penalty"] = penalty
         if last or terminated or truncated:
-            if rep is not None:  # a full report (the shield's side of the protocol)
-                c = rep["counters"]
-                st["fallbacks"] = c["fallbacks"]
-                st["infeasible"] = c["infeasible"]
-                st["solver_failures"] = c["solver_failures"]
-            info["safety"] = SafetyStats(st)
+            self._materialise(info, rep)
         return obs, float(reward) - penalty, terminated, truncated, info
+
+    def _materialise(self, info: dict[str, Any], rep: Any) -> None:
+        """``info["safety"]`` (the shield's cumulative counters from its full report)."""
+        st = self._stats
+        if rep is not None:
+            c = rep["counters"]
+            st["fallbacks"] = c["fallbacks"]
+            st["infeasible"] = c["infeasible"]
+            st["solver_failures"] = c["solver_failures"]
+        info["safety"] = SafetyStats(st)
+
+    def repeat_step(
+        self, action: Any, n: int
+    ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]] | None:
+        """ActionRepeat's whole decision of ``n`` substeps in the fused loop, or None.
+
+        The delegation protocol of :class:`asv_gym.wrappers.ActionRepeat`: the result is
+        what ActionRepeat's own loop over :meth:`substep` returns (the same trajectory,
+        rewards, episode end, statistics and returned info), computed by
+        :class:`safety_filter.repeat.FusedChain` (see that module). None (nothing done) when
+        ``fused`` is off, the chain below is not the fusable stack, or the action is not a
+        float array of shape (4,); ActionRepeat then steps substep by substep.
+        """
+        if not self.fused:
+            return None
+        chain = self._chain
+        if chain is None:
+            if self._chain_checked:
+                return None
+            self._chain_checked = True
+            chain = self._chain = FusedChain.find(self.env, self.info_key)
+            if chain is None:
+                return None
+        if (
+            not (type(action) is np.ndarray and action.shape == (4,) and action.dtype.char in "fd")
+            or not chain.ready()
+        ):
+            return None
+        st = self._stats
+        tally = new_tally()
+        tally[T_STEPS], tally[T_COLLISIONS] = st["steps"], st["collisions"]
+        tally[T_MIN_D], tally[T_MIN_H] = st["min_d"], st["min_h"]
+        k = 0
+        while True:
+            out = chain.run(action, n - k, tally)
+            k += out[0]
+            stop = out[1]
+            if stop == STOP_DONE:
+                obs, terminated, truncated, info = chain.last_info(out)
+                self._untally(tally)
+                info["intervention_penalty"] = 0.0
+                self._materialise(info, info.get(self.info_key))
+                break
+            # a substep the loop cannot do: Python's path (an active shield, a bad action)
+            self._untally(tally)
+            last = k == n - 1
+            if stop == STOP_SHIELD:
+                res = chain.finish_shield(action, out, last)
+            else:
+                res = self.env.step(action)  # raises the env's error
+            obs, r, terminated, truncated, info = self._account(*res, last)
+            tally[T_STEPS], tally[T_COLLISIONS] = st["steps"], st["collisions"]
+            tally[T_MIN_D], tally[T_MIN_H] = st["min_d"], st["min_h"]
+            # ActionRepeat's sums, as its loop adds them
+            tally[T_REWARD] += float(r)
+            cost = float(info.get("cost", 0.0))
+            tally[T_COST] += cost
+            tally[T_DMIN] = min(tally[T_DMIN], float(info.get("d_min", math.inf)))
+            if bool(info.get("collision", False)):
+                tally[T_COLLISION] = 1.0
+            tally[T_SUBSTEPS] += 1.0
+            k += 1
+            if terminated or truncated or k == n:
+                break
+        info = dict(info)
+        info["cost"] = float(tally[T_COST])
+        info["d_min"] = float(tally[T_DMIN])
+        info["collision"] = bool(tally[T_COLLISION])
+        info["substeps"] = int(tally[T_SUBSTEPS])
+        return obs, float(tally[T_REWARD]), terminated, truncated, info
+
+    def _untally(self, tally: np.ndarray) -> None:
+        """Write the fused loop's episode statistics back into the stats dict."""
+        st = self._stats
+        st["steps"] = int(tally[T_STEPS])
+        st["collisions"] = float(tally[T_COLLISIONS])
+        st["min_d"] = float(tally[T_MIN_D])
+        st["min_h"] = float(tally[T_MIN_H])
 
 
 class SafetyStats(dict):

@@ -1,0 +1,222 @@
+"""The fused action repeat (safety_filter.repeat) against the substep-by-substep path.
+
+Each test drives two copies of the same env stack with the same seeds and actions, one with
+``SafetyInfo.fused`` on (ActionRepeat delegates the decision to the compiled loop) and one
+with it off (ActionRepeat's own loop over the Python substeps), and requires identical
+results: observations, rewards, terminations and truncations, the returned infos (shield
+report and safety statistics included), the plant state and the filter's counters.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import pickle
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import asv_gym  # noqa: F401  (registers ASVFerry-v0)
+from asv_gym.errors import ActionError
+from asv_gym.obstacles import Circle
+from asv_gym.scenario import StartState, benchmark_scenario
+from asv_gym.wrappers import ActionRepeat
+from safety_filter.errors import CommandError
+from safety_filter.repeat import FusedChain
+from safety_filter.shield import Shield
+from train.envs import make_env
+from train.wrappers import SafetyInfo
+
+
+def _safety_info(env: gym.Env) -> SafetyInfo:
+    e: Any = env
+    while not isinstance(e, SafetyInfo):
+        e = e.env
+    return e
+
+
+def _pair(build: Any) -> tuple[gym.Env, gym.Env]:
+    fused, plain = build(), build()
+    _safety_info(plain).fused = False
+    assert _safety_info(fused).fused
+    return fused, plain
+
+
+def _same(x: Any, y: Any, where: str = "") -> None:
+    """Exact equality of two step results (dicts, arrays, numbers), NaN equal to NaN."""
+    assert type(x) is type(y), f"{where}: {type(x)} != {type(y)}"
+    if isinstance(x, dict):
+        assert list(x) == list(y), f"{where}: keys {list(x)} != {list(y)}"
+        for k in x:
+            _same(x[k], y[k], f"{where}.{k}")
+    elif isinstance(x, np.ndarray):
+        assert x.dtype == y.dtype and x.shape == y.shape, where
+        assert np.array_equal(x, y, equal_nan=True), f"{where}: {x} != {y}"
+    elif isinstance(x, float) and where.endswith("solve_time"):
+        # the QP solve time is measured wall-clock time: only "a solve or none" is the same
+        assert (x > 0.0) == (y > 0.0), f"{where}: {x!r} vs {y!r}"
+    elif isinstance(x, float):
+        assert x == y or (math.isnan(x) and math.isnan(y)), f"{where}: {x!r} != {y!r}"
+    elif isinstance(x, (tuple, list)):
+        assert len(x) == len(y), where
+        for i, (a, b) in enumerate(zip(x, y, strict=True)):
+            _same(a, b, f"{where}[{i}]")
+    else:
+        assert x == y, f"{where}: {x!r} != {y!r}"
+
+
+def _counters(env: gym.Env) -> tuple:
+    base = env.unwrapped
+    out: tuple = (base.step_count, base.t, base.s.tolist(), base.eta_d.tolist())
+    try:
+        f = env.get_wrapper_attr("filter")
+    except AttributeError:
+        return out
+    return (*out, f.n_steps, f.n_interventions, f.n_fallback, f.n_infeasible, f.n_failed,
+            f.status, f.intervened, f.fallback, f.solve_time > 0.0, f.violation)  # fmt: skip
+
+
+def _drive(
+    fused: gym.Env, plain: gym.Env, actions: Any, seed: int, max_steps: int, episodes: int = 1
+) -> dict[str, int]:
+    """Step both envs with the same actions until ``episodes`` episodes ended (or max_steps
+    agent steps); every result must be identical. Returns counts of what was exercised."""
+    seen = {"steps": 0, "episodes": 0, "interventions": 0, "fallbacks": 0, "early": 0}
+    _same(fused.reset(seed=seed), plain.reset(seed=seed), "reset")
+    for i in range(max_steps):
+        a = actions(i)
+        rf = fused.step(a)
+        rp = plain.step(a)
+        _same(rf, rp, f"step {i}")
+        _same(_counters(fused), _counters(plain), f"state {i}")
+        seen["steps"] += 1
+        info = rf[4]
+        if info.get("substeps", 0) < getattr(_action_repeat(fused), "repeat", 1):
+            seen["early"] += 1
+        if rf[2] or rf[3]:
+            seen["episodes"] += 1
+            st = info["safety"]
+            seen["interventions"] += st["interventions"]
+            seen["fallbacks"] += st["fallbacks"]
+            if seen["episodes"] >= episodes:
+                break
+            _same(fused.reset(), plain.reset(), "reset")
+    # the fused env really ran the compiled loop, the other one its Python substeps
+    assert _safety_info(fused)._chain is not None and _safety_info(plain)._chain is None
+    return seen
+
+
+def _action_repeat(env: gym.Env) -> Any:
+    e: Any = env
+    while not isinstance(e, ActionRepeat):
+        e = e.env
+    return e
+
+
+def _collision_course(**settings: Any) -> gym.Env:
+    """The ferry at 1.5 m/s heading for an obstacle 9 m ahead (5 s): the shield must act."""
+    sc = benchmark_scenario(
+        obstacles=(Circle(7.5, -12.99, 4.0),), start=StartState(nu=(1.5, 0.0, 0.0)), duration=5.0
+    )
+    return make_env(scenario=sc, **settings)
+
+
+def _random(seed: int, lo: float = -1.2, hi: float = 1.2) -> Any:
+    rng = np.random.default_rng(seed)
+    return lambda i: rng.uniform(lo, hi, 4).astype(np.float32)
+
+
+@pytest.mark.parametrize("penalty", [0.0, 0.5])
+def test_shielded_collision_course_identical(penalty: float) -> None:
+    """Interventions and fallbacks inside decisions, the 5 s end inside a decision (k = 7)."""
+    fused, plain = _pair(lambda: _collision_course(action_repeat=7, intervention_penalty=penalty))
+    assert FusedChain.find(_safety_info(fused).env) is not None
+    seen = _drive(fused, plain, _random(1), seed=0, max_steps=1000, episodes=3)
+    assert seen["episodes"] == 3 and seen["early"] >= 3
+    assert seen["interventions"] > 0
+
+
+def test_shielded_full_ahead_fallbacks_identical() -> None:
+    """Full ahead at the obstacle: infeasible rows and the max-effort fallback."""
+    fused, plain = _pair(lambda: _collision_course(action_repeat=10))
+    seen = _drive(fused, plain, lambda i: np.array([1.0, 1.0, 0.0, 0.0]), seed=0, max_steps=60)
+    assert seen["episodes"] == 1 and seen["interventions"] > 0 and seen["fallbacks"] > 0
+
+
+@pytest.mark.parametrize("robust", ["full", None])
+def test_training_stack_identical_over_episodes(robust: str | None) -> None:
+    """The training stack (randomised scenarios, the 40 m cross-track end, reward scale and
+    tracking bonus) over several episodes, ended by leaving the operating area."""
+    fused, plain = _pair(lambda: make_env(robust=robust, episode_seconds=60.0))
+    # a hard turn to one side: the ferry leaves the path and the episode ends early
+    seen = _drive(fused, plain, _random(3, -0.3, 1.0), seed=5, max_steps=3000, episodes=3)
+    assert seen["episodes"] == 3
+
+
+def test_unshielded_collisions_and_termination_on_collision_identical() -> None:
+    """A hand-built stack whose env ends on collision: the decision ends at that substep."""
+
+    def build() -> gym.Env:
+        sc = benchmark_scenario(
+            obstacles=(Circle(7.5, -12.99, 4.0),), start=StartState(nu=(1.5, 0.0, 0.0)),
+            duration=20.0,
+        )  # fmt: skip
+        env = gym.make("ASVFerry-v0", scenario=sc, terminate_on_collision=True)
+        return ActionRepeat(SafetyInfo(env), 10)
+
+    fused, plain = _pair(build)
+    a = np.array([1.0, 1.0, 0.0, 0.0], dtype=np.float32)
+    seen = _drive(fused, plain, lambda i: a, seed=0, max_steps=200, episodes=2)
+    assert seen["episodes"] == 2 and seen["early"] == 2
+
+
+def test_fused_env_pickles_mid_episode() -> None:
+    """A pickled fused env continues exactly like the original (SubprocVecEnv)."""
+    env = make_env(robust="full")
+    env.reset(seed=2)
+    act = _random(4)
+    for i in range(30):
+        env.step(act(i))
+    twin = pickle.loads(pickle.dumps(env))
+    actions = [act(i) for i in range(30, 80)]
+    for a in actions:
+        _same(env.step(a), twin.step(a))
+    assert _safety_info(twin)._chain is not None
+
+
+def test_infos_deepcopy_and_agree_with_the_step_path() -> None:
+    fused, plain = _pair(lambda: _collision_course(action_repeat=5))
+    fused.reset(seed=0)
+    plain.reset(seed=0)
+    a = np.array([0.5, 0.5, 0.1, -0.1], dtype=np.float32)
+    for _ in range(10):
+        rf, rp = fused.step(a), plain.step(a)
+    _same(copy.deepcopy(rf[4]), rp[4])
+
+
+def test_bad_actions_raise_as_before() -> None:
+    shielded = make_env(robust="full")
+    shielded.reset(seed=0)
+    with pytest.raises(CommandError):
+        shielded.step(np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32))
+    plain = make_env(robust=None)
+    plain.reset(seed=0)
+    with pytest.raises(ActionError):
+        plain.step(np.array([0.0, np.inf, 0.0, 0.0]))
+    assert plain.unwrapped.step_count == 0
+
+
+def test_unfusable_stacks_step_substep_by_substep() -> None:
+    """Another wrapper between SafetyInfo and the env, or rendering: no fused loop."""
+    env = gym.make("ASVFerry-v0")
+    extra = SafetyInfo(Shield(gym.wrappers.ClipAction(env), robust="full"))
+    assert FusedChain.find(extra.env) is None
+    wrapped = ActionRepeat(extra, 5)
+    wrapped.reset(seed=0)
+    *_, info = wrapped.step(np.zeros(4, dtype=np.float32))
+    assert info["substeps"] == 5 and info["safety"]["steps"] == 5
+    assert extra.repeat_step(np.zeros(4, dtype=np.float32), 5) is None
+    with pytest.raises(Exception, match="fused must be a bool"):
+        SafetyInfo(gym.make("ASVFerry-v0"), fused="yes")  # type: ignore[arg-type]
