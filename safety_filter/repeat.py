@@ -29,7 +29,8 @@ the returned info of the decision is rebuilt from the env's buffers after the lo
 (:meth:`FusedChain.last_info`), with the shield's full report of the last substep.
 
 The chain is fused only when it is exactly the stack above (no other wrapper, no render
-mode, a compiled DAQP filter without Python margins, the env reset); otherwise
+mode, a compiled DAQP filter without Python margins, the env reset; a PassiveEnvChecker is
+allowed once it has checked the first two steps); otherwise
 :meth:`FusedChain.find` or :meth:`FusedChain.ready` say no and the caller steps substep by
 substep. Not cached (``cache=True`` caches only invalidate on the defining file, and these
 kernels inline the filter and env kernels of other files).
@@ -42,7 +43,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.wrappers import OrderEnforcing, TimeLimit
+from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from numba import njit
 
 from asv_gym.env import ASVFerryEnv, _advance
@@ -184,14 +185,16 @@ class FusedChain:
     """The env chain below SafetyInfo that the fused loop can run (see the module docstring).
 
     ``shield`` is the :class:`~safety_filter.shield.Shield` (or None), ``time_limit`` the
-    TimeLimit (or None), ``order`` the OrderEnforcing (or None) and ``base`` the ASVFerryEnv.
+    TimeLimit (or None), ``order`` the OrderEnforcing (or None), ``base`` the ASVFerryEnv and
+    ``checker`` gymnasium's PassiveEnvChecker (or None; a pass-through once it has checked).
     """
 
     def __init__(
         self, shield: Shield | None, time_limit: TimeLimit | None, order: OrderEnforcing | None,
-        base: ASVFerryEnv,
+        base: ASVFerryEnv, checker: PassiveEnvChecker | None = None,
     ) -> None:  # fmt: skip
         self.shield, self.time_limit, self.order, self.base = shield, time_limit, order, base
+        self.checker = checker
         # the nominal action and command buffers of the last shielded run (see run)
         self._a, self._cmd = np.empty(4), np.empty(4)
 
@@ -199,11 +202,11 @@ class FusedChain:
     def find(cls, env: gym.Env, info_key: str = "shield") -> FusedChain | None:
         """The chain below a SafetyInfo whose inner env is ``env``, or None if not fusable.
 
-        Fusable: an optional Shield (with ``info_key``), then at most one TimeLimit and one
-        OrderEnforcing (any order), then an ASVFerryEnv whose ``step`` and ``_info`` are the
-        class's own; nothing else in between.
+        Fusable: an optional Shield (with ``info_key``), then at most one TimeLimit, one
+        OrderEnforcing and one PassiveEnvChecker (any order), then an ASVFerryEnv whose
+        ``step`` and ``_info`` are the class's own; nothing else in between.
         """
-        shield = time_limit = order = None
+        shield = time_limit = order = checker = None
         e: Any = env
         if type(e) is Shield:
             if e.info_key != info_key:
@@ -215,6 +218,8 @@ class FusedChain:
                 time_limit, e = e, e.env
             elif t is OrderEnforcing and order is None:
                 order, e = e, e.env
+            elif t is PassiveEnvChecker and checker is None:
+                checker, e = e, e.env
             else:
                 break
         if not isinstance(e, ASVFerryEnv):
@@ -222,7 +227,7 @@ class FusedChain:
         t = type(e)
         if t.step is not ASVFerryEnv.step or t._info is not ASVFerryEnv._info:
             return None
-        return cls(shield, time_limit, order, e)
+        return cls(shield, time_limit, order, e, checker)
 
     def ready(self) -> bool:
         """Whether the loop may run now (reset done, no rendering, a compiled filter)."""
@@ -230,6 +235,9 @@ class FusedChain:
             return False
         if self.base.render_mode is not None:
             return False
+        c = self.checker
+        if c is not None and not (c.checked_step and c.checked_data_reuse):
+            return False  # its checks of the first two steps run in the Python path
         sh = self.shield
         if sh is not None:
             f = sh.filter
