@@ -1,12 +1,14 @@
 """The benchmark's controller line-up: stable names and how each closed loop is built.
 
-A name is ``[shield(<robust>)+]<nominal>``: the nominal policy alone, or with the robust
+A name is ``[shield(<barrier>)+]<nominal>``: the nominal policy alone, or with the robust
 CBF shield (:class:`safety_filter.shield.Shield`, filtering every 0.01 s physics step) with
-the robust term ``"paper"`` (the paper's P estimates (27)) or ``"full"`` (the full-mismatch
-bound valid for every current direction). Nominal policies:
+the barrier ``"paper"`` (the paper's P estimates (27)), ``"full"`` (the full-mismatch bound
+valid for every current direction) or ``"full+lag"`` (the same with the thrust-lag barrier
+that includes the thruster state, :mod:`safety_filter.thrust_lag`); see
+:func:`safety_filter.named.barrier_config`. Nominal policies:
 
-- ``clf-cbf-qp/<robust>``: the paper's unified robust CLF-CBF-QP (61)
-  (:class:`baselines.clf_cbf_qp.CLFCBFQP`), robust term "paper", "full" or "none";
+- ``clf-cbf-qp/<barrier>``: the paper's unified robust CLF-CBF-QP (61)
+  (:class:`baselines.clf_cbf_qp.CLFCBFQP`), barrier "paper", "full", "full+lag" or "none";
   ``clf-cbf-qp/full+aw`` adds the anti-windup of :data:`ANTI_WINDUP` (not in the paper);
 - ``clf-qp``: the CLF-QP tracker alone, no barrier (:class:`baselines.clf_qp.CLFQP`);
 - ``dp-allocation``: decoupled DP PID + pseudo-inverse allocation
@@ -34,6 +36,7 @@ import numpy as np
 
 from asv_gym.env import ASVFerryEnv
 from asv_gym.scenario import Scenario
+from safety_filter.named import barrier_config
 from safety_filter.shield import Shield
 
 __all__ = [
@@ -56,8 +59,8 @@ RANDOM_HOLD = 2.0
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """One row of the benchmark: ``nominal`` policy kind, its ``robust`` term (CLF-CBF-QP
-    only) and the ``shield``'s robust term (None: no shield)."""
+    """One row of the benchmark: ``nominal`` policy kind, its barrier name ``robust``
+    (CLF-CBF-QP only) and the ``shield``'s barrier name (None: no shield)."""
 
     name: str
     nominal: str
@@ -98,15 +101,19 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         _spec("clf-cbf-qp", robust="paper"),
         _spec("clf-cbf-qp", robust="full"),
         _spec("clf-cbf-qp", robust="full", aw=True),
+        _spec("clf-cbf-qp", robust="full+lag"),
         _spec("clf-cbf-qp", robust="none"),
         _spec("clf-qp"),
         _spec("clf-qp", shield="paper"),
         _spec("clf-qp", shield="full"),
+        _spec("clf-qp", shield="full+lag"),
         _spec("dp-allocation"),
         _spec("ppo"),
         _spec("ppo", shield="full"),
+        _spec("ppo", shield="full+lag"),
         _spec("ppo", shield="paper"),
         _spec("random", shield="full"),
+        _spec("random", shield="full+lag"),
         _spec("random", shield="paper"),
     )
 }
@@ -190,12 +197,14 @@ def _model_based(spec: ControllerSpec, scenario: Scenario, seed: int) -> Rig:
 
     env: gym.Env = ASVFerryEnv(scenario=scenario)
     if spec.shield:
-        env = Shield(env, robust=spec.shield)
+        robust, cbf = barrier_config(spec.shield)
+        env = Shield(env, robust=robust, cbf=cbf)
     if spec.nominal == "clf-cbf-qp":
         from safety_filter.params import CLFParams
 
         clf = CLFParams(integrate_below=ANTI_WINDUP) if spec.anti_windup else None
-        pol: Any = CLFCBFQP(env, robust=spec.robust, clf=clf)
+        robust, cbf = barrier_config(spec.robust)
+        pol: Any = CLFCBFQP(env, robust=robust, cbf=cbf, clf=clf)
     elif spec.nominal == "clf-qp":
         pol = CLFQP(env)
     elif spec.nominal == "dp-allocation":

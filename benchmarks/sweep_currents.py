@@ -42,27 +42,22 @@ from asv_gym.params import ThrusterParams, VesselParams
 from asv_gym.path import reference
 from asv_gym.scenario import benchmark_scenario
 from asv_gym.state import STATE_SIZE, physics_step
+from safety_filter.named import barrier_config
+from safety_filter.params import CBFParams
 
 K_BARRIER = 20.0 / 3.0  # s, k of (58)
 R_OBS = 13.0  # m
 SHIELD_V0 = (0.0, 0.5, 1.0)  # m/s, start speeds of the shield study (up to the path speed)
 
 
-def parse_name(name: str) -> tuple[str, bool, bool]:
-    """(robust term, anti-windup, thrust lag) of a name such as "full+aw+lag"."""
+def parse_name(name: str) -> tuple[str, bool, CBFParams]:
+    """(robust term, anti-windup, barrier parameters) of a name such as "full+aw+lag"."""
     robust, *variants = name.split("+")
     unknown = set(variants) - {"aw", "lag"}
     if unknown:
         raise ValueError(f"unknown variant(s) {sorted(unknown)} in {name!r}; expected +aw, +lag")
-    return robust, "aw" in variants, "lag" in variants
-
-
-def cbf_params(lag: bool):
-    """The barrier parameters of a sweep name: the paper's (58) or the thrust-lag barrier."""
-    from safety_filter.params import CBFParams
-    from safety_filter.thrust_lag import K_TAU
-
-    return CBFParams(k_tau=K_TAU if lag else 0.0)
+    _, cbf = barrier_config(robust + ("+lag" if "lag" in variants else ""))
+    return robust, "aw" in variants, cbf
 
 
 # ----------------------------------------------------------------------------- controller
@@ -75,13 +70,13 @@ def run_controller(job: tuple[str, float, float]) -> dict[str, float | str]:
     from safety_filter.params import CLFParams
 
     name, U_c, beta_deg = job
-    robust, aw, lag = parse_name(name)
+    robust, aw, cbf = parse_name(name)
     clf = CLFParams(integrate_below=ANTI_WINDUP) if aw else None
     sc = benchmark_scenario(U_c=U_c, beta_c=math.radians(beta_deg))
     vessel, thr = VesselParams(), ThrusterParams()
     obs = obstacle_array(sc.obstacles)
     pol = CLFCBFQP(vessel=vessel, thrusters=thr, obstacles=obs, robust=robust, clf=clf,
-                   cbf=cbf_params(lag))  # fmt: skip
+                   cbf=cbf)  # fmt: skip
     tr = rollout(pol, sc, vessel, thr)
     h, d = barrier_values(tr.s, obs[0], K_BARRIER)
     err = np.hypot(tr.s[:, 0] - tr.eta_d[:, 0], tr.s[:, 1] - tr.eta_d[:, 1])
@@ -209,12 +204,12 @@ def run_shield(job: tuple[str, str, float, float, float, int]) -> dict[str, floa
     from safety_filter.filter import RobustCBFFilter
 
     name, kind, V0, U_c, beta_deg, seed = job
-    robust, _, lag = parse_name(name)
+    robust, _, cbf = parse_name(name)
     vessel, thr = VesselParams(), ThrusterParams()
     M, M_inv, D_l, dd = vessel.arrays()
     tha = thr.array()
     obs = np.array([[0.0, 0.0, R_OBS]])
-    filt = RobustCBFFilter(vessel, thr, obs, T=0.01, robust=robust, cbf=cbf_params(lag))
+    filt = RobustCBFFilter(vessel, thr, obs, T=0.01, robust=robust, cbf=cbf)
     d0 = boundary_distance(filt, V0, thr.mu_max)
     filt.reset_counters()
     rng = np.random.default_rng(seed)

@@ -75,8 +75,19 @@ def register_robust(name: str, factory: RobustFactory) -> None:
     _REGISTRY[name] = factory
 
 
+def _load_plugins() -> None:
+    """Import the modules that register the built-in strategies beyond this module's."""
+    for mod in _PLUGINS:
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise
+
+
 def robust_names() -> list[str]:
-    """The registered strategy names."""
+    """The registered strategy names (the built-in plugins included)."""
+    _load_plugins()
     return sorted(_REGISTRY)
 
 
@@ -90,12 +101,7 @@ def make_robust(
     if isinstance(params, str):
         params = RobustParams(name=params)
     if params.name not in _REGISTRY:
-        for mod in _PLUGINS:
-            try:
-                importlib.import_module(mod)
-            except ModuleNotFoundError as exc:
-                if exc.name != mod:
-                    raise
+        _load_plugins()
     try:
         factory = _REGISTRY[params.name]
     except KeyError:

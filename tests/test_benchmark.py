@@ -42,6 +42,8 @@ from benchmarks.suite import (  # noqa: E402
     paper_case,
     suite_cases,
 )
+from safety_filter.mismatch import FullMismatchBound  # noqa: E402
+from safety_filter.thrust_lag import K_TAU  # noqa: E402
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -181,20 +183,30 @@ def test_suite_is_seeded_prefix_stable_and_in_range() -> None:
 # ----------------------------------------------------------------------------- controllers
 def test_controller_names_and_selection() -> None:
     expected = {
-        "clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/full+aw", "clf-cbf-qp/none",
-        "clf-qp", "shield(paper)+clf-qp", "shield(full)+clf-qp", "dp-allocation", "ppo",
-        "shield(full)+ppo", "shield(paper)+ppo", "shield(full)+random", "shield(paper)+random",
+        "clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/full+aw", "clf-cbf-qp/full+lag",
+        "clf-cbf-qp/none", "clf-qp", "shield(paper)+clf-qp", "shield(full)+clf-qp",
+        "shield(full+lag)+clf-qp", "dp-allocation", "ppo", "shield(full)+ppo",
+        "shield(full+lag)+ppo", "shield(paper)+ppo", "shield(full)+random",
+        "shield(full+lag)+random", "shield(paper)+random",
     }  # fmt: skip
     assert set(CONTROLLERS) == expected
     got = [s.name for s in select_controllers(["clf-cbf-qp/*", "dp-allocation"])]
     assert got == [
-        "clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/full+aw", "clf-cbf-qp/none",
-        "dp-allocation",
+        "clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/full+aw", "clf-cbf-qp/full+lag",
+        "clf-cbf-qp/none", "dp-allocation",
     ]  # fmt: skip
     aw = build_rig(CONTROLLERS["clf-cbf-qp/full+aw"], paper_case(5.0).scenario, seed=0)
     assert aw.policy.qp.clf_params.integrate_below == ANTI_WINDUP
+    assert aw.policy.qp.cbf.k_tau == 0.0
+    lag = build_rig(CONTROLLERS["clf-cbf-qp/full+lag"], paper_case(5.0).scenario, seed=0)
+    assert lag.policy.qp.cbf.k_tau == K_TAU and isinstance(lag.policy.qp.robust, FullMismatchBound)
+    shield = build_rig(CONTROLLERS["shield(full+lag)+random"], paper_case(5.0).scenario, seed=0)
+    assert shield.env.filter.cbf.k_tau == K_TAU
     assert [s.name for s in select_controllers(["shield(full)+*"])] == [
         "shield(full)+clf-qp", "shield(full)+ppo", "shield(full)+random"
+    ]  # fmt: skip
+    assert [s.name for s in select_controllers(["shield(full+lag)+*"])] == [
+        "shield(full+lag)+clf-qp", "shield(full+lag)+ppo", "shield(full+lag)+random"
     ]  # fmt: skip
     with pytest.raises(ValueError, match=r"unknown controller 'lqr'.*clf-cbf-qp/paper"):
         select_controllers(["lqr"])

@@ -179,3 +179,14 @@ def test_shield_from_the_boundary_of_its_safe_set(V0: float) -> None:
     assert lag["min_d"] > 1.0
     assert plain["min_d"] < 0.0
     assert lag["d0"] > plain["d0"]  # the safe set shrinks by k_tau (a_b - J a_tau)
+
+
+def test_barrier_names() -> None:
+    """The named barrier configurations of the benchmark, sweeps and trainer."""
+    from safety_filter.named import barrier_config
+
+    assert barrier_config("full") == ("full", CBFParams())
+    assert barrier_config("paper+lag") == ("paper", CBFParams(k_tau=K_TAU))
+    for bad in ("full+aw", "fool", "full+lag+lag", "", 3):
+        with pytest.raises(ParameterError, match="barrier"):
+            barrier_config(bad)
