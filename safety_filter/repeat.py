@@ -50,20 +50,21 @@ from asv_gym.env import ASVFerryEnv, _advance
 from asv_gym.env import logger as env_logger
 from safety_filter.shield import Shield
 from safety_filter.solution import STATUS_INACTIVE
-from safety_filter.solve import CODE_INACTIVE, shield_step
+from safety_filter.solve import CODE_INACTIVE, CODE_INTERVENED, shield_step
 
 __all__ = ["TALLY_SIZE", "FusedChain", "new_tally"]
 
 # tally: the running sums the kernels update in place (float64)
 #: ActionRepeat's sums over the decision: reward, cost, min d (m), collision (0/1), substeps
 T_REWARD, T_COST, T_DMIN, T_COLLISION, T_SUBSTEPS = 0, 1, 2, 3, 4
-#: SafetyInfo's episode statistics: steps, collisions, min d (m), min h (m)
-T_STEPS, T_COLLISIONS, T_MIN_D, T_MIN_H = 5, 6, 7, 8
-TALLY_SIZE = 9
+#: SafetyInfo's episode statistics: steps, collisions, min d (m), min h (m), interventions,
+#: penalty
+T_STEPS, T_COLLISIONS, T_MIN_D, T_MIN_H, T_INTERVENTIONS, T_PENALTY = 5, 6, 7, 8, 9, 10
+TALLY_SIZE = 11
 
 # stop reasons of the kernels
 STOP_DONE = 0  # the n substeps ran, or the last one terminated or truncated
-STOP_SHIELD = 1  # shield_step returned another code than CODE_INACTIVE (before the env step)
+STOP_SHIELD = 1  # shield_step's code needs Python (see _shield_kernel; before the env step)
 STOP_ACTION = 2  # the env refused the action (not finite; nothing changed)
 
 _ENV_LOGGER = env_logger  # the env's logger (the non-finite state message)
@@ -78,14 +79,31 @@ def new_tally() -> np.ndarray:
 
 
 @njit(cache=False)
-def _account(aux: np.ndarray, code: int, h: np.ndarray, with_h: bool, tally: np.ndarray) -> None:
+def _gap(applied: np.ndarray, proposed: np.ndarray) -> float:
+    """:func:`train.wrappers.action_gap` (the same operations in the same order)."""
+    d0 = applied[0] - proposed[0]
+    d1 = applied[1] - proposed[1]
+    d2 = applied[2] - proposed[2]
+    d3 = applied[3] - proposed[3]
+    d2 = d2 - 2.0 * math.ceil((d2 - 1.0) / 2.0)
+    d3 = d3 - 2.0 * math.ceil((d3 - 1.0) / 2.0)
+    return (d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3) / 16.0
+
+
+@njit(cache=False)
+def _account(
+    aux: np.ndarray, code: int, h: np.ndarray, with_h: bool, intervened: bool, penalty: float,
+    tally: np.ndarray,
+) -> None:  # fmt: skip
     """One substep's sums (as ActionRepeat and SafetyInfo add them, in the same order)."""
     r = 0.0 if code == 4 else aux[_REWARD]
     d_min = aux[_D_MIN]
     collision = d_min < 0.0
     cost = 1.0 if collision else 0.0
-    # SafetyInfo.substep (no penalty: the shield did not intervene)
+    # SafetyInfo.substep
     tally[T_STEPS] += 1.0
+    if intervened:
+        tally[T_INTERVENTIONS] += 1.0
     tally[T_COLLISIONS] += cost
     if d_min < tally[T_MIN_D]:
         tally[T_MIN_D] = d_min
@@ -101,8 +119,9 @@ def _account(aux: np.ndarray, code: int, h: np.ndarray, with_h: bool, tally: np.
                 m = x
         if not nan and m < tally[T_MIN_H]:
             tally[T_MIN_H] = m
-    # ActionRepeat.step
-    tally[T_REWARD] += r
+    tally[T_PENALTY] += penalty
+    # ActionRepeat.step (of SafetyInfo's reward r - penalty)
+    tally[T_REWARD] += r - penalty
     tally[T_COST] += cost
     if d_min < tally[T_DMIN]:
         tally[T_DMIN] = d_min
@@ -135,7 +154,7 @@ def _plain_kernel(
         elapsed += 1
         env_trunc = step_count >= n_steps
         trunc = env_trunc or elapsed >= max_steps
-        _account(aux, tc, aux, False, tally)
+        _account(aux, tc, aux, False, False, 0.0, tally)
         i += 1
         if tc > 0 or trunc:
             break
@@ -144,41 +163,62 @@ def _plain_kernel(
 
 @njit(cache=False)
 def _shield_kernel(
-    n, a_in, thr_sh, cst, obs_sh, est, rp, work, binding, mem, h, a, cmd, act,
+    n, a_in, thr_sh, cst, obs_sh, est, rp, work, binding, mem, h, a, cmd, act, lam,
     s, eta_d, tau, V_c, dt, M, M_inv, D_l, d, thr, breaks, coef, spd, obstacles, w, cfg, aux,
     dist, obs, step_count, n_steps, elapsed, max_steps, tally,
 ):  # fmt: skip
     """Up to ``n`` shielded env steps with the action a_in; see the module docstring.
 
+    A substep whose QP was inactive applies the clipped action ``a``; one where the kernel
+    solved the QP and intervened (CODE_INTERVENED) applies the kernel's mapped-back ``act``,
+    counts the intervention and the penalty ``lam * gap(act, a)``. Any other code stops the
+    loop before that substep's env step (STOP_SHIELD).
+
     Returns (substeps, stop, termination code, env truncated, truncated, step_count,
-    elapsed, and shield_step's code, safe, exitflag, solve time, violation of the substep
-    that stopped the loop with STOP_SHIELD)."""
+    elapsed, interventions, and shield_step's code, safe, exitflag, solve time, violation,
+    and the penalty, of the substep that stopped the loop (STOP_SHIELD) or else of the last
+    substep run)."""
     tc = 0
     env_trunc = False
     trunc = False
     i = 0
+    n_int = 0
+    code, safe, flag, sdt, viol = CODE_INACTIVE, True, 0, 0.0, 0.0
+    pen = 0.0
     while i < n:
         code, safe, flag, sdt, viol = shield_step(
             a_in, thr_sh, s, cst, obs_sh, est, rp, work, binding, mem, a, cmd, act
         )
-        if code != CODE_INACTIVE:
-            return (i, STOP_SHIELD, tc, env_trunc, trunc, step_count, elapsed, code, safe, flag,
-                    sdt, viol)  # fmt: skip
+        pen = 0.0
+        if code == CODE_INACTIVE:
+            src = a
+            intervened = False
+        elif code == CODE_INTERVENED and not safe:
+            src = act
+            intervened = True
+            n_int += 1
+            if lam > 0.0:
+                pen = lam * _gap(act, a)
+        else:
+            return (i, STOP_SHIELD, tc, env_trunc, trunc, step_count, elapsed, n_int, code,
+                    safe, flag, sdt, viol, pen)  # fmt: skip
         tc = _advance(
-            a, s, eta_d, tau, V_c, dt, M, M_inv, D_l, d, thr, breaks, coef, spd, obstacles, w,
-            cfg, aux, dist, obs,
+            src, s, eta_d, tau, V_c, dt, M, M_inv, D_l, d, thr, breaks, coef, spd, obstacles,
+            w, cfg, aux, dist, obs,
         )  # fmt: skip
-        if tc < 0:  # cannot happen: a is the clipped finite action
-            return i, STOP_ACTION, tc, False, False, step_count, elapsed, 0, True, 0, 0.0, 0.0
+        if tc < 0:  # cannot happen: a and act are finite
+            return (i, STOP_ACTION, tc, False, False, step_count, elapsed, n_int, code, safe,
+                    flag, sdt, viol, pen)  # fmt: skip
         step_count += 1
         elapsed += 1
         env_trunc = step_count >= n_steps
         trunc = env_trunc or elapsed >= max_steps
-        _account(aux, tc, h, True, tally)
+        _account(aux, tc, h, True, intervened, pen, tally)
         i += 1
         if tc > 0 or trunc:
             break
-    return i, STOP_DONE, tc, env_trunc, trunc, step_count, elapsed, 0, True, 0, 0.0, 0.0
+    return (i, STOP_DONE, tc, env_trunc, trunc, step_count, elapsed, n_int, code, safe, flag,
+            sdt, viol, pen)  # fmt: skip
 
 
 class FusedChain:
@@ -195,8 +235,9 @@ class FusedChain:
     ) -> None:  # fmt: skip
         self.shield, self.time_limit, self.order, self.base = shield, time_limit, order, base
         self.checker = checker
-        # the nominal action and command buffers of the last shielded run (see run)
-        self._a, self._cmd = np.empty(4), np.empty(4)
+        # the nominal action and command buffers of the last shielded run, and the applied
+        # command of its last substep when it intervened (see run)
+        self._a, self._cmd, self._applied = np.empty(4), np.empty(4), np.empty(4)
 
     @classmethod
     def find(cls, env: gym.Env, info_key: str = "shield") -> FusedChain | None:
@@ -245,12 +286,14 @@ class FusedChain:
                 return False
         return True
 
-    def run(self, src: np.ndarray, n: int, tally: np.ndarray) -> tuple:
+    def run(self, src: np.ndarray, n: int, tally: np.ndarray, lam: float = 0.0) -> tuple:
         """Up to ``n`` substeps with the float action ``src`` (4,); syncs the Python state.
 
-        Returns the kernel's tuple (see :func:`_shield_kernel`, :func:`_plain_kernel`); after
-        STOP_SHIELD the shield's nominal action and command of the stopped substep are in
-        ``self.a`` / ``self.cmd`` (see :meth:`finish_shield`).
+        ``lam`` is SafetyInfo's intervention penalty weight. Returns the kernel's tuple (see
+        :func:`_shield_kernel`, :func:`_plain_kernel`). The filter's counters and state after
+        the substeps run are those of the step-by-step path; after STOP_SHIELD the stopped
+        substep is finished by :meth:`finish_shield`, after STOP_DONE :meth:`last_info`
+        gives the last substep's result.
         """
         base, tl = self.base, self.time_limit
         if tl is not None:
@@ -272,19 +315,27 @@ class FusedChain:
             self._a, self._cmd = a, cmd
             out = _shield_kernel(
                 n, src, sh._thr, f._cst, f.obstacles, f._estimates, f._full, b.work,
-                b.binding, f._mem, b.h, a, cmd, sh._act,
+                b.binding, f._mem, b.h, a, cmd, sh._act, lam,
                 base.s, base.eta_d, base.tau, base._V_c, base.dt, base._M, base._M_inv,
                 base._D_l, base._d, base._thr, base._breaks, base._coef, base._spd,
                 base.obstacles, base._w, base._cfg, base._aux, base._dist, base._obs,
                 base.step_count, base._n_steps, elapsed, max_steps, tally,
             )  # fmt: skip
-            k = out[0]
-            if k:  # the filter's bookkeeping of k inactive steps (Shield.substep's)
-                f.n_steps += k
-                f.intervened = f.found = f.fallback = False
-                f.status = STATUS_INACTIVE
-                f.solve_time = f.violation = 0.0
-                f.Delta_u = b.du_nom
+            k, n_int = out[0], out[7]
+            if k:
+                # the filter's bookkeeping of the k substeps run: the counters, and the state
+                # of the last one (RobustCBFFilter._book; Shield.substep's inactive case)
+                if out[1] == STOP_DONE and out[8] == CODE_INTERVENED:
+                    f.n_steps += k - 1
+                    f.n_interventions += n_int - 1
+                    self._applied = f._book(base.s, cmd, *out[8:13])
+                else:
+                    f.n_steps += k
+                    f.n_interventions += n_int
+                    f.intervened = f.found = f.fallback = False
+                    f.status = STATUS_INACTIVE
+                    f.solve_time = f.violation = 0.0
+                    f.Delta_u = b.du_nom
         k = out[0]
         if k:
             base.step_count = out[5]
@@ -293,26 +344,32 @@ class FusedChain:
                 tl._elapsed_steps = out[6]
         return out
 
-    def finish_shield(self, action: Any, out: tuple, last: bool) -> tuple:
+    def finish_shield(self, action: Any, out: tuple) -> tuple:
         """Finish the substep the shielded loop stopped at (STOP_SHIELD) as Shield.substep.
 
         Returns that substep's (obs, reward, terminated, truncated, info), with the shield's
         full report, from the env's Python step.
         """
-        code, safe, flag, dt, viol = out[7:12]
+        code, safe, flag, dt, viol = out[8:13]
         return self.shield._after_kernel(action, code, safe, flag, dt, viol, self._a, self._cmd)
 
     def last_info(self, out: tuple) -> tuple[np.ndarray, bool, bool, dict[str, Any]]:
         """(obs, terminated, truncated, info) of the last substep of a STOP_DONE run.
 
         ``info`` is what the env's step returned for it, with (shielded) the shield's full
-        report of an inactive step, as Shield.substep builds it.
+        report of that step, as Shield.substep builds it.
         """
         base = self.base
         tc, env_trunc, trunc = out[2], out[3], out[4]
         if tc == 4:
             _ENV_LOGGER.debug("non-finite plant state at t = %s s: %s", base.t, base.s)
         info = base._info(tc, env_trunc)
-        if self.shield is not None:
-            info[self.shield.info_key] = self.shield._inactive_report(self._a, self._cmd)
+        sh = self.shield
+        if sh is not None:
+            a, cmd = self._a, self._cmd
+            if out[8] == CODE_INTERVENED:
+                rep = sh._report(sh._act.copy(), a, cmd, self._applied, True)
+            else:
+                rep = sh._inactive_report(a, cmd)
+            info[sh.info_key] = rep
         return base._obs.copy(), tc > 0, trunc, info

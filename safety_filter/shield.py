@@ -245,11 +245,18 @@ class Shield(gym.Wrapper):
         self, act: np.ndarray, a: np.ndarray, nominal: np.ndarray, applied: np.ndarray,
         intervened: bool,
     ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:  # fmt: skip
-        f = self.filter
         obs, reward, terminated, truncated, info = self.env.step(act)
-        # the report of RobustCBFFilter.info, built without its defensive copies: nominal,
-        # a and a corrected applied/act are fresh arrays of this step
-        info[self.info_key] = ShieldReport(
+        info[self.info_key] = self._report(act, a, nominal, applied, intervened)
+        return obs, reward, terminated, truncated, info
+
+    def _report(
+        self, act: np.ndarray, a: np.ndarray, nominal: np.ndarray, applied: np.ndarray,
+        intervened: bool,
+    ) -> ShieldReport:  # fmt: skip
+        """The report of RobustCBFFilter.info, built without its defensive copies: nominal,
+        a and a corrected applied/act are fresh arrays of this step."""
+        f = self.filter
+        return ShieldReport(
             {
                 "nominal_command": nominal,
                 "applied_command": applied if intervened else nominal.copy(),
@@ -265,4 +272,3 @@ class Shield(gym.Wrapper):
                 "applied_action": act if intervened else a.copy(),
             }
         )
-        return obs, reward, terminated, truncated, info

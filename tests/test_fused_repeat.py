@@ -83,7 +83,8 @@ def _drive(
 ) -> dict[str, int]:
     """Step both envs with the same actions until ``episodes`` episodes ended (or max_steps
     agent steps); every result must be identical. Returns counts of what was exercised."""
-    seen = {"steps": 0, "episodes": 0, "interventions": 0, "fallbacks": 0, "early": 0}
+    seen = {"steps": 0, "episodes": 0, "interventions": 0, "fallbacks": 0, "early": 0,
+            "last_intervened": 0}  # fmt: skip
     _same(fused.reset(seed=seed), plain.reset(seed=seed), "reset")
     for i in range(max_steps):
         a = actions(i)
@@ -93,6 +94,7 @@ def _drive(
         _same(_counters(fused), _counters(plain), f"state {i}")
         seen["steps"] += 1
         info = rf[4]
+        seen["last_intervened"] += bool(info.get("shield", {}).get("intervened", False))
         if info.get("substeps", 0) < getattr(_action_repeat(fused), "repeat", 1):
             seen["early"] += 1
         if rf[2] or rf[3]:
@@ -135,7 +137,7 @@ def test_shielded_collision_course_identical(penalty: float) -> None:
     assert FusedChain.find(_safety_info(fused).env) is not None
     seen = _drive(fused, plain, _random(1), seed=0, max_steps=1000, episodes=3)
     assert seen["episodes"] == 3 and seen["early"] >= 3
-    assert seen["interventions"] > 0
+    assert seen["interventions"] > 0 and seen["last_intervened"] > 0
 
 
 def test_shielded_full_ahead_fallbacks_identical() -> None:

@@ -49,8 +49,10 @@ from safety_filter.repeat import (
     T_COLLISIONS,
     T_COST,
     T_DMIN,
+    T_INTERVENTIONS,
     T_MIN_D,
     T_MIN_H,
+    T_PENALTY,
     T_REWARD,
     T_STEPS,
     T_SUBSTEPS,
@@ -229,27 +231,29 @@ class SafetyInfo(gym.Wrapper):
         tally = new_tally()
         tally[T_STEPS], tally[T_COLLISIONS] = st["steps"], st["collisions"]
         tally[T_MIN_D], tally[T_MIN_H] = st["min_d"], st["min_h"]
+        tally[T_INTERVENTIONS], tally[T_PENALTY] = st["interventions"], st["penalty"]
         k = 0
         while True:
-            out = chain.run(action, n - k, tally)
+            out = chain.run(action, n - k, tally, self.intervention_penalty)
             k += out[0]
             stop = out[1]
             if stop == STOP_DONE:
                 obs, terminated, truncated, info = chain.last_info(out)
                 self._untally(tally)
-                info["intervention_penalty"] = 0.0
+                info["intervention_penalty"] = float(out[13]) if len(out) > 13 else 0.0
                 self._materialise(info, info.get(self.info_key))
                 break
             # a substep the loop cannot do: Python's path (an active shield, a bad action)
             self._untally(tally)
             last = k == n - 1
             if stop == STOP_SHIELD:
-                res = chain.finish_shield(action, out, last)
+                res = chain.finish_shield(action, out)
             else:
                 res = self.env.step(action)  # raises the env's error
             obs, r, terminated, truncated, info = self._account(*res, last)
             tally[T_STEPS], tally[T_COLLISIONS] = st["steps"], st["collisions"]
             tally[T_MIN_D], tally[T_MIN_H] = st["min_d"], st["min_h"]
+            tally[T_INTERVENTIONS], tally[T_PENALTY] = st["interventions"], st["penalty"]
             # ActionRepeat's sums, as its loop adds them
             tally[T_REWARD] += float(r)
             cost = float(info.get("cost", 0.0))
@@ -275,6 +279,8 @@ class SafetyInfo(gym.Wrapper):
         st["collisions"] = float(tally[T_COLLISIONS])
         st["min_d"] = float(tally[T_MIN_D])
         st["min_h"] = float(tally[T_MIN_H])
+        st["interventions"] = int(tally[T_INTERVENTIONS])
+        st["penalty"] = float(tally[T_PENALTY])
 
 
 class SafetyStats(dict):
