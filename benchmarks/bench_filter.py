@@ -18,7 +18,8 @@ Every figure is the median over ``--rounds`` repetitions (the machine may be sha
    ``ASVFerry-v0`` (``env.step`` + ``predict``) and on the plant core (``rollout``), for the
    robust terms "paper" and "full".
 
-A summary table of both robust variants closes the output.
+Every part times the barriers of :data:`VARIANTS` ("paper", "full" and "full+lag", the
+thrust-lag barrier of :mod:`safety_filter.thrust_lag`); a summary table closes the output.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from baselines.clf_qp import CLFQP
 from baselines.rollout import rollout
 from baselines.two_stage import TwoStage
 from safety_filter.filter import RobustCBFFilter
+from safety_filter.named import barrier_config
 from safety_filter.params import ShieldParams
 from safety_filter.shield import Shield
 
@@ -46,6 +48,9 @@ except ImportError:  # pragma: no cover
     daqp_quadprog_bound = None
 
 ROUNDS = 7
+
+#: The barriers timed: the paper's term, the full-mismatch term, the same with the thrust lag.
+VARIANTS = ("paper", "full", "full+lag")
 
 
 def _per_call(fn, items, repeat: int | None = None) -> float:
@@ -109,8 +114,10 @@ def _interleaved(fn_a, items_a, fn_b, items_b) -> tuple[float, float, float]:
 
 def bench_filter(v: VesselParams, th: ThrusterParams, obs: np.ndarray, items: list) -> dict:
     summary = {}
-    for robust in ("paper", "full"):
-        f = RobustCBFFilter(v, th, obs, params=ShieldParams(always_solve=True), robust=robust)
+    for robust in VARIANTS:
+        name, cbf = barrier_config(robust)
+        f = RobustCBFFilter(v, th, obs, params=ShieldParams(always_solve=True), robust=name,
+                            cbf=cbf)  # fmt: skip
         problems = []
         for s, c in items:
             f.filter(s, c)
@@ -147,11 +154,12 @@ def bench_filter(v: VesselParams, th: ThrusterParams, obs: np.ndarray, items: li
 def bench_shield(v: VesselParams, th: ThrusterParams, steps: int) -> dict:
     """Shield.step minus the inner env.step, with a CLF-QP agent through the scenario."""
     summary = {}
-    for robust in ("paper", "full"):
+    for robust in VARIANTS:
+        name, cbf = barrier_config(robust)
         for always in (False, True):
             per_round = []
             for _ in range(3):
-                env = Shield(ASVFerryEnv(vessel=v, thrusters=th), robust=robust,
+                env = Shield(ASVFerryEnv(vessel=v, thrusters=th), robust=name, cbf=cbf,
                              params=ShieldParams(always_solve=always))  # fmt: skip
                 inner = env.env
                 spent = [0.0]
@@ -187,9 +195,10 @@ def bench_closed_loop(v: VesselParams, th: ThrusterParams, steps: int) -> dict:
     sc = benchmark_scenario()
     obstacles = np.array([[o.x, o.y, o.radius] for o in sc.obstacles])
     summary = {}
-    for robust in ("paper", "full"):
+    for robust in VARIANTS:
+        name, cbf = barrier_config(robust)
         env = ASVFerryEnv(vessel=v, thrusters=th)
-        pol = CLFCBFQP(env, robust=robust)
+        pol = CLFCBFQP(env, robust=name, cbf=cbf)
         walls = []
         for _ in range(3):
             obs, _ = env.reset(seed=0)
@@ -205,7 +214,7 @@ def bench_closed_loop(v: VesselParams, th: ThrusterParams, steps: int) -> dict:
               f"{wall:.2f} s ({wall / steps * 1e6:.1f} us/step)")  # fmt: skip
         walls = []
         for _ in range(3):
-            ctl = CLFCBFQP(vessel=v, thrusters=th, obstacles=obstacles, robust=robust)
+            ctl = CLFCBFQP(vessel=v, thrusters=th, obstacles=obstacles, robust=name, cbf=cbf)
             walls.append(rollout(ctl, sc, v, th, steps=steps).wall_time)
         wall_core = float(np.median(walls))
         print(f"closed loop via rollout (plant core), robust={robust}: {steps} steps in "
@@ -227,10 +236,10 @@ def main() -> None:
     shd = bench_shield(v, th, min(args.steps, 22_000))
     loop = bench_closed_loop(v, th, args.steps)
     print(f"\nsummary (medians; {args.rounds} filter rounds, 3 Shield and closed-loop rounds)")
-    print(f"{'robust':<8}{'filter us/step':>16}{'/ daqp.solve':>14}{'Shield - env us':>17}"
+    print(f"{'robust':<9}{'filter us/step':>15}{'/ daqp.solve':>14}{'Shield - env us':>17}"
           f"{'(always_solve)':>16}{f'loop {args.steps} env s':>18}{'core s':>9}")  # fmt: skip
-    for robust in ("paper", "full"):
-        print(f"{robust:<8}{flt[robust]['filter_us']:>16.2f}{flt[robust]['ratio']:>14.2f}"
+    for robust in VARIANTS:
+        print(f"{robust:<9}{flt[robust]['filter_us']:>15.2f}{flt[robust]['ratio']:>14.2f}"
               f"{shd[(robust, False)]:>17.1f}{shd[(robust, True)]:>16.1f}"
               f"{loop[robust][0]:>18.2f}{loop[robust][1]:>9.2f}")  # fmt: skip
 
