@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from asv_gym.allocation import allocate, extended_thrust_matrix
 from asv_gym.params import ThrusterParams, VesselParams
 from baselines.plant_policy import PlantPolicy
 from safety_filter.errors import ParameterError
@@ -68,11 +69,7 @@ class DPAllocation(PlantPolicy):
         self.K_d = 2.0 * zeta * omega * Md
         self.K_i = self.K_p * omega / 10.0
         self.tau_i_max = tim
-        th = self.thrusters
-        self.B_e = np.array(
-            [[1.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 1.0],
-             [-th.l_y[0], th.l_x[0], -th.l_y[1], th.l_x[1]]]
-        )  # fmt: skip
+        self.B_e = extended_thrust_matrix(self.thrusters)
         self.B_e_pinv = np.linalg.pinv(self.B_e)
         self.z = np.zeros(3)  # integral of y (m s, m s, rad s)
         self.tau = np.zeros(3)  # last demanded generalised force (N, N, N m)
@@ -108,22 +105,12 @@ class DPAllocation(PlantPolicy):
         return self._allocate(tau, s[6:8], s[8:10])
 
     def _allocate(self, tau: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray) -> np.ndarray:
-        """(mu1, mu2, alpha1, alpha2) for tau by the extended-thrust pseudo-inverse."""
+        """(mu1, mu2, alpha1, alpha2) for tau by the extended-thrust pseudo-inverse
+        (:func:`asv_gym.allocation.allocate`), then the per-sample rate limits."""
         th = self.thrusters
-        f = self.B_e_pinv @ tau
-        cmd = np.empty(4)
+        cmd = allocate(tau, alpha0, self.B_e_pinv, th)
         dmu, dal = self.T * th.mu_rate, self.T * th.alpha_rate
         for i in range(2):
-            fx, fy = f[2 * i], f[2 * i + 1]
-            mag = math.hypot(fx, fy)
-            if mag < 1e-6:
-                mu, alpha = 0.0, alpha0[i]
-            else:
-                alpha = math.atan2(fy, fx)
-                mu = mag
-                if abs(_wrap(alpha - alpha0[i])) > 0.5 * math.pi:  # reverse: shorter turn
-                    alpha, mu = _wrap(alpha + math.pi), -mag
-            mu = min(max(mu, th.mu_min), th.mu_max)  # magnitude limits
-            cmd[i] = mu0[i] + min(max(mu - mu0[i], -dmu), dmu)  # rate limits
-            cmd[2 + i] = _wrap(alpha0[i] + min(max(_wrap(alpha - alpha0[i]), -dal), dal))
+            cmd[i] = mu0[i] + min(max(cmd[i] - mu0[i], -dmu), dmu)  # rate limits
+            cmd[2 + i] = _wrap(alpha0[i] + min(max(_wrap(cmd[2 + i] - alpha0[i]), -dal), dal))
         return cmd

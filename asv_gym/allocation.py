@@ -1,0 +1,105 @@
+"""Thrust allocation, and generalised-force actions for learning agents.
+
+The ferry's actions are thruster commands (mu_1, mu_2, alpha_1, alpha_2). A policy that
+thinks in body-frame forces tau = (X, Y, N) (N, N, N m) can use the extended-thrust
+allocation: with f = (f_1x, f_1y, f_2x, f_2y) the thrusters' force vectors,
+
+    tau = B_e f,   B_e = [[1, 0, 1, 0], [0, 1, 0, 1], [-l_y1, l_x1, -l_y2, l_x2]],
+
+the minimum-norm solution f = B_e^+ tau, then mu_i = |f_i|, alpha_i = atan2(f_iy, f_ix),
+reversing the force (mu_i < 0, alpha_i + pi) when that is the shorter azimuth turn from the
+thruster's present angle, and the magnitude limits. Rate limits are the thruster model's.
+
+:class:`ForceActions` wraps an ``ASVFerry-v0`` stack (with or without a shield, which still
+filters the resulting thruster commands) so that its action is a normalised tau in [-1, 1]^3.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from asv_gym.actions import command_to_action
+from asv_gym.errors import ActionError, ConfigError
+from asv_gym.params import ThrusterParams
+
+__all__ = ["ForceActions", "allocate", "extended_thrust_matrix", "force_limits"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    return a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
+
+
+def extended_thrust_matrix(thrusters: ThrusterParams) -> np.ndarray:
+    """B_e (3x4) of tau = B_e f for the thruster positions (l_x, l_y) (m)."""
+    lx, ly = thrusters.l_x, thrusters.l_y
+    return np.array(
+        [[1.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 1.0], [-ly[0], lx[0], -ly[1], lx[1]]]
+    )  # fmt: skip
+
+
+def force_limits(thrusters: ThrusterParams) -> np.ndarray:
+    """(X_max N, Y_max N, N_max N m): each axis alone at both thrusters' mu_max."""
+    lever = abs(thrusters.l_x[0]) + abs(thrusters.l_x[1])
+    return np.array([2.0 * thrusters.mu_max, 2.0 * thrusters.mu_max, thrusters.mu_max * lever])
+
+
+def allocate(
+    tau: np.ndarray, alpha0: np.ndarray, B_e_pinv: np.ndarray, thrusters: ThrusterParams
+) -> np.ndarray:
+    """Thruster command (mu1 N, mu2 N, alpha1 rad, alpha2 rad) for tau (3,) by f = B_e^+ tau
+    (module docstring), from the present azimuths alpha0 (2,) (rad); no rate limits."""
+    f = B_e_pinv @ tau
+    cmd = np.empty(4)
+    for i in range(2):
+        fx, fy = f[2 * i], f[2 * i + 1]
+        mag = math.hypot(fx, fy)
+        if mag < 1e-9:
+            mu, alpha = 0.0, float(alpha0[i])
+        else:
+            alpha, mu = math.atan2(fy, fx), mag
+            if abs(_wrap(alpha - alpha0[i])) > 0.5 * math.pi:  # reverse: shorter turn
+                alpha, mu = _wrap(alpha + math.pi), -mag
+        cmd[i] = min(max(mu, thrusters.mu_min), thrusters.mu_max)
+        cmd[2 + i] = alpha
+    return cmd
+
+
+class ForceActions(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
+    """Actions as normalised body-frame forces: tau = a * tau_max, a in [-1, 1]^3, mapped
+    to the thruster action of the wrapped env by :func:`allocate` at the present azimuths.
+
+    ``tau_max`` (N, N, N m) defaults to :func:`force_limits`. The wrapped env's actions stay
+    thruster commands, so a shield below this wrapper filters them as always.
+    """
+
+    def __init__(self, env: gym.Env, tau_max: tuple[float, float, float] | None = None) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, tau_max=tau_max)
+        gym.ActionWrapper.__init__(self, env)
+        base = env.unwrapped
+        self._thrusters: ThrusterParams = base.thruster_params
+        self._thr = self._thrusters.array()
+        limits = force_limits(self._thrusters) if tau_max is None else tau_max
+        lim = np.asarray(limits, dtype=float)
+        if lim.shape != (3,) or not np.all(np.isfinite(lim)) or np.any(lim <= 0.0):
+            raise ConfigError(
+                f"tau_max must be 3 finite positive values (N, N, N m), got {limits!r}"
+            )
+        self.tau_max = lim
+        self._pinv = np.linalg.pinv(extended_thrust_matrix(self._thrusters))
+        self._base = base
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+
+    def action(self, action: Any) -> np.ndarray:
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (3,) or not np.all(np.isfinite(a)):
+            raise ActionError(f"action must be 3 finite values in [-1, 1], got {action!r}")
+        tau = np.clip(a, -1.0, 1.0) * self.tau_max
+        cmd = allocate(tau, self._base.s[8:10], self._pinv, self._thrusters)
+        return command_to_action(cmd[0:2], cmd[2:4], self._thr).astype(np.float32)
