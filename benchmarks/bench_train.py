@@ -8,7 +8,13 @@ collection and the PPO update) per round. Rounds alternate between the configura
 background load; the figure is the median over rounds. Goals: shield / no shield >= 0.8; the
 faster VecEnv is the default.
 
+``--compare-fused`` adds the same configurations with ``env_wrapper.fused=false`` (each
+physics substep through the Python wrappers instead of the compiled loop of
+:mod:`safety_filter.repeat`), interleaved in the same rounds, for a before / after figure
+under the same load.
+
     python -m benchmarks.bench_train --steps 16384 --rounds 3
+    python -m benchmarks.bench_train --only dummy --compare-fused
 """
 
 from __future__ import annotations
@@ -30,9 +36,14 @@ CONFIGS = {
 }
 
 
-def make(vec: str, robust: str | None, overrides: list[str], seed: int = 0) -> tuple:
+def make(
+    vec: str, robust: str | None, overrides: list[str], seed: int = 0, fused: bool = True
+) -> tuple:
+    """(config, VecEnv, PPO model, rollout size) of one configuration, warmed up."""
     hp = apply_overrides(load_hyperparams(), overrides)
     hp.setdefault("env_wrapper", {})["robust"] = robust
+    if not fused:
+        hp["env_wrapper"]["fused"] = False
     cfg = TrainConfig.from_hyperparams(hp, seed=seed, vec_env=vec, progress_bar=False)
     env = make_vec(cfg, cfg.n_envs, cfg.seed)
     model = build_model(cfg, env)
@@ -48,10 +59,16 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1, help="torch threads (as the trainer)")
     p.add_argument("--only", choices=("dummy", "subproc"), help="one VecEnv kind only")
     p.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
+    p.add_argument("--compare-fused", action="store_true",
+                   help="also time each configuration with env_wrapper.fused=false")  # fmt: skip
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     names = [n for n, (v, _) in CONFIGS.items() if args.only in (None, v)]
     built = {n: make(*CONFIGS[n], args.hyperparams) for n in names}
+    if args.compare_fused:
+        for n in list(names):
+            built[n + " unfused"] = make(*CONFIGS[n], args.hyperparams, fused=False)
+            names.append(n + " unfused")
     cfg = next(iter(built.values()))[0]
     print(f"n_envs={cfg.n_envs} n_steps={cfg.ppo['n_steps']} action_repeat="
           f"{cfg.env.action_repeat} batch_size={cfg.ppo['batch_size']} "
@@ -65,21 +82,26 @@ def main() -> None:
             model.learn(steps, reset_num_timesteps=False)
             rates[n].append(steps / (time.perf_counter() - t0))
     med = {n: statistics.median(v) for n, v in rates.items()}
-    print(f"{'configuration':22s} {'agent steps/s':>14s} {'physics steps/s':>16s}  rounds")
+    print(f"{'configuration':30s} {'agent steps/s':>14s} {'physics steps/s':>16s}  rounds")
     for n in names:
         k = cfg.env.action_repeat
-        print(f"{n:22s} {med[n]:14.0f} {med[n] * k:16.0f}  "
+        print(f"{n:30s} {med[n]:14.0f} {med[n] * k:16.0f}  "
               + " ".join(f"{x:.0f}" for x in rates[n]))  # fmt: skip
-    for v in ("dummy", "subproc"):
-        s = [n for n in names if n.startswith(v) and "full" in n]
-        u = [n for n in names if n.startswith(v) and "no shield" in n]
-        if s and u:
-            ratio = med[s[0]] / med[u[0]]
-            print(f"{v}: shield / no shield throughput = {ratio:.3f} (goal >= 0.8)")
+    for tag in ("", " unfused"):
+        for v in ("dummy", "subproc"):
+            s = [n for n in names if n.startswith(v) and "full" in n and n.endswith(tag)]
+            u = [n for n in names if n.startswith(v) and "no shield" in n and n.endswith(tag)]
+            s = [n for n in s if tag or not n.endswith(" unfused")]
+            u = [n for n in u if tag or not n.endswith(" unfused")]
+            if s and u:
+                ratio = med[s[0]] / med[u[0]]
+                print(f"{v}{tag}: shield / no shield throughput = {ratio:.3f} (goal >= 0.8)")
     if args.only is None:
         for kind in ("shield=full", "no shield"):
             d = next(n for n in names if n.startswith("dummy") and kind in n)
             s = next(n for n in names if n.startswith("subproc") and kind in n)
+            if d.endswith(" unfused") or s.endswith(" unfused"):
+                continue
             print(f"{kind}: subproc / dummy = {med[s] / med[d]:.3f}")
     for _, env, _, _ in built.values():
         env.close()

@@ -222,3 +222,14 @@ def test_unfusable_stacks_step_substep_by_substep() -> None:
     assert extra.repeat_step(np.zeros(4, dtype=np.float32), 5) is None
     with pytest.raises(Exception, match="fused must be a bool"):
         SafetyInfo(gym.make("ASVFerry-v0"), fused="yes")  # type: ignore[arg-type]
+
+
+def test_env_settings_fused_switch() -> None:
+    """``env_wrapper.fused`` reaches SafetyInfo; a non-bool is a ConfigError."""
+    from train.envs import EnvSettings
+    from train.errors import ConfigError
+
+    assert make_env(robust=None).get_wrapper_attr("fused") is True
+    assert make_env(EnvSettings(fused=False)).get_wrapper_attr("fused") is False
+    with pytest.raises(ConfigError, match="fused must be true or false"):
+        EnvSettings(fused="no")  # type: ignore[arg-type]

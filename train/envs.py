@@ -10,7 +10,10 @@
     ASVFerry-v0            gymnasium.make, scenario / randomisation / episode length
 
 The shield is inside the action repeat, so it filters every 0.01 s physics step even though
-the agent decides every k steps. The same stack, without the training-only parts (reward
+the agent decides every k steps. ActionRepeat hands each decision to SafetyInfo, which runs
+the k substeps (shield, physics, bookkeeping) in one compiled loop
+(:mod:`safety_filter.repeat`) with the same results as stepping the wrappers substep by
+substep (``fused=False``). The same stack, without the training-only parts (reward
 scale, tracking bonus, penalty, randomisation, episode length, cross-track limit), is what
 :func:`train.agent.make_agent_env` rebuilds for evaluation from an agent's metadata.
 """
@@ -123,6 +126,9 @@ class EnvSettings:
     - ``reward_scale``: factor on the agent-step reward; None means 1 / action_repeat.
     - ``tracking_bonus``, ``tracking_scale``: weight and scale (m) of
       :class:`train.wrappers.TrackingBonus` (0: off).
+    - ``fused``: run each agent decision's physics substeps in one compiled loop
+      (:mod:`safety_filter.repeat`; the same results as substep by substep, faster); False
+      steps through the Python wrappers substep by substep (for comparison).
     """
 
     env_id: str = "ASVFerry-v0"
@@ -135,6 +141,7 @@ class EnvSettings:
     reward_scale: float | None = None
     tracking_bonus: float = 0.0
     tracking_scale: float = 50.0
+    fused: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.env_id, str) or not self.env_id:
@@ -159,6 +166,8 @@ class EnvSettings:
             raise ConfigError(f"intervention_penalty must be >= 0, got {p!r}")
         if self.robust is None and p > 0.0:
             raise ConfigError("intervention_penalty needs the shield (it is 0 without one)")
+        if not isinstance(self.fused, (bool, np.bool_)):
+            raise ConfigError(f"fused must be true or false, got {self.fused!r}")
         parse_randomization(self.randomization)  # validate now, not in a subprocess
 
     @property
@@ -221,7 +230,9 @@ def make_env(
     )
     if settings.shielded:
         env = Shield(env, robust=settings.robust)
-    env = SafetyInfo(env, settings.intervention_penalty if training else 0.0)
+    env = SafetyInfo(
+        env, settings.intervention_penalty if training else 0.0, fused=bool(settings.fused)
+    )
     if settings.action_repeat > 1:
         env = ActionRepeat(env, settings.action_repeat)
     scale = settings.effective_reward_scale if training else 1.0
