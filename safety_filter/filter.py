@@ -148,8 +148,8 @@ class RobustCBFFilter(RebindsOnUnpickle):
         b = self.buf
         m = self.model
         self._cst = filter_constants(m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.cbf.k_tau,
-                                     self.wdiag,
-                                     self._always)  # fmt: skip
+                                     self.wdiag, self._always,
+                                     self.params.certify)  # fmt: skip
         self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
                                  x=b.x, lam=b.lam)  # fmt: skip
         self._mem = self._daqp.mem
@@ -261,7 +261,7 @@ class RobustCBFFilter(RebindsOnUnpickle):
         worst = shield_qp_arrays(
             s, cmd, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
             self.cbf.phi, self.cbf.k_tau, self._estimates, self._full, self.wdiag, b.Hq, b.f,
-            b.A, b.bu, b.bl, b.h, b.binding, b.c, b.feas, b.du_nom,
+            b.A, b.bu, b.bl, b.h, b.binding, b.c, b.feas, b.du_nom, self.params.certify,
         )  # fmt: skip
         if self._python_margin and b.n_obs:
             apply_python_margins(self.robust, s, b)

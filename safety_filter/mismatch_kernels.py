@@ -27,10 +27,12 @@ from numba import njit
 
 __all__ = [
     "c_vartheta_coefficients",
+    "crude_lower_bound",
     "current_lower_bound",
     "deadband_bound",
     "g_value",
     "linearisation_bound",
+    "margin_extras",
     "margin_kernel",
     "pack_vessel",
     "sample_bounds",
@@ -351,6 +353,57 @@ def sample_data_bound(
 
 
 @njit(cache=True)
+def _endpoint_min(coef: float, lo: float, hi: float, power: int) -> float:
+    """min over [lo, hi] of coef * x^power (power 3) or coef * |x| x (power 2): both are
+    monotone, so an endpoint."""
+    if power == 2:
+        return min(coef * abs(lo) * lo, coef * abs(hi) * hi)
+    return min(coef * lo * lo * lo, coef * hi * hi * hi)
+
+
+@njit(cache=True)
+def crude_lower_bound(nu: np.ndarray, c: np.ndarray, p: np.ndarray, M_inv: np.ndarray,
+                      U: float) -> float:  # fmt: skip
+    """A cheap lower bound of min over the disc |nu_c| <= U of g (V2), at most
+    :func:`current_lower_bound`'s: the sum of the terms' separate minima (docs, Section 4,
+    "certification"). A a + B b >= -U |(A, B)|, kappa a b >= -|kappa| U^2 / 2, and each term
+    in u_r = u - a or v_r = v - b is bounded over u_r in [u - U, u + U] (v_r likewise):
+    |x| x and x^3 are monotone, s_v |v_r| is least at the interval's smallest or largest |v_r|.
+    """
+    co = c_vartheta_coefficients(nu, c, p, M_inv)
+    u, v = nu[0], nu[1]
+    lb = co[0] - U * math.hypot(co[1], co[2]) - 0.5 * abs(co[3]) * U * U
+    ulo, uhi, vlo, vhi = u - U, u + U, v - U, v + U
+    lb += _endpoint_min(co[4], ulo, uhi, 2) + _endpoint_min(co[5], ulo, uhi, 3)
+    lb += min(co[6] * vlo, co[6] * vhi)
+    lb += _endpoint_min(co[7], vlo, vhi, 2) + _endpoint_min(co[9], vlo, vhi, 3)
+    if co[8] >= 0.0:
+        smallest = 0.0 if vlo <= 0.0 <= vhi else min(abs(vlo), abs(vhi))
+        lb += co[8] * smallest
+    else:
+        lb += co[8] * max(abs(vlo), abs(vhi))
+    return lb
+
+
+@njit(cache=True)
+def margin_extras(nu: np.ndarray, c: np.ndarray, p: np.ndarray, M_inv: np.ndarray,
+                  thr: np.ndarray, tb: np.ndarray, flags: np.ndarray,
+                  cfg: np.ndarray) -> float:  # fmt: skip
+    """The sampled-data, linearisation and deadband terms that :func:`margin_kernel`
+    subtracts from the current bound (m/s, >= 0)."""
+    dt = cfg[0]
+    out = 0.0
+    if flags[0] > 0.0:
+        k = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        out += sample_data_bound(nu, k, cfg[2], cfg[3], dt, p, M_inv, tb)
+    if flags[1] > 0.0:
+        out += linearisation_bound(c, M_inv, thr, dt)
+    if flags[2] > 0.0:
+        out += deadband_bound(c, M_inv, thr)
+    return out
+
+
+@njit(cache=True)
 def margin_kernel(
     psi: float,
     nu: np.ndarray,
@@ -372,12 +425,4 @@ def margin_kernel(
     cfg = (dt, phi, rho_min, U_c_hat).
     """
     lb, idx = current_lower_bound(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half)
-    dt = cfg[0]
-    if flags[0] > 0.0:
-        k = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-        lb -= sample_data_bound(nu, k, cfg[2], cfg[3], dt, p, M_inv, tb)
-    if flags[1] > 0.0:
-        lb -= linearisation_bound(c, M_inv, thr, dt)
-    if flags[2] > 0.0:
-        lb -= deadband_bound(c, M_inv, thr)
-    return lb, idx
+    return lb - margin_extras(nu, c, p, M_inv, thr, tb, flags, cfg), idx

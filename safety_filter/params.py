@@ -139,13 +139,21 @@ class ShieldParams:
     instead, run into infeasible rows and collide).
     ``always_solve`` solves the QP even when the (box-projected) nominal command already
     satisfies every barrier row (for timing); otherwise such steps skip the solver.
+    ``certify`` lets the "full" robust term skip its cell cover on a row that the nominal
+    already meets with the cheap lower bound
+    :func:`~safety_filter.mismatch_kernels.crude_lower_bound` (sound either way; off gives
+    the cover's margin on every row).
     """
 
     w_mu: float | None = 1e-4  # 1/N^2, weight of force changes (None: 1/(T mu_rate)^2)
     w_alpha: float | None = 2500.0  # 1/rad^2, azimuth-change weight (None: 1/(T alpha_rate)^2)
     always_solve: bool = False
+    certify: bool = True
 
     def __post_init__(self) -> None:
+        for name in ("always_solve", "certify"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("w_mu", "w_alpha"):
             v = getattr(self, name)
             if v is not None:

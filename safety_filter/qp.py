@@ -196,9 +196,11 @@ def filter_arrays(
     wdiag: np.ndarray,
     T: float,
     obstacles: np.ndarray,
+    certify: bool = True,
 ) -> tuple[QPArrays, np.ndarray]:
     """The filter QP at s for the nominal command (mu1, mu2, alpha1, alpha2) and the
-    box-projected nominal change Delta_u_nom (4,)."""
+    box-projected nominal change Delta_u_nom (4,); ``certify`` as
+    :attr:`safety_filter.params.ShieldParams.certify`."""
     obs = _obstacles(obstacles)
     buf = QPBuffers(4, 0, obs.shape[0])
     s = np.asarray(s, dtype=float)
@@ -206,7 +208,7 @@ def filter_arrays(
         s, np.asarray(cmd_nom, dtype=float), model.M, model.M_inv, model.D_l, model.thr,
         float(T), obs, cbf.k, cbf.phi, cbf.k_tau, kernel_estimates(robust),
         kernel_full_params(robust), np.asarray(wdiag, dtype=float), buf.Hq, buf.f, buf.A,
-        buf.bu, buf.bl, buf.h, buf.binding, buf.c, buf.feas, buf.du_nom,
+        buf.bu, buf.bl, buf.h, buf.binding, buf.c, buf.feas, buf.du_nom, bool(certify),
     )  # fmt: skip
     if python_margin(robust):
         apply_python_margins(robust, s, buf)

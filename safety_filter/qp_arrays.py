@@ -22,7 +22,13 @@ from numba import njit
 from safety_filter.cbf import barrier_scalars
 from safety_filter.clf import clf_terms_into
 from safety_filter.design_model import design_nu_dot_into, error_dynamics
-from safety_filter.mismatch_kernels import margin_kernel, sample_bounds
+from safety_filter.mismatch_kernels import (
+    crude_lower_bound,
+    current_lower_bound,
+    margin_extras,
+    margin_kernel,
+    sample_bounds,
+)
 from safety_filter.robust import estimates_margin_row
 from safety_filter.thrust_lag import lag_sample_margin, thrust_lag_terms
 
@@ -37,6 +43,7 @@ __all__ = [
 ]
 
 INF = 1e30
+_NO_NOMINAL = np.empty(0)  # the unified QP has no nominal change to certify
 
 
 @njit(cache=True)
@@ -99,9 +106,9 @@ def actuator_box(mu0: np.ndarray, thr: np.ndarray, T: float, lo: np.ndarray, hi:
 
 
 @njit(cache=True)
-def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray):
-    """``margin_kernel(psi, nu, c, ...)`` of the "full" robust term on its arguments packed
-    by :func:`safety_filter.mismatch.pack_full_params` (views, no copies): (m, index)."""
+def _unpack_full(rp: np.ndarray):
+    """The "full" term's arrays packed by :func:`safety_filter.mismatch.pack_full_params`
+    (views, no copies): (p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg)."""
     nd, nr = int(rp[0]), int(rp[1])
     o = 2
     p = rp[o : o + 19]
@@ -119,6 +126,14 @@ def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray
     tb = rp[o + 11 : o + 14]
     flags = rp[o + 14 : o + 17]
     cfg = rp[o + 17 : o + 21]
+    return p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg
+
+
+@njit(cache=True)
+def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray):
+    """``margin_kernel(psi, nu, c, ...)`` of the "full" robust term on its arguments packed
+    by :func:`safety_filter.mismatch.pack_full_params` (views, no copies): (m, index)."""
+    p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg = _unpack_full(rp)
     return margin_kernel(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg)
 
 
@@ -127,16 +142,7 @@ def packed_lag_margin(nu: np.ndarray, rho: float, J0: float, J1: float, k_tau: f
                       rp: np.ndarray) -> float:  # fmt: skip
     """:func:`safety_filter.thrust_lag.lag_sample_margin` with the bounds of the packed "full"
     term (0 when its sample-data margin is off)."""
-    nd, nr = int(rp[0]), int(rp[1])
-    o = 2
-    p = rp[o : o + 19]
-    o += 19
-    M_inv = rp[o : o + 9].reshape((3, 3))
-    o += 9 + 2 * nd + 4 * nr + 2
-    thr = rp[o : o + 9]
-    tb = rp[o + 9 : o + 12]
-    flags = rp[o + 12 : o + 15]
-    cfg = rp[o + 15 : o + 19]
+    p, M_inv, _, _, _, _, thr, tb, flags, cfg = _unpack_full(rp)
     if flags[0] <= 0.0:
         return 0.0
     V, rb, a_n, _j, rd = sample_bounds(nu, cfg[3], cfg[0], p, M_inv, tb)
@@ -144,15 +150,37 @@ def packed_lag_margin(nu: np.ndarray, rho: float, J0: float, J1: float, k_tau: f
 
 
 @njit(cache=True)
+def _full_row_margin(psi, nu, c, rp, Arow, lower, du_nom):
+    """(m, index) of the "full" term for one row L_gh Delta_u >= lower - m. With a nominal
+    change du_nom (4,) (the shield; empty: none) the cheap bound
+    :func:`~safety_filter.mismatch_kernels.crude_lower_bound` is tried first: when the
+    nominal already meets the row with it, it is the margin (a valid, smaller one: the row
+    is certified without the cell cover) and the index is -1."""
+    p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg = _unpack_full(rp)
+    extras = margin_extras(nu, c, p, M_inv, thr, tb, flags, cfg)
+    if du_nom.shape[0] == 4:
+        crude = crude_lower_bound(nu, c, p, M_inv, cfg[3]) - extras
+        res = -(lower - crude)
+        for col in range(4):
+            res += Arow[col] * du_nom[col]
+        if res >= 0.0:
+            return crude, -1
+    lb, idx = current_lower_bound(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half)
+    return lb - extras, idx
+
+
+@njit(cache=True)
 def _barrier_rows(
     eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a, G, lo, hi,
-    A, bl, bu, row0, nb, h_out, bind_out, c_out, feas_out,
+    A, bl, bu, row0, nb, h_out, bind_out, c_out, feas_out, du_nom,
 ):  # fmt: skip
     """Fill one (61d) row per obstacle: L_gh Delta_u >= -L_fh - phi h - m, with
     m = min_i k J phi_i over the estimates V_hat, then (if ``rp`` is not empty) the "full"
     margin of :func:`packed_full_margin` subtracted in the order of
     :func:`safety_filter.qp.apply_python_margins`. With k_tau > 0 the row is the thrust-lag
-    barrier's (:mod:`safety_filter.thrust_lag`): h, L_fh and L_gh of h_tau."""
+    barrier's (:mod:`safety_filter.thrust_lag`): h, L_fh and L_gh of h_tau. ``du_nom`` (4,)
+    is the shield's projected nominal change, for the certification of
+    :func:`_full_row_margin` (empty: none)."""
     full = rp.shape[0] > 0
     ncol = A.shape[1]
     for j in range(obs.shape[0]):
@@ -181,14 +209,11 @@ def _barrier_rows(
         bind_out[j] = arg
         feas_out[j] = best - lower
         if full:  # as apply_python_margins: bl -= m; feas += m; binding = index
-            mf, argf = packed_full_margin(eta[2], nu, c_out[j], rp)
-            bl[nb + row] -= mf
-            feas_out[j] += mf
+            ml = packed_lag_margin(nu, _d + obs[j, 2], J0, J1, k_tau, rp) if k_tau > 0.0 else 0.0
+            mf, argf = _full_row_margin(eta[2], nu, c_out[j], rp, Arow, lower + ml, du_nom)
+            bl[nb + row] += ml - mf
+            feas_out[j] += mf - ml
             bind_out[j] = argf
-            if k_tau > 0.0:
-                ml = packed_lag_margin(nu, _d + obs[j, 2], J0, J1, k_tau, rp)
-                bl[nb + row] += ml
-                feas_out[j] -= ml
 
 
 @njit(cache=True)
@@ -243,7 +268,8 @@ def unified_qp_arrays(
     bu[nb + 1] = -gamma2 * V2 - LfV2
     bl[nb + 1] = -INF
     _barrier_rows(eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a,
-                  G, lo, hi, A, bl, bu, 2, nb, h_out, bind_out, c_out, feas_out)  # fmt: skip
+                  G, lo, hi, A, bl, bu, 2, nb, h_out, bind_out, c_out, feas_out,
+                  _NO_NOMINAL)  # fmt: skip
     aux[0:3] = y
     aux[3], aux[4], aux[5], aux[6] = V1, V2, LfV1, LfV2
 
@@ -251,14 +277,15 @@ def unified_qp_arrays(
 @njit(cache=True)
 def shield_qp_arrays(
     s, cmd_nom, M, M_inv, D_l, thr, T, obs, k, phi, k_tau, V_hat, rp, wdiag, Hq, f, A, bu, bl,
-    h_out, bind_out, c_out, feas_out, du_nom,
+    h_out, bind_out, c_out, feas_out, du_nom, certify,
 ):  # fmt: skip
     """Write the filter QP at the plant state s for the nominal command cmd_nom (4,).
 
     minimise (Delta_u - Delta_u_nom)^T diag(wdiag) (Delta_u - Delta_u_nom) subject to the
     box (61e)-(61f) and (61d) per obstacle, where Delta_u_nom is the nominal change projected
     on the box (what the thrusters would do with it; azimuth the short way round).
-    du_nom receives that projected change. Returns the smallest barrier residual at du_nom.
+    du_nom receives that projected change; ``certify`` lets the "full" term certify rows by
+    its cheap bound (:func:`_full_row_margin`). Returns the smallest barrier residual at du_nom.
     """
     eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
     a = np.empty(3)
@@ -279,7 +306,8 @@ def shield_qp_arrays(
         Hq[i, i] = 2.0 * wdiag[i]
         f[i] = -2.0 * wdiag[i] * du_nom[i]
     _barrier_rows(eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a,
-                  G, lo, hi, A, bl, bu, 0, 4, h_out, bind_out, c_out, feas_out)  # fmt: skip
+                  G, lo, hi, A, bl, bu, 0, 4, h_out, bind_out, c_out, feas_out,
+                  du_nom if certify else _NO_NOMINAL)  # fmt: skip
     worst = INF
     for j in range(obs.shape[0]):
         res = -bl[4 + j]

@@ -122,11 +122,12 @@ _THR = 9  # length of ThrusterParams.array()
 
 
 def filter_constants(model: object, thr: np.ndarray, T: float, k: float, phi: float,
-                     k_tau: float, wdiag: np.ndarray, always: bool) -> np.ndarray:  # fmt: skip
+                     k_tau: float, wdiag: np.ndarray, always: bool,
+                     certify: bool = True) -> np.ndarray:  # fmt: skip
     """The filter's constants packed for :func:`filter_step`."""
     if thr.shape != (_THR,):
         raise ValueError(f"thruster array must have {_THR} entries, got {thr.shape}")
-    head = np.array([T, k, phi, float(always), k_tau])
+    head = np.array([T, k, phi, float(always), k_tau, float(certify)])
     parts = (head, wdiag, model.M, model.M_inv, model.D_l, thr)
     return np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=float)
 
@@ -221,10 +222,10 @@ def filter_step(s, cmd, cst, obs, est, rp, w, binding, mem, build_only):
             return CODE_BAD_COMMAND, False, 0, 0.0, 0.0
     n_obs = obs.shape[0]
     Hq, f, A, bu, bl, h, c, feas, _, du_nom, _, _, _, _, _ = buffer_views(w, 4, n_obs, n_obs)
-    M, M_inv, D_l, thr, _ = _model(cst, 9)
+    M, M_inv, D_l, thr, _ = _model(cst, 10)
     worst = shield_qp_arrays(
-        s, cmd, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], cst[4], est, rp, cst[5:9], Hq,
-        f, A, bu, bl, h, binding, c, feas, du_nom,
+        s, cmd, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], cst[4], est, rp, cst[6:10], Hq,
+        f, A, bu, bl, h, binding, c, feas, du_nom, cst[5] > 0.0,
     )  # fmt: skip
     safe = worst >= 0.0 or n_obs == 0
     if build_only:

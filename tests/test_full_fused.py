@@ -123,12 +123,26 @@ def test_filter_arrays_fused_equal_python_margins(cases, n_obs):
     obs = obs1 if n_obs == 1 else obs3
     slow_term = _PythonFull(FULL)
     assert len(items) >= 1000
+    certified = 0
     for s, c in items:
         fast, du_f = filter_arrays(s, c, DM, CBFParams(), FULL, WDIAG, 0.01, obs)
         slow, du_s = filter_arrays(s, c, DM, CBFParams(), slow_term, WDIAG, 0.01, obs)
-        for a, b in zip(fast, slow, strict=True):
-            np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(du_f, du_s)
+        # Rows the shield certified with the crude bound (binding -1, a valid lower bound over
+        # the disc: test_crude_bound_is_a_lower_bound_over_the_disc) are met by the nominal;
+        # every other entry is equal.
+        cert = fast.binding == -1
+        certified += int(cert.sum())
+        for name in ("Hq", "f", "A", "bu", "h", "c"):
+            np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name))
+        rows = 4 + np.flatnonzero(~cert)
+        np.testing.assert_array_equal(fast.bl[:4], slow.bl[:4])
+        np.testing.assert_array_equal(fast.bl[rows], slow.bl[rows])
+        np.testing.assert_array_equal(fast.feas[~cert], slow.feas[~cert])
+        np.testing.assert_array_equal(fast.binding[~cert], slow.binding[~cert])
+        for j in np.flatnonzero(cert):
+            assert fast.A[j] @ du_f >= fast.bl[4 + j]
+    assert 0 < certified < len(items) * obs.shape[0]  # both paths exercised
 
 
 @pytest.mark.parametrize("n_obs", [1, 3])
@@ -170,7 +184,7 @@ def test_filter_fused_equals_python_margin_path(cases, always, solver_index):
         pytest.skip("compiled DAQP path off")
     solver = solvers[solver_index]
     for obs in (obs1, obs3):
-        p = ShieldParams(always_solve=always)
+        p = ShieldParams(always_solve=always, certify=False)  # certification: own test
         fast = RobustCBFFilter(V, TH, obs, params=p, robust="full", solver=solver)
         slow = RobustCBFFilter(V, TH, obs, params=p, robust=_PythonFull(fast.robust),
                                solver=solver)  # fmt: skip
@@ -196,7 +210,7 @@ def test_compiled_fused_filter_equals_the_all_python_path(cases):
     safety_filter.fallback.max_effort from Python."""
     obs1, obs3, items = cases
     for obs in (obs1, obs3):
-        fast = RobustCBFFilter(V, TH, obs, robust="full")
+        fast = RobustCBFFilter(V, TH, obs, robust="full", params=ShieldParams(certify=False))
         slow = RobustCBFFilter(V, TH, obs, robust=_PythonFull(fast.robust), solver=_PythonDaqp())
         assert fast._mem is not None and slow._mem is None
         for s, c in items:
@@ -253,6 +267,30 @@ def test_unified_qp_fused_equals_python_margin_path(cases, solver_index):
             slow.n_fallback, slow.n_infeasible, slow.n_failed)  # fmt: skip
 
 
+def test_certification_skips_the_cover_only_where_the_nominal_is_safe(cases):
+    """ShieldParams.certify: a row the cheap bound certifies (binding -1) leaves the nominal
+    command applied; every step the cover's margin finds safe is also safe with
+    certification; steps that need the QP are solved on the same rows as without it."""
+    obs1, obs3, items = cases
+    for obs in (obs1, obs3):
+        on = RobustCBFFilter(V, TH, obs, robust="full")
+        off = RobustCBFFilter(V, TH, obs, robust="full", params=ShieldParams(certify=False))
+        n_cert = 0
+        for s, c in items:
+            a, b = on.filter(s, c), off.filter(s, c)
+            cert = on.binding == -1
+            n_cert += bool(cert.any())
+            if not off.intervened and not off.fallback:
+                assert not on.intervened and not on.fallback
+                np.testing.assert_array_equal(a, b)
+            if on.intervened or on.fallback:
+                rows = np.flatnonzero(~cert)
+                np.testing.assert_array_equal(on.buf.bl[4 + rows], off.buf.bl[4 + rows])
+                if not cert.any():
+                    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+        assert n_cert > len(items) // 10
+
+
 def test_fused_filter_pickles(cases):
     obs, _, items = cases
     f = RobustCBFFilter(V, TH, obs, robust="full", params=ShieldParams(always_solve=True))
@@ -267,7 +305,7 @@ def _shield_pair(robust: str, obstacle_shift: float = 0.0):
     from asv_gym.env import ASVFerryEnv
     from safety_filter.shield import Shield
 
-    fast = Shield(ASVFerryEnv(), robust=robust)
+    fast = Shield(ASVFerryEnv(), robust=robust, params=ShieldParams(certify=False))
     term = make_robust(robust, V, TH, 0.01)
     slow = Shield(ASVFerryEnv(), robust=_PythonFull(term) if robust == "full" else term,
                   solver=_PythonDaqp())  # fmt: skip

@@ -20,7 +20,10 @@ from asv_gym.params import PRESETS, ThrusterParams, VesselParams
 from safety_filter.errors import ParameterError
 from safety_filter.mismatch import FullMismatchBound, polar_cells
 from safety_filter.mismatch_kernels import (
+    c_vartheta_coefficients,
+    crude_lower_bound,
     deadband_bound,
+    g_value,
     linearisation_bound,
     sample_data_bound,
 )
@@ -318,3 +321,26 @@ def test_stopping_curve_vs_barrier_set() -> None:
         assert best(V0, 1.0, 0.0) < K_GAIN * V0
     assert best(1.0, 1.0, 500.0) == pytest.approx(9.1, abs=0.1)
     assert best(1.0, 1.0, 500.0) > K_GAIN * 1.0
+
+
+def test_crude_bound_is_a_lower_bound_over_the_disc() -> None:
+    """The shield's cheap certification bound (crude_lower_bound, docs Section 4) never
+    exceeds min g over the disc |nu_c| <= U_c_hat (dense polar sample), and it is not
+    vacuous: usually within a fraction of a m/s of the cell cover."""
+    fb = FullMismatchBound()
+    M_inv = fb.vessel.M_inv
+    th = np.linspace(0.0, 2.0 * math.pi, 181)
+    rr = np.sqrt(np.linspace(0.0, 1.0, 21)) * fb.U_c_hat
+    A, R = np.meshgrid(th, rr)
+    aa, bb = (R * np.cos(A)).ravel(), (R * np.sin(A)).ravel()
+    rng = np.random.default_rng(11)
+    gaps = []
+    for _ in range(1000):
+        nu = np.array([rng.uniform(-1, 3), rng.uniform(-0.5, 0.5), rng.uniform(-0.2, 0.2)])
+        c = rng.normal(size=3) * np.array([6.0, 6.0, 0.5])
+        crude = crude_lower_bound(nu, c, fb._p, M_inv, fb.U_c_hat)
+        co = c_vartheta_coefficients(nu, c, fb._p, M_inv)
+        true = min(g_value(co, nu[0], nu[1], a, b) for a, b in zip(aa, bb, strict=True))
+        assert crude <= true + 1e-12
+        gaps.append(true - crude)
+    assert np.median(gaps) < 0.5
