@@ -37,6 +37,7 @@ __all__ = [
     "actuator_box",
     "buffer_size",
     "buffer_views",
+    "filter_views",
     "packed_full_margin",
     "shield_qp_arrays",
     "unified_qp_arrays",
@@ -90,6 +91,30 @@ def buffer_views(w: np.ndarray, n: int, m: int, n_obs: int):
     o += n
     lam = w[o : o + 4 + m]
     return Hq, f, A, bu, bl, h, c, feas, aux, du_nom, du, rest, out, x, lam
+
+
+@njit(cache=True)
+def filter_views(w: np.ndarray, n_obs: int):
+    """The views of :func:`buffer_views` that building the filter QP writes (n = 4,
+    m = n_obs): (Hq, f, A, bu, bl, h, c, feas, du_nom), the same memory, fewer views."""
+    o = 0
+    Hq = w[0:16].reshape((4, 4))
+    f = w[16:20]
+    o = 20
+    A = w[o : o + 4 * n_obs].reshape((n_obs, 4))
+    o += 4 * n_obs
+    bu = w[o : o + 4 + n_obs]
+    o += 4 + n_obs
+    bl = w[o : o + 4 + n_obs]
+    o += 4 + n_obs
+    h = w[o : o + n_obs]
+    o += n_obs
+    c = w[o : o + 3 * n_obs].reshape((n_obs, 3))
+    o += 3 * n_obs
+    feas = w[o : o + n_obs]
+    o += n_obs + 8  # aux
+    du_nom = w[o : o + 4]
+    return Hq, f, A, bu, bl, h, c, feas, du_nom
 
 
 @njit(cache=True)

@@ -17,7 +17,12 @@ from numba import njit
 
 from asv_gym.actions import action_to_command_into, command_to_action_into
 from safety_filter.fallback import max_effort
-from safety_filter.qp_arrays import buffer_views, shield_qp_arrays, unified_qp_arrays
+from safety_filter.qp_arrays import (
+    buffer_views,
+    filter_views,
+    shield_qp_arrays,
+    unified_qp_arrays,
+)
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
 from safety_filter.solvers.base import QPBackend
 from safety_filter.solvers.daqp_compiled import daqp_quadprog_bound
@@ -221,7 +226,7 @@ def filter_step(s, cmd, cst, obs, est, rp, w, binding, mem, build_only):
         if not math.isfinite(cmd[i]):
             return CODE_BAD_COMMAND, False, 0, 0.0, 0.0
     n_obs = obs.shape[0]
-    Hq, f, A, bu, bl, h, c, feas, _, du_nom, _, _, _, _, _ = buffer_views(w, 4, n_obs, n_obs)
+    Hq, f, A, bu, bl, h, c, feas, du_nom = filter_views(w, n_obs)
     M, M_inv, D_l, thr, _ = _model(cst, 10)
     worst = shield_qp_arrays(
         s, cmd, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], cst[4], est, rp, cst[6:10], Hq,

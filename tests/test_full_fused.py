@@ -374,3 +374,18 @@ def test_shield_step_in_one_call_rejects_non_finite_actions(bad):
         env.step(bad)
     np.testing.assert_array_equal(bad, keep)
     assert env.filter.n_steps == 0
+
+
+@pytest.mark.parametrize("n_obs", [0, 1, 3])
+def test_filter_views_are_the_buffer_views_of_the_filter(n_obs):
+    """qp_arrays.filter_views (the filter kernel's subset) views the same memory as
+    buffer_views(w, 4, n_obs, n_obs)."""
+    from safety_filter.qp_arrays import buffer_size, buffer_views, filter_views
+
+    w = np.arange(buffer_size(4, n_obs, n_obs), dtype=float)
+    full = buffer_views(w, 4, n_obs, n_obs)
+    sub = filter_views(w, n_obs)
+    for got, want in zip(sub, [full[i] for i in (0, 1, 2, 3, 4, 5, 6, 7, 9)], strict=True):
+        assert got.shape == want.shape
+        assert (got.size == 0 or np.shares_memory(got, w)) and np.array_equal(got, want)
+        assert got.__array_interface__["data"][0] == want.__array_interface__["data"][0]
