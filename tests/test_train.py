@@ -432,3 +432,17 @@ def test_step_limit_follows_the_scenario_duration() -> None:
     assert truncated and not terminated
     assert info["termination"] == "time_limit"
     assert env.unwrapped.t == pytest.approx(440.0)
+
+
+def test_env_settings_take_the_thrust_lag_barrier() -> None:
+    """robust "full+lag" trains under the thrust-lag barrier (k_tau = K_TAU); unknown names
+    are refused when the settings are made."""
+    from safety_filter.thrust_lag import K_TAU
+
+    env = make_env(EnvSettings(robust="full+lag"))
+    sh = env
+    while not isinstance(sh, Shield):
+        sh = sh.env
+    assert sh.filter.cbf.k_tau == K_TAU and type(sh.filter.robust).__name__ == "FullMismatchBound"
+    with pytest.raises(ConfigError, match="robust"):
+        EnvSettings(robust="full+fast")

@@ -31,6 +31,7 @@ import numpy as np
 import asv_gym  # registers ASVFerry-v0; asv_gym.ConfigError below
 from asv_gym.scenario import Randomization, Scenario, benchmark_scenario
 from asv_gym.wrappers import ActionRepeat
+from safety_filter.named import barrier_config
 from safety_filter.shield import Shield
 from train.errors import ConfigError
 from train.wrappers import RewardScale, SafetyInfo, TrackingBonus
@@ -46,7 +47,9 @@ __all__ = [
 ]
 
 #: Robust terms of the shield the trainer accepts (safety_filter.robust registry names).
-ROBUST_TERMS = ("full", "paper")
+#: Shield barriers the trainer accepts (:func:`safety_filter.named.barrier_config` names):
+#: the robust term, optionally with the thrust-lag barrier ("+lag").
+ROBUST_TERMS = ("full", "full+lag", "paper", "paper+lag")
 
 _RANGE_KEYS = ("beta_c", "U_c", "obstacle_s", "obstacle_offset")
 _RAND_KEYS = frozenset(
@@ -117,7 +120,8 @@ def parse_randomization(spec: Mapping[str, Any] | Randomization | None) -> Rando
 class EnvSettings:
     """Everything :func:`make_env` needs; the ``env_wrapper`` block of the hyperparameters.
 
-    - ``robust``: the shield's robust term ("full" or "paper"), or None for no shield.
+    - ``robust``: the shield's barrier ("full", "paper", with "+lag" the thrust-lag barrier),
+      or None for no shield.
     - ``action_repeat``: physics steps per agent decision (k >= 1; decision period k dt).
     - ``episode_seconds``: episode length (s); None keeps the scenario's (420 s).
     - ``max_cross_track``: distance from the path that ends an episode (m); None keeps 100 m.
@@ -229,7 +233,8 @@ def make_env(
         disable_env_checker=True,
     )
     if settings.shielded:
-        env = Shield(env, robust=settings.robust)
+        robust, cbf = barrier_config(settings.robust)
+        env = Shield(env, robust=robust, cbf=cbf)
     env = SafetyInfo(
         env, settings.intervention_penalty if training else 0.0, fused=bool(settings.fused)
     )
