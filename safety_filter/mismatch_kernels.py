@@ -425,4 +425,12 @@ def margin_kernel(
     cfg = (dt, phi, rho_min, U_c_hat).
     """
     lb, idx = current_lower_bound(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half)
-    return lb - margin_extras(nu, c, p, M_inv, thr, tb, flags, cfg), idx
+    dt = cfg[0]
+    if flags[0] > 0.0:
+        k = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        lb -= sample_data_bound(nu, k, cfg[2], cfg[3], dt, p, M_inv, tb)
+    if flags[1] > 0.0:
+        lb -= linearisation_bound(c, M_inv, thr, dt)
+    if flags[2] > 0.0:
+        lb -= deadband_bound(c, M_inv, thr)
+    return lb, idx

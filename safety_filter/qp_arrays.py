@@ -24,7 +24,6 @@ from safety_filter.clf import clf_terms_into
 from safety_filter.design_model import design_nu_dot_into, error_dynamics
 from safety_filter.mismatch_kernels import (
     crude_lower_bound,
-    current_lower_bound,
     margin_extras,
     margin_kernel,
     sample_bounds,
@@ -190,8 +189,9 @@ def _full_row_margin(psi, nu, c, rp, Arow, lower, du_nom):
             res += Arow[col] * du_nom[col]
         if res >= 0.0:
             return crude, -1
-    lb, idx = current_lower_bound(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half)
-    return lb - extras, idx
+    # the cover's margin exactly as margin_kernel sums it (its terms in this order: the
+    # paper scenario's closed loop is sensitive to the last bit of the margin)
+    return margin_kernel(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg)
 
 
 @njit(cache=True)
