@@ -27,7 +27,14 @@ from asv_gym.actions import command_to_action
 from asv_gym.errors import ActionError, ConfigError
 from asv_gym.params import ThrusterParams
 
-__all__ = ["ForceActions", "allocate", "extended_thrust_matrix", "force_limits"]
+__all__ = [
+    "ForceActions",
+    "ForcePolicy",
+    "allocate",
+    "extended_thrust_matrix",
+    "force_limits",
+    "force_to_action",
+]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -84,7 +91,6 @@ class ForceActions(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         gym.ActionWrapper.__init__(self, env)
         base = env.unwrapped
         self._thrusters: ThrusterParams = base.thruster_params
-        self._thr = self._thrusters.array()
         limits = force_limits(self._thrusters) if tau_max is None else tau_max
         lim = np.asarray(limits, dtype=float)
         if lim.shape != (3,) or not np.all(np.isfinite(lim)) or np.any(lim <= 0.0):
@@ -97,9 +103,44 @@ class ForceActions(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
 
     def action(self, action: Any) -> np.ndarray:
-        a = np.asarray(action, dtype=float).reshape(-1)
-        if a.shape != (3,) or not np.all(np.isfinite(a)):
-            raise ActionError(f"action must be 3 finite values in [-1, 1], got {action!r}")
-        tau = np.clip(a, -1.0, 1.0) * self.tau_max
-        cmd = allocate(tau, self._base.s[8:10], self._pinv, self._thrusters)
-        return command_to_action(cmd[0:2], cmd[2:4], self._thr).astype(np.float32)
+        return force_to_action(action, self._base.s[8:10], self.tau_max, self._pinv,
+                               self._thrusters)  # fmt: skip
+
+
+def force_to_action(
+    action: Any, alpha0: np.ndarray, tau_max: np.ndarray, B_e_pinv: np.ndarray,
+    thrusters: ThrusterParams,
+) -> np.ndarray:  # fmt: skip
+    """The normalised thruster action (4,) float32 for the normalised force action (3,) at
+    the present azimuths alpha0 (rad): tau = clip(a, -1, 1) tau_max, :func:`allocate`."""
+    a = np.asarray(action, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ActionError(f"action must be 3 finite values in [-1, 1], got {action!r}")
+    tau = np.clip(a, -1.0, 1.0) * tau_max
+    cmd = allocate(tau, alpha0, B_e_pinv, thrusters)
+    return command_to_action(cmd[0:2], cmd[2:4], thrusters.array()).astype(np.float32)
+
+
+class ForcePolicy:
+    """A force-action policy seen as a thruster-action policy (SB3's ``predict`` seam): the
+    wrapped policy's action is mapped by :func:`force_to_action` at the azimuths of
+    ``env.unwrapped`` when ``predict`` is called, i.e. once per decision, exactly as
+    :class:`ForceActions` does above a decision-rate wrapper."""
+
+    def __init__(
+        self, policy: Any, env: gym.Env, tau_max: tuple[float, float, float] | None = None
+    ) -> None:
+        self.policy = policy
+        self._base = env.unwrapped
+        th = self._base.thruster_params
+        self._thrusters = th
+        self.tau_max = force_limits(th) if tau_max is None else np.asarray(tau_max, dtype=float)
+        self._pinv = np.linalg.pinv(extended_thrust_matrix(th))
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:  # fmt: skip
+        a, state = self.policy.predict(observation, state, episode_start, deterministic)
+        out = force_to_action(a, self._base.s[8:10], self.tau_max, self._pinv, self._thrusters)
+        return (out[None, :] if np.ndim(a) == 2 else out), state

@@ -67,12 +67,13 @@ def _load(path: str) -> tuple[Any, dict[str, Any]]:
 
 def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
     """The agent's closed loop on ``scenario`` with the shield's robust term ``shield``."""
+    from asv_gym.allocation import ForcePolicy
     from train.agent import make_agent_env
     from train.envs import EnvSettings
 
     _register()
     model, meta = _load(str(path))
-    repeat = EnvSettings(**meta["env_settings"]).action_repeat
+    settings = EnvSettings(**meta["env_settings"])
     env = make_agent_env(
         meta,
         scenario,
@@ -81,5 +82,9 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
         intervention_penalty=0.0,
         max_cross_track=None,
         env_id=BENCHMARK_ENV_ID,
+        actions="thrusters",
     )
-    return Rig(env, model, repeat, None, shield is not None)
+    # A force-action agent is allocated once per decision, as in training (ForceActions
+    # above the action repeat); the runner's ActionRepeat sits above this env.
+    policy = ForcePolicy(model, env) if settings.actions == "force" else model
+    return Rig(env, policy, settings.action_repeat, None, shield is not None)

@@ -67,3 +67,28 @@ def test_force_actions_pass_the_env_checker() -> None:
         warnings.simplefilter("error")
         warnings.filterwarnings("ignore", message=".*different from the unwrapped version")
         check_env(ForceActions(gym.make("ASVFerry-v0").unwrapped), skip_render_check=True)
+
+
+def test_force_policy_maps_as_force_actions_once_per_call() -> None:
+    """ForcePolicy (the benchmark's adapter for force-action agents) gives the thruster
+    action that ForceActions gives at the same state, for single and batched actions."""
+    from asv_gym.allocation import ForcePolicy
+
+    class Fixed:
+        def __init__(self, a: np.ndarray) -> None:
+            self.a = a
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=False):
+            return self.a, state
+
+    env = ForceActions(ASVFerryEnv())
+    env.reset(seed=0)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        env.step(rng.uniform(-1, 1, 3).astype(np.float32))  # move the azimuths
+        a = rng.uniform(-1, 1, 3).astype(np.float32)
+        want = env.action(a)
+        got, _ = ForcePolicy(Fixed(a), env).predict(None)
+        np.testing.assert_array_equal(got, want)
+        got2, _ = ForcePolicy(Fixed(a[None, :]), env).predict(None)
+        np.testing.assert_array_equal(got2, want[None, :])

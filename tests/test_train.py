@@ -446,3 +446,15 @@ def test_env_settings_take_the_thrust_lag_barrier() -> None:
     assert sh.filter.cbf.k_tau == K_TAU and type(sh.filter.robust).__name__ == "FullMismatchBound"
     with pytest.raises(ConfigError, match="robust"):
         EnvSettings(robust="full+fast")
+
+
+def test_force_action_settings() -> None:
+    """env_wrapper.actions: "force" trains on normalised body forces (ForceActions outermost,
+    3 actions); anything else is refused when the settings are made."""
+    from asv_gym.allocation import ForceActions
+
+    env = make_env(EnvSettings(actions="force"))
+    assert isinstance(env, ForceActions) and env.action_space.shape == (3,)
+    assert make_env(EnvSettings()).action_space.shape == (4,)
+    with pytest.raises(ConfigError, match="actions"):
+        EnvSettings(actions="tau")

@@ -2,6 +2,7 @@
 
 :func:`make_env` returns (outermost first)::
 
+    ForceActions           actions "force": normalised body forces, allocated (omitted: "thrusters")
     TrackingBonus          training only: + w max(0, 1 - |p - p_d| / scale) (omitted: w = 0)
     RewardScale            training only: reward * reward_scale (omitted when 1)
     ActionRepeat(k)        one agent decision per k physics steps (asv_gym.wrappers)
@@ -29,6 +30,7 @@ import gymnasium as gym
 import numpy as np
 
 import asv_gym  # registers ASVFerry-v0; asv_gym.ConfigError below
+from asv_gym.allocation import ForceActions
 from asv_gym.scenario import Randomization, Scenario, benchmark_scenario
 from asv_gym.wrappers import ActionRepeat
 from safety_filter.named import barrier_config
@@ -40,6 +42,7 @@ from train.wrappers import RewardScale, SafetyInfo, TrackingBonus
 PHYSICS_DT = 0.01
 
 __all__ = [
+    "ACTION_KINDS",
     "ROBUST_TERMS",
     "EnvSettings",
     "make_env",
@@ -47,6 +50,9 @@ __all__ = [
 ]
 
 #: Robust terms of the shield the trainer accepts (safety_filter.robust registry names).
+#: Action spaces the trainer offers (EnvSettings.actions).
+ACTION_KINDS = ("thrusters", "force")
+
 #: Shield barriers the trainer accepts (:func:`safety_filter.named.barrier_config` names):
 #: the robust term, optionally with the thrust-lag barrier ("+lag").
 ROBUST_TERMS = ("full", "full+lag", "paper", "paper+lag")
@@ -130,6 +136,9 @@ class EnvSettings:
     - ``reward_scale``: factor on the agent-step reward; None means 1 / action_repeat.
     - ``tracking_bonus``, ``tracking_scale``: weight and scale (m) of
       :class:`train.wrappers.TrackingBonus` (0: off).
+    - ``actions``: "thrusters" (the env's own thruster commands) or "force" (normalised
+      body-frame forces (X, Y, N), allocated to thruster commands once per decision,
+      :class:`asv_gym.allocation.ForceActions`).
     - ``fused``: run each agent decision's physics substeps in one compiled loop
       (:mod:`safety_filter.repeat`; the same results as substep by substep, faster); False
       steps through the Python wrappers substep by substep (for comparison).
@@ -146,8 +155,11 @@ class EnvSettings:
     tracking_bonus: float = 0.0
     tracking_scale: float = 50.0
     fused: bool = True
+    actions: str = "thrusters"
 
     def __post_init__(self) -> None:
+        if self.actions not in ACTION_KINDS:
+            raise ConfigError(f"actions must be one of {list(ACTION_KINDS)}, got {self.actions!r}")
         if not isinstance(self.env_id, str) or not self.env_id:
             raise ConfigError(f"env_id must be a non-empty string, got {self.env_id!r}")
         if self.robust is not None and self.robust not in ROBUST_TERMS:
@@ -245,4 +257,6 @@ def make_env(
         env = RewardScale(env, scale)
     if training and settings.tracking_bonus > 0.0:
         env = TrackingBonus(env, settings.tracking_bonus, settings.tracking_scale)
+    if settings.actions == "force":
+        env = ForceActions(env)
     return env
