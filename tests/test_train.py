@@ -170,7 +170,7 @@ def test_short_shielded_run_trains_saves_loads_predicts(tmp_path: Path) -> None:
     env = make_agent_env(meta)
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
-    assert action.shape == (4,) and np.all(np.abs(action) <= 1.0)
+    assert action.shape == env.action_space.shape == (3,) and np.all(np.abs(action) <= 1.0)
     obs2, _, _, _, info = env.step(action)
     assert info["substeps"] == 10 and "shield" in info and obs2.shape == (28,)
 
