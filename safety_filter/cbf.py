@@ -18,7 +18,7 @@ from numba import njit
 __all__ = ["barrier_scalars", "barrier_terms"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def barrier_scalars(
     eta: np.ndarray, nu: np.ndarray, obs: np.ndarray, k: float, a: np.ndarray, G: np.ndarray,
     Lgh: np.ndarray,

@@ -34,7 +34,7 @@ def B_bar(thr: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def design_nu_dot_into(
     nu: np.ndarray,
     mu0: np.ndarray,

@@ -92,7 +92,7 @@ def buffer_views(w: np.ndarray, n: int, m: int, n_obs: int):
     return Hq, f, A, bu, bl, h, c, feas, aux, du_nom, du, rest, out, x, lam
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def filter_views(w: np.ndarray, n_obs: int):
     """The views of :func:`buffer_views` that building the filter QP writes (n = 4,
     m = n_obs): (Hq, f, A, bu, bl, h, c, feas, du_nom), the same memory, fewer views."""
@@ -116,7 +116,7 @@ def filter_views(w: np.ndarray, n_obs: int):
     return Hq, f, A, bu, bl, h, c, feas, du_nom
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def actuator_box(mu0: np.ndarray, thr: np.ndarray, T: float, lo: np.ndarray, hi: np.ndarray):
     """Bounds on Delta_u from (61e) magnitudes and (61f) rates, written into lo, hi (4,)."""
     mu_min, mu_max, dmu, dal = thr[4], thr[5], T * thr[6], T * thr[7]
@@ -129,7 +129,7 @@ def actuator_box(mu0: np.ndarray, thr: np.ndarray, T: float, lo: np.ndarray, hi:
         hi[2 + i] = dal
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _unpack_full(rp: np.ndarray):
     """The "full" term's arrays packed by :func:`safety_filter.mismatch.pack_full_params`
     (views, no copies): (p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg)."""
@@ -153,7 +153,7 @@ def _unpack_full(rp: np.ndarray):
     return p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray):
     """``margin_kernel(psi, nu, c, ...)`` of the "full" robust term on its arguments packed
     by :func:`safety_filter.mismatch.pack_full_params` (views, no copies): (m, index)."""
@@ -161,7 +161,7 @@ def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray
     return margin_kernel(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def packed_lag_margin(nu: np.ndarray, rho: float, J0: float, J1: float, k_tau: float,
                       rp: np.ndarray) -> float:  # fmt: skip
     """:func:`safety_filter.thrust_lag.lag_sample_margin` with the bounds of the packed "full"
@@ -173,7 +173,7 @@ def packed_lag_margin(nu: np.ndarray, rho: float, J0: float, J1: float, k_tau: f
     return lag_sample_margin(k_tau, cfg[0], J0, J1, rho, V, rb, a_n, rd, M_inv, thr)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _full_row_margin(psi, nu, c, rp, Arow, lower, du_nom):
     """(m, index) of the "full" term for one row L_gh Delta_u >= lower - m. With a nominal
     change du_nom (4,) (the shield; empty: none) the cheap bound
@@ -194,7 +194,7 @@ def _full_row_margin(psi, nu, c, rp, Arow, lower, du_nom):
     return margin_kernel(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _barrier_rows(
     eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a, G, lo, hi,
     A, bl, bu, row0, nb, h_out, bind_out, c_out, feas_out, du_nom,
@@ -299,7 +299,7 @@ def unified_qp_arrays(
     aux[3], aux[4], aux[5], aux[6] = V1, V2, LfV1, LfV2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def shield_qp_arrays(
     s, cmd_nom, M, M_inv, D_l, thr, T, obs, k, phi, k_tau, V_hat, rp, wdiag, Hq, f, A, bu, bl,
     h_out, bind_out, c_out, feas_out, du_nom, certify,

@@ -148,7 +148,7 @@ def unified_constants(model: object, thr: np.ndarray, T: float, k: float, phi: f
     return np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=float)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _model(cst: np.ndarray, o: int):
     M = cst[o : o + 9].reshape((3, 3))
     M_inv = cst[o + 9 : o + 18].reshape((3, 3))
@@ -211,7 +211,7 @@ def _solve_built(w: np.ndarray, n: int, n_clf: int, n_obs: int, mem: np.ndarray)
     return CODE_SOLVED, flag, dt, viol
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def filter_step(s, cmd, cst, obs, est, rp, w, binding, mem, build_only):
     """One sample of the filter in one call: build the QP at s for the nominal cmd, skip it
     when the projected nominal is safe (unless ``cst`` says always solve), solve it with
@@ -238,7 +238,7 @@ def filter_step(s, cmd, cst, obs, est, rp, w, binding, mem, build_only):
     return _filter_finish(s, w, n_obs, mem, safe, cst[3] > 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _filter_finish(s, w, n_obs, mem, safe, always):
     if safe and not always:
         return CODE_INACTIVE, safe, 0, 0.0, 0.0
