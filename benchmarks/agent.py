@@ -2,7 +2,7 @@
 
 The agent (default :data:`DEFAULT_AGENT`) is loaded with :func:`train.agent.load_agent` and
 run in the env stack of :func:`train.agent.make_agent_env` built from its metadata (the
-shield's robust term overridable: ``None`` for "ppo", "full" as trained, "paper"). The
+shield's barrier overridable: ``None`` for "ppo", "full+lag" as trained, "full", "paper"). The
 benchmark applies the metadata's action repeat itself (``ActionRepeat`` outside a per-step
 recorder, see :mod:`benchmarks.runner`), so the stack below it is built with
 ``action_repeat=1``; it is otherwise the agent's stack. Two evaluation settings are made
@@ -27,8 +27,8 @@ from benchmarks.controllers import Rig
 
 __all__ = ["BENCHMARK_ENV_ID", "DEFAULT_AGENT", "agent_unavailable", "ppo_rig"]
 
-#: The agent the PPO rows evaluate: PPO trained under the "full" shield.
-DEFAULT_AGENT = Path(__file__).resolve().parent.parent / "agents" / "ppo_shielded_full.zip"
+#: The agent the PPO rows evaluate: PPO trained under the "full+lag" shield (force actions).
+DEFAULT_AGENT = Path(__file__).resolve().parent.parent / "agents" / "ppo_shielded_full_lag.zip"
 #: ``ASVFerry-v0`` without the registration's step cap (the env ends itself at the duration).
 BENCHMARK_ENV_ID = "ASVFerryBenchmark-v0"
 

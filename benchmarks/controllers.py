@@ -14,7 +14,7 @@ that includes the thruster state, :mod:`safety_filter.thrust_lag`); see
 - ``dp-allocation``: decoupled DP PID + pseudo-inverse allocation
   (:class:`baselines.dp_allocation.DPAllocation`);
 - ``ppo``: the shipped PPO agent (:mod:`benchmarks.agent`), with the action repeat of its
-  metadata; "shield(full)+ppo" is the agent as trained;
+  metadata; "shield(full+lag)+ppo" is the agent as trained;
 - ``random``: uniform random actions in [-1, 1]^4, each held :data:`RANDOM_HOLD` s.
 
 Model-based controllers decide every physics step (T = dt = 0.01 s). A :class:`Rig` is a

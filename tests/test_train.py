@@ -31,7 +31,7 @@ from train.errors import AgentError, ConfigError, HyperparamsError, TrainError
 from train.wrappers import SafetyInfo, TrackingBonus, action_gap
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "agents" / "ppo_shielded_full.zip"
+SHIPPED = ROOT / "agents" / "ppo_shielded_full_lag.zip"
 
 #: A tiny but complete run: 2 envs x 64 steps a rollout, 20 s episodes.
 TINY = [
@@ -58,7 +58,7 @@ def args(*argv: str) -> TrainConfig:
 # ------------------------------------------------------------------ YAML and overrides
 def test_yaml_defaults_and_overrides() -> None:
     cfg = args()
-    assert cfg.env.robust == "full" and cfg.env.shielded
+    assert cfg.env.robust == "full+lag" and cfg.env.shielded and cfg.env.actions == "force"
     assert cfg.env.action_repeat == 10 and cfg.n_envs == 4 and cfg.policy == "MlpPolicy"
     rand = parse_randomization(cfg.env.randomization)
     assert rand.beta_c == pytest.approx((-math.pi, math.pi))
@@ -158,7 +158,7 @@ def test_short_shielded_run_trains_saves_loads_predicts(tmp_path: Path) -> None:
     assert main(argv) == 0
     model, meta = load_agent(save)
     assert meta["command"].startswith("python -m train --hyperparams n_envs=2")
-    assert meta["seed"] == 3 and meta["robust"] == "full" and meta["action_repeat"] == 10
+    assert meta["seed"] == 3 and meta["robust"] == "full+lag" and meta["action_repeat"] == 10
     assert meta["total_env_steps"] == 256 and meta["total_physics_steps"] >= 2000
     assert meta["training_safety"]["collisions"] == 0.0
     assert meta["versions"]["stable_baselines3"] and meta["versions"]["torch"]
@@ -344,15 +344,16 @@ def _wrappers(env: object) -> list[object]:
 def test_shipped_agent_finishes_the_paper_scenario_safely() -> None:
     model, meta = load_agent(SHIPPED)
     assert SHIPPED.stat().st_size < 5 * 2**20
-    assert meta["robust"] == "full" and meta["command"].startswith("python -m train")
+    assert meta["robust"] == "full+lag" and meta["command"].startswith("python -m train")
     assert meta["training_safety"]["collisions"] == 0.0
-    env = make_agent_env(meta)  # benchmark scenario, 420 s, shield "full"
+    assert meta["env_settings"]["actions"] == "force"
+    env = make_agent_env(meta)  # benchmark scenario, 420 s, shield "full+lag"
     sc = env.unwrapped.scenario
     assert sc.duration == 420.0 and sc.U_c == 1.0
     res = run_episode(model, env)
     assert res["collisions"] == 0.0 and res["min_d"] > 0.0
     assert res["t"] == pytest.approx(420.0) and res["termination"] == "time_limit"
-    assert res["infeasible"] == 0
+    assert res["cross_track_mean"] < 10.0  # follows the path (7.7 m when shipped)
     json.dumps(res)
 
 

@@ -4,7 +4,7 @@
     python -m train --robust paper --seed 3
     python -m train --no-shield --n-timesteps 200000
     python -m train --hyperparams learning_rate=1e-4 env_wrapper.episode_seconds=200
-    python -m train --save-path agents/ppo_shielded_full.zip --log-dir runs/full
+    python -m train --save-path agents/ppo_shielded_full_lag.zip --log-dir runs/full
 
 Writes TensorBoard logs (``<log-dir>/PPO_*``), evaluations on the shielded benchmark scenario
 (``<log-dir>/eval``, best model in ``<log-dir>/best``), checkpoints
@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int)
     p.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy")
-    p.add_argument("--robust", choices=ROBUST_TERMS, help="shield robust term (default full)")
+    p.add_argument("--robust", choices=ROBUST_TERMS, help="shield barrier (default full+lag)")
     p.add_argument("--no-shield", action="store_true", help="train without the shield")
     p.add_argument("--intervention-penalty", type=float, help="lambda (see train.wrappers)")
     p.add_argument("--action-repeat", type=int, help="physics steps per agent decision")

@@ -3,7 +3,7 @@
 # the command line: --hyperparams learning_rate=1e-4 env_wrapper.action_repeat=5
 ASVFerry-v0:
   n_envs: 4
-  n_timesteps: 2600000   # about 16 min on 2 cores with the fused shielded loop
+  n_timesteps: 2200000   # about 16 min on 2 cores with the fused shielded loop
   policy: MlpPolicy
   n_steps: 1024          # per env: 4 x 1024 = 4096 agent steps (410 s of ferry time) a rollout
   batch_size: 256
@@ -20,6 +20,7 @@ ASVFerry-v0:
     activation_fn: tanh
     log_std_init: -1.0
   env_wrapper:
+    robust: full+lag       # the shield's barrier: full-mismatch term + thrust lag (0 collisions)
     action_repeat: 10      # one decision per 0.1 s; the shield still filters every 0.01 s
     actions: force         # normalised body forces (X, Y, N), allocated per decision
     episode_seconds: 420   # the whole path, so the progress feature covers [0, 1]
