@@ -11,7 +11,8 @@ reversing the force (mu_i < 0, alpha_i + pi) when that is the shorter azimuth tu
 thruster's present angle, and the magnitude limits. Rate limits are the thruster model's.
 
 :class:`ForceActions` wraps an ``ASVFerry-v0`` stack (with or without a shield, which still
-filters the resulting thruster commands) so that its action is a normalised tau in [-1, 1]^3.
+filters the resulting thruster commands) so that its action is a normalised tau in [-1, 1]^3;
+:class:`asv_gym.residual.ResidualActions` adds that tau to a tracking law's force instead.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ __all__ = [
     "allocate",
     "extended_thrust_matrix",
     "force_limits",
-    "force_to_action",
+    "normalised_force",
+    "tau_to_action",
 ]
 
 _TWO_PI = 2.0 * math.pi
@@ -102,28 +104,34 @@ class ForceActions(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self._base = base
         self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
 
+    def tau(self, action: Any) -> np.ndarray:
+        """The body force (N, N, N m) that ``action`` asks for: clip(a, -1, 1) tau_max."""
+        return normalised_force(action, self.tau_max)
+
     def action(self, action: Any) -> np.ndarray:
-        return force_to_action(action, self._base.s[8:10], self.tau_max, self._pinv,
-                               self._thrusters)  # fmt: skip
+        return tau_to_action(self.tau(action), self._base.s[8:10], self._pinv, self._thrusters)
 
 
-def force_to_action(
-    action: Any, alpha0: np.ndarray, tau_max: np.ndarray, B_e_pinv: np.ndarray,
-    thrusters: ThrusterParams,
-) -> np.ndarray:  # fmt: skip
-    """The normalised thruster action (4,) float32 for the normalised force action (3,) at
-    the present azimuths alpha0 (rad): tau = clip(a, -1, 1) tau_max, :func:`allocate`."""
+def normalised_force(action: Any, tau_max: np.ndarray) -> np.ndarray:
+    """tau = clip(a, -1, 1) tau_max (N, N, N m) for the normalised force action a (3,)."""
     a = np.asarray(action, dtype=float).reshape(-1)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ActionError(f"action must be 3 finite values in [-1, 1], got {action!r}")
-    tau = np.clip(a, -1.0, 1.0) * tau_max
+    return np.clip(a, -1.0, 1.0) * tau_max
+
+
+def tau_to_action(
+    tau: np.ndarray, alpha0: np.ndarray, B_e_pinv: np.ndarray, thrusters: ThrusterParams
+) -> np.ndarray:
+    """The normalised thruster action (4,) float32 that :func:`allocate` gives for the body
+    force tau (N, N, N m) at the present azimuths alpha0 (rad)."""
     cmd = allocate(tau, alpha0, B_e_pinv, thrusters)
     return command_to_action(cmd[0:2], cmd[2:4], thrusters.array()).astype(np.float32)
 
 
 class ForcePolicy:
     """A force-action policy seen as a thruster-action policy (SB3's ``predict`` seam): the
-    wrapped policy's action is mapped by :func:`force_to_action` at the azimuths of
+    wrapped policy's action is mapped by :func:`tau_to_action` at the azimuths of
     ``env.unwrapped`` when ``predict`` is called, i.e. once per decision, exactly as
     :class:`ForceActions` does above a decision-rate wrapper."""
 
@@ -137,10 +145,14 @@ class ForcePolicy:
         self.tau_max = force_limits(th) if tau_max is None else np.asarray(tau_max, dtype=float)
         self._pinv = np.linalg.pinv(extended_thrust_matrix(th))
 
+    def tau(self, action: Any) -> np.ndarray:
+        """The body force (N, N, N m) that the wrapped policy's ``action`` asks for."""
+        return normalised_force(action, self.tau_max)
+
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, Any]:  # fmt: skip
         a, state = self.policy.predict(observation, state, episode_start, deterministic)
-        out = force_to_action(a, self._base.s[8:10], self.tau_max, self._pinv, self._thrusters)
+        out = tau_to_action(self.tau(a), self._base.s[8:10], self._pinv, self._thrusters)
         return (out[None, :] if np.ndim(a) == 2 else out), state

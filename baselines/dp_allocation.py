@@ -12,7 +12,8 @@ anti-windup clamp |K_i z| <= tau_i_max per axis. Allocation: the extended-thrust
 least-squares solution f = B_e^+ tau of tau = B_e f, f = (f_1x, f_1y, f_2x, f_2y),
 B_e = [[1, 0, 1, 0], [0, 1, 0, 1], [-l_y1, l_x1, -l_y2, l_x2]] (minimum-norm pseudo-inverse),
 then mu_i = |f_i|, alpha_i = atan2(f_iy, f_ix), reversing the force when that is the shorter
-turn; finally the force magnitude limits and the per-sample rate limits are applied.
+turn; finally the force magnitude limits and the per-sample rate limits are applied. The
+law itself is :class:`asv_gym.residual.TrackingLaw`, which residual-action agents build on.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 
 from asv_gym.allocation import allocate, extended_thrust_matrix
 from asv_gym.params import ThrusterParams, VesselParams
+from asv_gym.residual import TrackingGains, TrackingLaw
 from baselines.plant_policy import PlantPolicy
 from safety_filter.errors import ParameterError
 
@@ -61,48 +63,23 @@ class DPAllocation(PlantPolicy):
         tim = np.asarray(tau_i_max, dtype=float)
         if tim.shape != (3,) or not np.all(np.isfinite(tim)) or np.any(tim < 0.0):
             raise ParameterError(f"tau_i_max must be 3 finite values >= 0, got {tau_i_max!r}")
-        v = self.vessel
-        self.M = v.M
-        self.D_l = v.D_l
-        Md = np.diag(v.M).copy()
-        self.K_p = Md * omega**2
-        self.K_d = 2.0 * zeta * omega * Md
-        self.K_i = self.K_p * omega / 10.0
-        self.tau_i_max = tim
+        gains = TrackingGains(omega=omega, zeta=zeta, tau_i_max=tuple(tim))
+        self.law = TrackingLaw(self.vessel, gains, self.T)
         self.B_e = extended_thrust_matrix(self.thrusters)
         self.B_e_pinv = np.linalg.pinv(self.B_e)
-        self.z = np.zeros(3)  # integral of y (m s, m s, rad s)
         self.tau = np.zeros(3)  # last demanded generalised force (N, N, N m)
 
+    @property
+    def z(self) -> np.ndarray:
+        """The law's integral of y (m s, m s, rad s)."""
+        return self.law.z
+
     def _reset(self) -> None:
-        self.z[:] = 0.0
+        self.law.reset()
 
     def _command(self, s: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
-        psi, nu = s[2], s[3:6]
-        c, sn = math.cos(psi), math.sin(psi)
-        R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
-        y = s[0:3] - eta_d[0]
-        y[2] = _wrap(y[2])
-        y_dot = R @ nu - eta_d[1]
-        r = nu[2]
-        R_dot_nu = r * np.array([-(sn * nu[0] + c * nu[1]), c * nu[0] - sn * nu[1], 0.0])
-        u, v = nu[0], nu[1]
-        c13 = -self.M[1, 1] * v - self.M[1, 2] * r
-        c23 = self.M[0, 0] * u
-        C_nu = np.array([-c13 * r, -c23 * r, c13 * u + c23 * v])
-        i_term = np.clip(self.K_i * self.z, -self.tau_i_max, self.tau_i_max)
-        tau = (
-            self.M @ (R.T @ (eta_d[2] - R_dot_nu))
-            + C_nu
-            + self.D_l @ nu
-            - R.T @ (self.K_p * y + i_term + self.K_d * y_dot)
-        )
-        self.tau = tau
-        # anti-windup: integrate only while the integral action is inside its clamp
-        z_new = self.z + self.T * y
-        inside = np.abs(self.K_i * z_new) <= self.tau_i_max
-        self.z = np.where(inside, z_new, self.z)
-        return self._allocate(tau, s[6:8], s[8:10])
+        self.tau = self.law(s, eta_d)
+        return self._allocate(self.tau, s[6:8], s[8:10])
 
     def _allocate(self, tau: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray) -> np.ndarray:
         """(mu1, mu2, alpha1, alpha2) for tau by the extended-thrust pseudo-inverse

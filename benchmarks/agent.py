@@ -68,6 +68,7 @@ def _load(path: str) -> tuple[Any, dict[str, Any]]:
 def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
     """The agent's closed loop on ``scenario`` with the shield's robust term ``shield``."""
     from asv_gym.allocation import ForcePolicy
+    from asv_gym.residual import ResidualPolicy
     from train.agent import make_agent_env
     from train.envs import EnvSettings
 
@@ -84,7 +85,13 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
         env_id=BENCHMARK_ENV_ID,
         actions="thrusters",
     )
-    # A force-action agent is allocated once per decision, as in training (ForceActions
-    # above the action repeat); the runner's ActionRepeat sits above this env.
-    policy = ForcePolicy(model, env) if settings.actions == "force" else model
+    # A force- or residual-action agent is allocated once per decision, as in training
+    # (ForceActions / ResidualActions above the action repeat); the runner's ActionRepeat
+    # sits above this env.
+    if settings.actions == "force":
+        policy: Any = ForcePolicy(model, env)
+    elif settings.actions == "residual":
+        policy = ResidualPolicy(model, env, T=env.unwrapped.dt * settings.action_repeat)
+    else:
+        policy = model
     return Rig(env, policy, settings.action_repeat, None, shield is not None)

@@ -451,11 +451,17 @@ def test_env_settings_take_the_thrust_lag_barrier() -> None:
 
 def test_force_action_settings() -> None:
     """env_wrapper.actions: "force" trains on normalised body forces (ForceActions outermost,
-    3 actions); anything else is refused when the settings are made."""
+    3 actions), "residual" on a residual force over the tracking law sampled at the decision
+    period (ResidualActions); anything else is refused when the settings are made."""
     from asv_gym.allocation import ForceActions
+    from asv_gym.residual import ResidualActions
 
     env = make_env(EnvSettings(actions="force"))
     assert isinstance(env, ForceActions) and env.action_space.shape == (3,)
+    assert not isinstance(env, ResidualActions)
+    env = make_env(EnvSettings(actions="residual", action_repeat=5))
+    assert isinstance(env, ResidualActions) and env.action_space.shape == (3,)
+    assert env.law.T == pytest.approx(0.05)
     assert make_env(EnvSettings()).action_space.shape == (4,)
     with pytest.raises(ConfigError, match="actions"):
         EnvSettings(actions="tau")

@@ -2,7 +2,9 @@
 
 :func:`make_env` returns (outermost first)::
 
-    ForceActions           actions "force": normalised body forces, allocated (omitted: "thrusters")
+    ForceActions           actions "force": normalised body forces, allocated; for "residual"
+                           ResidualActions: the same added to a tracking law's force
+                           (omitted: "thrusters")
     TrackingBonus          training only: + w max(0, 1 - |p - p_d| / scale) (omitted: w = 0)
     RewardScale            training only: reward * reward_scale (omitted when 1)
     ActionRepeat(k)        one agent decision per k physics steps (asv_gym.wrappers)
@@ -31,6 +33,7 @@ import numpy as np
 
 import asv_gym  # registers ASVFerry-v0; asv_gym.ConfigError below
 from asv_gym.allocation import ForceActions
+from asv_gym.residual import ResidualActions
 from asv_gym.scenario import Randomization, Scenario, benchmark_scenario
 from asv_gym.wrappers import ActionRepeat
 from safety_filter.named import barrier_config
@@ -51,7 +54,7 @@ __all__ = [
 
 #: Robust terms of the shield the trainer accepts (safety_filter.robust registry names).
 #: Action spaces the trainer offers (EnvSettings.actions).
-ACTION_KINDS = ("thrusters", "force")
+ACTION_KINDS = ("thrusters", "force", "residual")
 
 #: Shield barriers the trainer accepts (:func:`safety_filter.named.barrier_config` names):
 #: the robust term, optionally with the thrust-lag barrier ("+lag").
@@ -138,7 +141,8 @@ class EnvSettings:
       :class:`train.wrappers.TrackingBonus` (0: off).
     - ``actions``: "thrusters" (the env's own thruster commands) or "force" (normalised
       body-frame forces (X, Y, N), allocated to thruster commands once per decision,
-      :class:`asv_gym.allocation.ForceActions`).
+      :class:`asv_gym.allocation.ForceActions`), or "residual" (the same force added to the
+      force of a fixed PD tracking law, :class:`asv_gym.residual.ResidualActions`).
     - ``fused``: run each agent decision's physics substeps in one compiled loop
       (:mod:`safety_filter.repeat`; the same results as substep by substep, faster); False
       steps through the Python wrappers substep by substep (for comparison).
@@ -259,4 +263,6 @@ def make_env(
         env = TrackingBonus(env, settings.tracking_bonus, settings.tracking_scale)
     if settings.actions == "force":
         env = ForceActions(env)
+    elif settings.actions == "residual":
+        env = ResidualActions(env)
     return env
