@@ -431,6 +431,13 @@ class ASVFerryEnv(gym.Env):
         return sc.replace(**over) if over else sc
 
     def _setup_episode(self, scenario: Scenario) -> None:
+        th = self.thruster_params
+        for i, mu in enumerate(scenario.start.mu):
+            if not th.mu_min <= mu <= th.mu_max:
+                raise ConfigError(
+                    f"start mu_{i + 1} = {mu!r} N is outside the thruster's range "
+                    f"[{th.mu_min}, {th.mu_max}] N"
+                )
         self.scenario: Scenario = scenario
         self.obstacles: np.ndarray = obstacle_array(scenario.obstacles)
         path = scenario.path

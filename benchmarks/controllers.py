@@ -12,7 +12,8 @@ that includes the thruster state, :mod:`safety_filter.thrust_lag`); see
   ``clf-cbf-qp/full+aw`` adds the anti-windup of :data:`ANTI_WINDUP` (not in the paper);
 - ``clf-qp``: the CLF-QP tracker alone, no barrier (:class:`baselines.clf_qp.CLFQP`);
 - ``dp-allocation``: decoupled DP PID + pseudo-inverse allocation
-  (:class:`baselines.dp_allocation.DPAllocation`);
+  (:class:`baselines.dp_allocation.DPAllocation`); under the "full+lag" shield it is the
+  tracking law that a residual-action agent (:mod:`asv_gym.residual`) adds its force to;
 - ``ppo``: the shipped PPO agent (:mod:`benchmarks.agent`), with the action repeat of its
   metadata; "shield(full+lag)+ppo" is the agent as trained;
 - ``random``: uniform random actions in [-1, 1]^4, each held :data:`RANDOM_HOLD` s.
@@ -108,6 +109,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         _spec("clf-qp", shield="full"),
         _spec("clf-qp", shield="full+lag"),
         _spec("dp-allocation"),
+        _spec("dp-allocation", shield="full+lag"),
         _spec("ppo"),
         _spec("ppo", shield="full"),
         _spec("ppo", shield="full+lag"),

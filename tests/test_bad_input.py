@@ -101,6 +101,8 @@ def test_invalid_config_fails_at_construction_naming_it(make, named):
         ({"obstacles": [(1.0, 2.0, -3.0)]}, "-3.0"),
         ({"waypoints": [[0.0, 0.0]]}, "two waypoints"),
         ({"start": {"eta": (0, 0, 0), "speed": 1}}, "speed"),
+        ({"start": {"mu": (600.0, 0.0)}}, "600.0"),  # above mu_max = 500 N
+        ({"start": {"mu": (0.0, -300.0)}}, "mu_2"),  # below mu_min = -293 N
         ({"scenario": "benchmark"}, "'benchmark'"),
     ],
 )

@@ -185,7 +185,8 @@ def test_controller_names_and_selection() -> None:
     expected = {
         "clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/full+aw", "clf-cbf-qp/full+lag",
         "clf-cbf-qp/none", "clf-qp", "shield(paper)+clf-qp", "shield(full)+clf-qp",
-        "shield(full+lag)+clf-qp", "dp-allocation", "ppo", "shield(full)+ppo",
+        "shield(full+lag)+clf-qp", "dp-allocation", "shield(full+lag)+dp-allocation",
+        "ppo", "shield(full)+ppo",
         "shield(full+lag)+ppo", "shield(paper)+ppo", "shield(full)+random",
         "shield(full+lag)+random", "shield(paper)+random",
     }  # fmt: skip
@@ -206,7 +207,8 @@ def test_controller_names_and_selection() -> None:
         "shield(full)+clf-qp", "shield(full)+ppo", "shield(full)+random"
     ]  # fmt: skip
     assert [s.name for s in select_controllers(["shield(full+lag)+*"])] == [
-        "shield(full+lag)+clf-qp", "shield(full+lag)+ppo", "shield(full+lag)+random"
+        "shield(full+lag)+clf-qp", "shield(full+lag)+dp-allocation", "shield(full+lag)+ppo",
+        "shield(full+lag)+random",
     ]  # fmt: skip
     with pytest.raises(ValueError, match=r"unknown controller 'lqr'.*clf-cbf-qp/paper"):
         select_controllers(["lqr"])
