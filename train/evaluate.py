@@ -20,7 +20,7 @@ from typing import Any
 
 from asv_gym.scenario import benchmark_scenario
 from train.agent import load_agent, make_agent_env, run_episode
-from train.envs import EnvSettings, make_env
+from train.envs import ROBUST_TERMS, EnvSettings, make_env
 
 __all__ = ["evaluate_agent", "evaluate_baseline", "main"]
 
@@ -63,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m train.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("agent")
     p.add_argument("--baseline", action="store_true", help="also run CLFCBFQP('paper')")
-    p.add_argument("--robust", choices=("full", "paper", "none"), help="shield for the agent")
+    p.add_argument("--robust", choices=(*ROBUST_TERMS, "none"), help="shield (default: as trained)")
     p.add_argument("--current-deg", type=float)
     p.add_argument("--current-speed", type=float)
     args = p.parse_args(argv)
