@@ -465,3 +465,17 @@ def test_force_action_settings() -> None:
     assert make_env(EnvSettings()).action_space.shape == (4,)
     with pytest.raises(ConfigError, match="actions"):
         EnvSettings(actions="tau")
+
+
+def test_training_obstacle_count() -> None:
+    """env_wrapper.obstacles: n copies of the scenario's obstacle, each placed by the
+    randomisation (distinct places) in training episodes; evaluation keeps the scenario's one."""
+    rand = {"obstacle_s": [60.0, 380.0], "obstacle_offset": [-10.0, 10.0]}
+    env = make_env(EnvSettings(obstacles=3, randomization=rand))
+    env.reset(seed=1)
+    rows = env.unwrapped.obstacles
+    assert rows.shape == (3, 3) and len({tuple(r) for r in rows}) == 3
+    assert make_env(EnvSettings(obstacles=3), training=False).unwrapped.obstacles.shape == (1, 3)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ConfigError, match="obstacles"):
+            EnvSettings(obstacles=bad)

@@ -134,6 +134,8 @@ class EnvSettings:
     - ``action_repeat``: physics steps per agent decision (k >= 1; decision period k dt).
     - ``episode_seconds``: episode length (s); None keeps the scenario's (420 s).
     - ``max_cross_track``: distance from the path that ends an episode (m); None keeps 100 m.
+    - ``obstacles``: number of obstacles in a training episode (copies of the scenario's first
+      obstacle, each placed by the randomisation); None keeps the scenario's.
     - ``randomization``: the YAML mapping of :func:`parse_randomization`, or None.
     - ``intervention_penalty``: lambda of :class:`train.wrappers.SafetyInfo` (>= 0).
     - ``reward_scale``: factor on the agent-step reward; None means 1 / action_repeat.
@@ -153,6 +155,7 @@ class EnvSettings:
     action_repeat: int = 10
     episode_seconds: float | None = None
     max_cross_track: float | None = None
+    obstacles: int | None = None
     randomization: dict[str, Any] | None = field(default=None)
     intervention_penalty: float = 0.0
     reward_scale: float | None = None
@@ -173,6 +176,9 @@ class EnvSettings:
         k = self.action_repeat
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
             raise ConfigError(f"action_repeat must be an int >= 1, got {k!r}")
+        n = self.obstacles
+        if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
+            raise ConfigError(f"obstacles must be an int >= 1 (or null), got {n!r}")
         for name in ("episode_seconds", "max_cross_track", "reward_scale"):
             v = getattr(self, name)
             if v is not None and _number(name, v) <= 0.0:
@@ -218,9 +224,10 @@ def make_env(
     """The env stack of the module docstring for ``settings`` (keyword overrides allowed).
 
     ``scenario`` replaces the benchmark scenario as the base (before the episode length and
-    randomisation). ``training=False`` drops the training-only parts: the episode length,
-    the cross-track limit, randomisation, the intervention penalty and the reward scale (the
-    evaluation stack of a shipped agent: the scenario as given, 420 s by default).
+    randomisation). ``training=False`` drops the training-only parts: the obstacle count, the
+    episode length, the cross-track limit, randomisation, the intervention penalty and the
+    reward scale (the evaluation stack of a shipped agent: the scenario as given, 420 s by
+    default).
     """
     if settings is None:
         settings = EnvSettings(**overrides)
@@ -230,7 +237,11 @@ def make_env(
         scenario = benchmark_scenario()
     elif not isinstance(scenario, Scenario):
         raise ConfigError(f"scenario must be a Scenario or None, got {scenario!r}")
-    changes: dict[str, float] = {}
+    changes: dict[str, Any] = {}
+    if training and settings.obstacles is not None:
+        if not scenario.obstacles:
+            raise ConfigError("obstacles needs a scenario with an obstacle to copy")
+        changes["obstacles"] = scenario.obstacles[:1] * int(settings.obstacles)
     if training and settings.episode_seconds is not None:
         changes["duration"] = float(settings.episode_seconds)
     if training and settings.max_cross_track is not None:
