@@ -3,13 +3,16 @@
 A learning agent with :class:`ResidualActions` does not command the ferry from scratch; its
 normalised force a in [-1, 1]^3 is added to the force of a fixed tracking law,
 
-    tau = clip(tau_0 + a tau_max, -tau_max, tau_max)                    (N, N, N m)
+    tau = clip(clip(tau_0, -tau_max, tau_max) + a tau_max, -tau_max, tau_max)   (N, N, N m)
 
 and tau is allocated to thruster commands by :func:`asv_gym.allocation.allocate` at the
 present azimuths, once per agent decision, as :class:`asv_gym.allocation.ForceActions` does.
-With a = 0 the ferry runs the tracking law alone (residual reinforcement learning: the agent
-learns what the law lacks, such as the way round an obstacle, rather than how to steer). A
-shield below the wrapper still filters every thruster command.
+The law's force is saturated first, so the residual always has full authority: a = -1 or +1
+reaches either end of every axis whatever the law asks for (far from the reference the law
+asks for many times tau_max). With a = 0 the ferry runs the tracking law alone (residual
+reinforcement learning: the agent learns what the law lacks, such as the way round an
+obstacle, rather than how to steer). A shield below the wrapper still filters every thruster
+command.
 
 The tracking law is Fossen's nonlinear PID law for DP and tracking on the design model (no
 current), with y = eta - eta_d (heading wrapped) and y_dot = R nu - eta_d_dot, the errors of
@@ -163,7 +166,8 @@ class _Residual:
         if t < self._t:
             self.law.reset()
         self._t = t
-        return np.clip(self.law(b.s, b.eta_d) + residual, -tau_max, tau_max)
+        tau_0 = np.clip(self.law(b.s, b.eta_d), -tau_max, tau_max)
+        return np.clip(tau_0 + residual, -tau_max, tau_max)
 
 
 def _decision_period(env: gym.Env, T: float | None) -> float:
@@ -180,7 +184,7 @@ def _decision_period(env: gym.Env, T: float | None) -> float:
 
 class ResidualActions(ForceActions):
     """Actions as a normalised residual force on the tracking law (module docstring):
-    tau = clip(tau_0 + a tau_max, -tau_max, tau_max), a in [-1, 1]^3.
+    tau = clip(clip(tau_0, -tau_max, tau_max) + a tau_max, -tau_max, tau_max), a in [-1, 1]^3.
 
     ``tau_max`` (N, N, N m) defaults to :func:`asv_gym.allocation.force_limits`; ``gains``
     are the tracking law's (:class:`TrackingGains`); ``T`` (s) is its sample period, by

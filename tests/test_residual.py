@@ -100,6 +100,21 @@ def test_a_residual_adds_to_the_law_and_the_sum_is_clipped() -> None:
     np.testing.assert_allclose(e3.tau(-np.ones(3)), np.maximum(tau0 - tau_max, -tau_max))
 
 
+def test_the_residual_keeps_full_authority_when_the_law_saturates() -> None:
+    """200 m behind the reference the law asks for many times tau_max ahead; its force is
+    saturated before the residual is added, so a = -1 still cancels it (tau_X = 0) and
+    a = +1 cannot exceed the box."""
+    env = ResidualActions(ASVFerryEnv())
+    env.reset(seed=0)
+    base = env.unwrapped
+    base.s[0] -= 200.0 * math.cos(base.s[2])
+    base.s[1] -= 200.0 * math.sin(base.s[2])
+    law = TrackingLaw(V, None, env.law.T)
+    assert law(base.s, base.eta_d)[0] > 10.0 * env.tau_max[0]
+    assert env.tau(np.array([-1.0, 0.0, 0.0]))[0] == pytest.approx(0.0, abs=1e-9)
+    assert env.tau(np.array([1.0, 0.0, 0.0]))[0] == pytest.approx(env.tau_max[0])
+
+
 def test_zero_residual_is_the_law_and_tracks_the_path() -> None:
     """With a = 0 the ferry runs the tracking law alone: at the decision rate of ten
     physics steps it follows the benchmark path (beta_c = -60 deg, U_c = 1 m/s) within 1 m
