@@ -203,6 +203,27 @@ def test_multi_row_fallback_maximises_the_worst_residual(rng):
     assert np.all(du >= lo - 1e-12) and np.all(du <= hi + 1e-12)
 
 
+def test_multi_row_fallback_drops_rows_that_never_bind(rng):
+    """The pruned fallback (a far obstacle's row has a large slack) reaches the same worst
+    residual as the linear program over all rows, and with one binding row left it is the
+    closed form of that row."""
+    from scipy.optimize import linprog
+
+    lo, hi = -np.ones(4), np.ones(4)
+    for _ in range(200):
+        rows = rng.normal(size=(3, 4))
+        lower = rng.normal(size=3) * 2.0
+        lower[rng.integers(3)] -= rng.uniform(0.0, 20.0)  # sometimes a row with a large slack
+        du = max_effort(rows, lower, lo, hi)
+        c = np.r_[np.zeros(4), -1.0]
+        A_ub = np.hstack([-rows, np.ones((3, 1))])
+        ref = linprog(c, A_ub=A_ub, b_ub=-lower, bounds=[(-1, 1)] * 4 + [(None, None)])
+        assert (rows @ du - lower).min() == pytest.approx(-ref.fun, abs=1e-7)
+    rows = np.array([[1.0, -2.0, 0.5, 0.3], [0.2, 0.1, -0.1, 0.4]])
+    lower = np.array([3.0, -50.0])  # the second row holds anywhere in the box
+    np.testing.assert_array_equal(max_effort(rows, lower, lo, hi), [1.0, -1.0, 1.0, 1.0])
+
+
 class _Failing:
     name = "failing"
 
