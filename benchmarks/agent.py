@@ -27,8 +27,8 @@ from benchmarks.controllers import Rig
 
 __all__ = ["BENCHMARK_ENV_ID", "DEFAULT_AGENT", "agent_unavailable", "ppo_rig"]
 
-#: The agent the PPO rows evaluate: PPO trained under the "full+lag" shield (force actions).
-DEFAULT_AGENT = Path(__file__).resolve().parent.parent / "agents" / "ppo_shielded_full_lag.zip"
+#: The agent the PPO rows evaluate: PPO trained under the "full+lag" shield (residual actions).
+DEFAULT_AGENT = Path(__file__).resolve().parent.parent / "agents" / "ppo_residual_full_lag.zip"
 #: ``ASVFerry-v0`` without the registration's step cap (the env ends itself at the duration).
 BENCHMARK_ENV_ID = "ASVFerryBenchmark-v0"
 

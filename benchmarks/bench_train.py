@@ -28,10 +28,13 @@ import torch
 from train.cli import build_model, make_vec
 from train.config import TrainConfig, apply_overrides, load_hyperparams
 
+#: The shielded configurations use the barrier of ``ppo.yml`` (or of ``--hyperparams
+#: env_wrapper.robust=...``); the unshielded ones none.
+AS_CONFIGURED = "as configured"
 CONFIGS = {
-    "dummy  shield=full": ("dummy", "full"),
+    "dummy  shield ": ("dummy", AS_CONFIGURED),
     "dummy  no shield  ": ("dummy", None),
-    "subproc shield=full": ("subproc", "full"),
+    "subproc shield ": ("subproc", AS_CONFIGURED),
     "subproc no shield  ": ("subproc", None),
 }
 
@@ -41,7 +44,8 @@ def make(
 ) -> tuple:
     """(config, VecEnv, PPO model, rollout size) of one configuration, warmed up."""
     hp = apply_overrides(load_hyperparams(), overrides)
-    hp.setdefault("env_wrapper", {})["robust"] = robust
+    if robust != AS_CONFIGURED:
+        hp.setdefault("env_wrapper", {})["robust"] = robust
     if not fused:
         hp["env_wrapper"]["fused"] = False
     cfg = TrainConfig.from_hyperparams(hp, seed=seed, vec_env=vec, progress_bar=False)
@@ -72,7 +76,9 @@ def main() -> None:
     cfg = next(iter(built.values()))[0]
     print(f"n_envs={cfg.n_envs} n_steps={cfg.ppo['n_steps']} action_repeat="
           f"{cfg.env.action_repeat} batch_size={cfg.ppo['batch_size']} "
-          f"n_epochs={cfg.ppo.get('n_epochs', 10)} threads={args.threads}")  # fmt: skip
+          f"n_epochs={cfg.ppo.get('n_epochs', 10)} threads={args.threads} "
+          f"shield={cfg.env.robust} actions={cfg.env.actions} "
+          f"obstacles={cfg.env.obstacles}")  # fmt: skip
     rates: dict[str, list[float]] = {n: [] for n in names}
     for r in range(args.rounds):
         for n in names if r % 2 == 0 else reversed(names):
@@ -89,7 +95,7 @@ def main() -> None:
               + " ".join(f"{x:.0f}" for x in rates[n]))  # fmt: skip
     for tag in ("", " unfused"):
         for v in ("dummy", "subproc"):
-            s = [n for n in names if n.startswith(v) and "full" in n and n.endswith(tag)]
+            s = [n for n in names if n.startswith(v) and "no shield" not in n and n.endswith(tag)]
             u = [n for n in names if n.startswith(v) and "no shield" in n and n.endswith(tag)]
             s = [n for n in s if tag or not n.endswith(" unfused")]
             u = [n for n in u if tag or not n.endswith(" unfused")]
@@ -97,9 +103,10 @@ def main() -> None:
                 ratio = med[s[0]] / med[u[0]]
                 print(f"{v}{tag}: shield / no shield throughput = {ratio:.3f} (goal >= 0.8)")
     if args.only is None:
-        for kind in ("shield=full", "no shield"):
-            d = next(n for n in names if n.startswith("dummy") and kind in n)
-            s = next(n for n in names if n.startswith("subproc") and kind in n)
+        for kind in ("shield", "no shield"):
+            shielded = kind == "shield"
+            d = next(n for n in names if n.startswith("dummy") and shielded != ("no " in n))
+            s = next(n for n in names if n.startswith("subproc") and shielded != ("no " in n))
             if d.endswith(" unfused") or s.endswith(" unfused"):
                 continue
             print(f"{kind}: subproc / dummy = {med[s] / med[d]:.3f}")

@@ -154,7 +154,7 @@ def _parser() -> argparse.ArgumentParser:
         type=Path,
         default=DEFAULT_AGENT,
         metavar="ZIP",
-        help="PPO agent for the ppo rows (default agents/ppo_shielded_full_lag.zip)",
+        help="PPO agent for the ppo rows (default agents/ppo_residual_full_lag.zip)",
     )
     p.add_argument(
         "--quick",

@@ -31,7 +31,7 @@ from train.errors import AgentError, ConfigError, HyperparamsError, TrainError
 from train.wrappers import SafetyInfo, TrackingBonus, action_gap
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "agents" / "ppo_shielded_full_lag.zip"
+SHIPPED = ROOT / "agents" / "ppo_residual_full_lag.zip"
 
 #: A tiny but complete run: 2 envs x 64 steps a rollout, 20 s episodes.
 TINY = [
@@ -58,7 +58,8 @@ def args(*argv: str) -> TrainConfig:
 # ------------------------------------------------------------------ YAML and overrides
 def test_yaml_defaults_and_overrides() -> None:
     cfg = args()
-    assert cfg.env.robust == "full+lag" and cfg.env.shielded and cfg.env.actions == "force"
+    assert cfg.env.robust == "full+lag" and cfg.env.shielded and cfg.env.actions == "residual"
+    assert cfg.env.obstacles == 3 and cfg.ppo["gamma"] == 0.995
     assert cfg.env.action_repeat == 10 and cfg.n_envs == 4 and cfg.policy == "MlpPolicy"
     rand = parse_randomization(cfg.env.randomization)
     assert rand.beta_c == pytest.approx((-math.pi, math.pi))
@@ -346,14 +347,15 @@ def test_shipped_agent_finishes_the_paper_scenario_safely() -> None:
     assert SHIPPED.stat().st_size < 5 * 2**20
     assert meta["robust"] == "full+lag" and meta["command"].startswith("python -m train")
     assert meta["training_safety"]["collisions"] == 0.0
-    assert meta["env_settings"]["actions"] == "force"
+    assert meta["env_settings"]["actions"] == "residual"
     env = make_agent_env(meta)  # benchmark scenario, 420 s, shield "full+lag"
     sc = env.unwrapped.scenario
     assert sc.duration == 420.0 and sc.U_c == 1.0
     res = run_episode(model, env)
     assert res["collisions"] == 0.0 and res["min_d"] > 0.0
     assert res["t"] == pytest.approx(420.0) and res["termination"] == "time_limit"
-    assert res["cross_track_mean"] < 10.0  # follows the path (7.7 m when shipped)
+    assert res["cross_track_mean"] < 10.0  # follows the path (6.9 m when shipped)
+    assert res["pos_err_mean"] < 15.0  # and the moving reference point (8.5 m when shipped)
     json.dumps(res)
 
 

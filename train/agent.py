@@ -1,11 +1,11 @@
 """Shipped agents: metadata, loading, the env stack they expect, and one-episode evaluation.
 
-An agent is an SB3 zip plus a JSON file of the same stem (``agents/ppo_shielded_full_lag.zip`` and
-``agents/ppo_shielded_full_lag.json``). The JSON holds the exact training command, seed, wall
+An agent is an SB3 zip plus a JSON file of the same stem (``agents/ppo_residual_full_lag.zip`` and
+``agents/ppo_residual_full_lag.json``). The JSON holds the exact training command, seed, wall
 time, steps, the env settings (:class:`train.envs.EnvSettings`: action repeat, robust term,
 ...), the spaces, library versions and the training-time safety counts.
 
-    model, meta = load_agent("agents/ppo_shielded_full_lag.zip")
+    model, meta = load_agent("agents/ppo_residual_full_lag.zip")
     env = make_agent_env(meta)                  # ActionRepeat(SafetyInfo(Shield(env)), k)
     result = run_episode(model, env)            # the paper scenario, 420 s
 """

@@ -4,7 +4,7 @@
     python -m train --robust paper --seed 3
     python -m train --no-shield --n-timesteps 200000
     python -m train --hyperparams learning_rate=1e-4 env_wrapper.episode_seconds=200
-    python -m train --save-path agents/ppo_shielded_full_lag.zip --log-dir runs/full
+    python -m train --save-path agents/ppo_residual_full_lag.zip --log-dir runs/full
 
 Writes TensorBoard logs (``<log-dir>/PPO_*``), evaluations on the shielded benchmark scenario
 (``<log-dir>/eval``, best model in ``<log-dir>/best``), checkpoints

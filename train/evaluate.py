@@ -1,7 +1,7 @@
 """Evaluate a shipped agent on the paper scenario next to the paper's CLF-CBF-QP controller.
 
-    python -m train.evaluate agents/ppo_shielded_full_lag.zip             # shielded as trained
-    python -m train.evaluate agents/ppo_shielded_full_lag.zip --baseline  # + CLFCBFQP("paper")
+    python -m train.evaluate agents/ppo_residual_full_lag.zip             # shielded as trained
+    python -m train.evaluate agents/ppo_residual_full_lag.zip --baseline  # + CLFCBFQP("paper")
 
 The agent runs in :func:`train.agent.make_agent_env` (its action repeat and shield) on
 :func:`asv_gym.scenario.benchmark_scenario` (420 s, beta_c = -60 deg, U_c = 1 m/s) or with

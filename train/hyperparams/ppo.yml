@@ -3,12 +3,12 @@
 # the command line: --hyperparams learning_rate=1e-4 env_wrapper.action_repeat=5
 ASVFerry-v0:
   n_envs: 4
-  n_timesteps: 2200000   # about 16 min on 2 cores with the fused shielded loop
+  n_timesteps: 2200000   # 29 min on 2 cores (3 obstacles, another run on the other core)
   policy: MlpPolicy
   n_steps: 1024          # per env: 4 x 1024 = 4096 agent steps (410 s of ferry time) a rollout
   batch_size: 256
   n_epochs: 10
-  gamma: 0.99            # 100 decisions = 10 s horizon at 0.1 s per decision
+  gamma: 0.995           # 200 decisions = 20 s horizon: a detour pays off beyond 10 s
   gae_lambda: 0.95
   learning_rate: 3.0e-4
   ent_coef: 0.0
@@ -22,7 +22,8 @@ ASVFerry-v0:
   env_wrapper:
     robust: full+lag       # the shield's barrier: full-mismatch term + thrust lag (0 collisions)
     action_repeat: 10      # one decision per 0.1 s; the shield still filters every 0.01 s
-    actions: force         # normalised body forces (X, Y, N), allocated per decision
+    actions: residual      # body force (X, Y, N) added to a PID tracking law's, per decision
+    obstacles: 3           # obstacles per training episode, each placed by the randomisation
     episode_seconds: 420   # the whole path, so the progress feature covers [0, 1]
     max_cross_track: 40.0  # m: end hopeless episodes early
     intervention_penalty: 0.0
