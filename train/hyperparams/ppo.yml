@@ -3,7 +3,7 @@
 # the command line: --hyperparams learning_rate=1e-4 env_wrapper.action_repeat=5
 ASVFerry-v0:
   n_envs: 4
-  n_timesteps: 2200000   # 29 min on 2 cores (3 obstacles, another run on the other core)
+  n_timesteps: 2200000   # 20 min on 2 cores (the shipped agent: 1,219 s)
   policy: MlpPolicy
   n_steps: 1024          # per env: 4 x 1024 = 4096 agent steps (410 s of ferry time) a rollout
   batch_size: 256
