@@ -39,6 +39,7 @@ import numpy as np
 
 from asv_gym.allocation import ForceActions, ForcePolicy
 from asv_gym.errors import ConfigError
+from asv_gym.model import wrap_angle
 from asv_gym.params import VesselParams
 from asv_gym.wrappers import ActionRepeat
 
@@ -49,12 +50,6 @@ __all__ = [
     "TrackingLaw",
     "tracking_force",
 ]
-
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap(a: float) -> float:
-    return a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
 
 
 @dataclass(frozen=True)
@@ -101,7 +96,7 @@ def tracking_force(
     c, sn = math.cos(psi), math.sin(psi)
     R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
     y = s[0:3] - eta_d[0]
-    y[2] = _wrap(y[2])
+    y[2] = wrap_angle(y[2])
     y_dot = R @ nu - eta_d[1]
     r = nu[2]
     R_dot_nu = r * np.array([-(sn * nu[0] + c * nu[1]), c * nu[0] - sn * nu[1], 0.0])
@@ -140,7 +135,7 @@ class TrackingLaw:
         i_term = np.clip(self.K_i * self.z, -self.tau_i_max, self.tau_i_max)
         tau = tracking_force(s, eta_d, self.M, self.D_l, self.K_p, self.K_d, i_term)
         y = s[0:3] - eta_d[0]
-        y[2] = _wrap(y[2])
+        y[2] = wrap_angle(y[2])
         z_new = self.z + self.T * y
         inside = np.abs(self.K_i * z_new) <= self.tau_i_max
         self.z = np.where(inside, z_new, self.z)
