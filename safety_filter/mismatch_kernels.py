@@ -33,10 +33,13 @@ __all__ = [
     "g_value",
     "linearisation_bound",
     "margin_extras",
+    "margin_extras_from",
     "margin_kernel",
+    "margin_kernel_from",
     "pack_vessel",
     "sample_bounds",
     "sample_data_bound",
+    "sample_data_bound_from",
     "vartheta_full",
 ]
 
@@ -344,6 +347,14 @@ def sample_data_bound(
     cancel up to the added-mass difference m22 - m11 (:func:`sample_bounds`).
     """
     V, _rb, a_n, j_n, _rd = sample_bounds(nu, U, dt, p, M_inv, tb)
+    return sample_data_bound_from(V, a_n, j_n, k, rho_min, dt)
+
+
+@njit(cache=True, inline="always")
+def sample_data_bound_from(V: float, a_n: float, j_n: float, k: float, rho_min: float,
+                           dt: float) -> float:  # fmt: skip
+    """:func:`sample_data_bound` from the bounds (V, a_n, j_n) of :func:`sample_bounds`
+    (which depend on nu, not on the barrier row: one call serves every obstacle)."""
     if not math.isfinite(V):
         return math.inf
     dd2 = a_n + V * V / rho_min  # |d_ddot|
@@ -391,11 +402,28 @@ def margin_extras(nu: np.ndarray, c: np.ndarray, p: np.ndarray, M_inv: np.ndarra
                   cfg: np.ndarray) -> float:  # fmt: skip
     """The sampled-data, linearisation and deadband terms that :func:`margin_kernel`
     subtracts from the current bound (m/s, >= 0)."""
+    V, a_n, j_n = _sample_triple(nu, p, M_inv, tb, flags, cfg)
+    return margin_extras_from(c, M_inv, thr, flags, cfg, V, a_n, j_n)
+
+
+@njit(cache=True, inline="always")
+def _sample_triple(nu, p, M_inv, tb, flags, cfg):
+    """(V, a_n, j_n) of :func:`sample_bounds` when the sample-data margin is on, else 0s."""
+    if flags[0] > 0.0:
+        V, _rb, a_n, j_n, _rd = sample_bounds(nu, cfg[3], cfg[0], p, M_inv, tb)
+        return V, a_n, j_n
+    return 0.0, 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def margin_extras_from(c: np.ndarray, M_inv: np.ndarray, thr: np.ndarray, flags: np.ndarray,
+                       cfg: np.ndarray, V: float, a_n: float, j_n: float) -> float:  # fmt: skip
+    """:func:`margin_extras` from the bounds (V, a_n, j_n) of :func:`sample_bounds`."""
     dt = cfg[0]
     out = 0.0
     if flags[0] > 0.0:
         k = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-        out += sample_data_bound(nu, k, cfg[2], cfg[3], dt, p, M_inv, tb)
+        out += sample_data_bound_from(V, a_n, j_n, k, cfg[2], dt)
     if flags[1] > 0.0:
         out += linearisation_bound(c, M_inv, thr, dt)
     if flags[2] > 0.0:
@@ -424,11 +452,20 @@ def margin_kernel(
     flags = (sample_margin, linearisation_margin, deadband_margin) as 0/1 floats;
     cfg = (dt, phi, rho_min, U_c_hat).
     """
+    V, a_n, j_n = _sample_triple(nu, p, M_inv, tb, flags, cfg)
+    return margin_kernel_from(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flags, cfg,
+                              V, a_n, j_n)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def margin_kernel_from(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flags, cfg, V, a_n,
+                       j_n):  # fmt: skip
+    """:func:`margin_kernel` from the bounds (V, a_n, j_n) of :func:`sample_bounds`."""
     lb, idx = current_lower_bound(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half)
     dt = cfg[0]
     if flags[0] > 0.0:
         k = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-        lb -= sample_data_bound(nu, k, cfg[2], cfg[3], dt, p, M_inv, tb)
+        lb -= sample_data_bound_from(V, a_n, j_n, k, cfg[2], dt)
     if flags[1] > 0.0:
         lb -= linearisation_bound(c, M_inv, thr, dt)
     if flags[2] > 0.0:

@@ -24,8 +24,9 @@ from safety_filter.clf import clf_terms_into
 from safety_filter.design_model import design_nu_dot_into, error_dynamics
 from safety_filter.mismatch_kernels import (
     crude_lower_bound,
-    margin_extras,
+    margin_extras_from,
     margin_kernel,
+    margin_kernel_from,
     sample_bounds,
 )
 from safety_filter.robust import estimates_margin_row
@@ -162,26 +163,15 @@ def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray
 
 
 @njit(cache=True, inline="always")
-def packed_lag_margin(nu: np.ndarray, rho: float, J0: float, J1: float, k_tau: float,
-                      rp: np.ndarray) -> float:  # fmt: skip
-    """:func:`safety_filter.thrust_lag.lag_sample_margin` with the bounds of the packed "full"
-    term (0 when its sample-data margin is off)."""
-    p, M_inv, _, _, _, _, thr, tb, flags, cfg = _unpack_full(rp)
-    if flags[0] <= 0.0:
-        return 0.0
-    V, rb, a_n, _j, rd = sample_bounds(nu, cfg[3], cfg[0], p, M_inv, tb)
-    return lag_sample_margin(k_tau, cfg[0], J0, J1, rho, V, rb, a_n, rd, M_inv, thr)
-
-
-@njit(cache=True, inline="always")
-def _full_row_margin(psi, nu, c, rp, Arow, lower, du_nom):
-    """(m, index) of the "full" term for one row L_gh Delta_u >= lower - m. With a nominal
-    change du_nom (4,) (the shield; empty: none) the cheap bound
+def _full_row_margin(psi, nu, c, rp, Arow, lower, du_nom, V, a_n, j_n):
+    """(m, index) of the "full" term for one row L_gh Delta_u >= lower - m, given the
+    sample bounds (V, a_n, j_n) of :func:`~safety_filter.mismatch_kernels.sample_bounds` at
+    nu. With a nominal change du_nom (4,) (the shield; empty: none) the cheap bound
     :func:`~safety_filter.mismatch_kernels.crude_lower_bound` is tried first: when the
     nominal already meets the row with it, it is the margin (a valid, smaller one: the row
     is certified without the cell cover) and the index is -1."""
     p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg = _unpack_full(rp)
-    extras = margin_extras(nu, c, p, M_inv, thr, tb, flags, cfg)
+    extras = margin_extras_from(c, M_inv, thr, flags, cfg, V, a_n, j_n)
     if du_nom.shape[0] == 4:
         crude = crude_lower_bound(nu, c, p, M_inv, cfg[3]) - extras
         res = -(lower - crude)
@@ -191,7 +181,8 @@ def _full_row_margin(psi, nu, c, rp, Arow, lower, du_nom):
             return crude, -1
     # the cover's margin exactly as margin_kernel sums it (its terms in this order: the
     # paper scenario's closed loop is sensitive to the last bit of the margin)
-    return margin_kernel(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg)
+    return margin_kernel_from(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flags, cfg,
+                              V, a_n, j_n)  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -208,6 +199,14 @@ def _barrier_rows(
     :func:`_full_row_margin` (empty: none)."""
     full = rp.shape[0] > 0
     ncol = A.shape[1]
+    # the "full" term's sample bounds depend on nu only: once for every row
+    V = rb = a_n = j_n = rd = 0.0
+    sample_margin = False
+    if full:
+        p, Mi, _, _, _, _, thr_f, tb, flags, cfg = _unpack_full(rp)
+        sample_margin = flags[0] > 0.0
+        if sample_margin and obs.shape[0] > 0:
+            V, rb, a_n, j_n, rd = sample_bounds(nu, cfg[3], cfg[0], p, Mi, tb)
     for j in range(obs.shape[0]):
         row = row0 + j
         Arow = A[row]
@@ -234,8 +233,12 @@ def _barrier_rows(
         bind_out[j] = arg
         feas_out[j] = best - lower
         if full:  # as apply_python_margins: bl -= m; feas += m; binding = index
-            ml = packed_lag_margin(nu, _d + obs[j, 2], J0, J1, k_tau, rp) if k_tau > 0.0 else 0.0
-            mf, argf = _full_row_margin(eta[2], nu, c_out[j], rp, Arow, lower + ml, du_nom)
+            ml = 0.0
+            if k_tau > 0.0 and sample_margin:  # packed_lag_margin, the bounds shared
+                ml = lag_sample_margin(k_tau, cfg[0], J0, J1, _d + obs[j, 2], V, rb, a_n, rd,
+                                       Mi, thr_f)  # fmt: skip
+            mf, argf = _full_row_margin(eta[2], nu, c_out[j], rp, Arow, lower + ml, du_nom, V,
+                                        a_n, j_n)  # fmt: skip
             bl[nb + row] += ml - mf
             feas_out[j] += mf - ml
             bind_out[j] = argf

@@ -15,14 +15,16 @@ bookkeeping of the Python layers:
 - :class:`train.wrappers.SafetyInfo`'s episode statistics (steps, collisions, min d, min h);
 - the filter's step counter.
 
-Every substep is still filtered. The loop handles only substeps on which the shield's QP was
-inactive (the projected nominal command met every barrier row: nothing to apply, nothing to
-count but the step); on any other outcome of ``shield_step`` (a solved QP, an intervention, a
-fallback, a bad action) it stops *before* that substep's env step and hands the kernel's
-result back, and the caller finishes that substep in Python exactly as
+Every substep is still filtered. The loop handles the substeps on which the shield's QP was
+inactive (the projected nominal command met every barrier row), and those on which the
+kernel intervened: it solved the QP, or applied the max-effort fallback
+(:mod:`safety_filter.fallback`), and mapped the applied command back to an action. It counts
+them as :meth:`safety_filter.filter.RobustCBFFilter._book` does. On any other outcome of
+``shield_step`` (a fallback linear program too large for the kernel, a bad action, a QP
+solved while the nominal was safe) it stops *before* that substep's env step and hands the
+kernel's result back, and the caller finishes that substep in Python exactly as
 :meth:`safety_filter.shield.Shield.substep` would (:meth:`FusedChain.finish_shield`), then
-resumes the loop. So interventions, fallbacks, infeasible QPs and solver failures are counted
-by the same Python code as before, and the penalty is only ever non-zero on such a substep.
+resumes the loop.
 
 The loop stops at the substep that terminates or truncates, as the step-by-step path does;
 the returned info of the decision is rebuilt from the env's buffers after the loop
@@ -50,7 +52,13 @@ from asv_gym.env import ASVFerryEnv, _advance
 from asv_gym.env import logger as env_logger
 from safety_filter.shield import Shield
 from safety_filter.solution import STATUS_INACTIVE
-from safety_filter.solve import CODE_INACTIVE, CODE_INTERVENED, shield_step
+from safety_filter.solve import (
+    CODE_FAILED_APPLIED,
+    CODE_FALLBACK_APPLIED,
+    CODE_INACTIVE,
+    CODE_INTERVENED,
+    shield_step,
+)
 
 __all__ = ["TALLY_SIZE", "FusedChain", "new_tally"]
 
@@ -163,15 +171,17 @@ def _plain_kernel(
 
 @njit(cache=False)
 def _shield_kernel(
-    n, a_in, thr_sh, cst, obs_sh, est, rp, work, binding, mem, h, a, cmd, act, lam,
+    n, a_in, thr_sh, cst, obs_sh, est, rp, work, binding, mem, h, a, cmd, act, lam, cnt,
     s, eta_d, tau, V_c, dt, M, M_inv, D_l, d, thr, breaks, coef, spd, obstacles, w, cfg, aux,
     dist, obs, step_count, n_steps, elapsed, max_steps, tally,
 ):  # fmt: skip
     """Up to ``n`` shielded env steps with the action a_in; see the module docstring.
 
     A substep whose QP was inactive applies the clipped action ``a``; one where the kernel
-    solved the QP and intervened (CODE_INTERVENED) applies the kernel's mapped-back ``act``,
-    counts the intervention and the penalty ``lam * gap(act, a)``. Any other code stops the
+    intervened (CODE_INTERVENED: solved; CODE_FALLBACK_APPLIED, CODE_FAILED_APPLIED: the
+    max-effort fallback applied) applies the kernel's mapped-back ``act``, counts the
+    intervention and the penalty ``lam * gap(act, a)``, and a fallback also in ``cnt``
+    (fallbacks, infeasible, solver failures; int64 (3,), added to). Any other code stops the
     loop before that substep's env step (STOP_SHIELD).
 
     Returns (substeps, stop, termination code, env truncated, truncated, step_count,
@@ -193,10 +203,18 @@ def _shield_kernel(
         if code == CODE_INACTIVE:
             src = a
             intervened = False
-        elif code == CODE_INTERVENED and not safe:
+        elif not safe and (
+            code == CODE_INTERVENED or code == CODE_FALLBACK_APPLIED or code == CODE_FAILED_APPLIED
+        ):
             src = act
             intervened = True
             n_int += 1
+            if code != CODE_INTERVENED:  # RobustCBFFilter._count_unsolved
+                cnt[0] += 1  # a fallback (there are barrier rows: the max-effort change)
+                if code == CODE_FALLBACK_APPLIED or flag == -1:
+                    cnt[1] += 1  # infeasible
+                else:
+                    cnt[2] += 1  # another solver failure
             if lam > 0.0:
                 pen = lam * _gap(act, a)
         else:
@@ -238,6 +256,7 @@ class FusedChain:
         # the nominal action and command buffers of the last shielded run, and the applied
         # command of its last substep when it intervened (see run)
         self._a, self._cmd, self._applied = np.empty(4), np.empty(4), np.empty(4)
+        self._cnt = np.zeros(3, dtype=np.int64)  # the shielded kernel's fallback counts
 
     @classmethod
     def find(cls, env: gym.Env, info_key: str = "shield") -> FusedChain | None:
@@ -313,9 +332,11 @@ class FusedChain:
             b = f.buf
             a, cmd = np.empty(4), np.empty(4)  # fresh: reported with the last substep
             self._a, self._cmd = a, cmd
+            cnt = self._cnt
+            cnt[:] = 0
             out = _shield_kernel(
                 n, src, sh._thr, f._cst, f.obstacles, f._estimates, f._full, b.work,
-                b.binding, f._mem, b.h, a, cmd, sh._act, lam,
+                b.binding, f._mem, b.h, a, cmd, sh._act, lam, cnt,
                 base.s, base.eta_d, base.tau, base._V_c, base.dt, base._M, base._M_inv,
                 base._D_l, base._d, base._thr, base._breaks, base._coef, base._spd,
                 base.obstacles, base._w, base._cfg, base._aux, base._dist, base._obs,
@@ -325,17 +346,17 @@ class FusedChain:
             if k:
                 # the filter's bookkeeping of the k substeps run: the counters, and the state
                 # of the last one (RobustCBFFilter._book; Shield.substep's inactive case)
-                if out[1] == STOP_DONE and out[8] == CODE_INTERVENED:
-                    f.n_steps += k - 1
-                    f.n_interventions += n_int - 1
-                    self._applied = f._book(base.s, cmd, *out[8:13])
+                totals = (f.n_steps + k, f.n_interventions + n_int, f.n_fallback + int(cnt[0]),
+                          f.n_infeasible + int(cnt[1]), f.n_failed + int(cnt[2]))  # fmt: skip
+                if out[1] == STOP_DONE and out[8] != CODE_INACTIVE:
+                    self._applied = f._book(base.s, cmd, *out[8:13])  # counts it once more
                 else:
-                    f.n_steps += k
-                    f.n_interventions += n_int
                     f.intervened = f.found = f.fallback = False
                     f.status = STATUS_INACTIVE
                     f.solve_time = f.violation = 0.0
                     f.Delta_u = b.du_nom
+                (f.n_steps, f.n_interventions, f.n_fallback, f.n_infeasible,
+                 f.n_failed) = totals  # fmt: skip
         k = out[0]
         if k:
             base.step_count = out[5]
@@ -367,7 +388,7 @@ class FusedChain:
         sh = self.shield
         if sh is not None:
             a, cmd = self._a, self._cmd
-            if out[8] == CODE_INTERVENED:
+            if out[8] != CODE_INACTIVE:  # the kernel intervened (see _shield_kernel)
                 rep = sh._report(sh._act.copy(), a, cmd, self._applied, True)
             else:
                 rep = sh._inactive_report(a, cmd)

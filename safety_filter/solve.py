@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from asv_gym.actions import action_to_command_into, command_to_action_into
-from safety_filter.fallback import max_effort
+from safety_filter.fallback import max_effort, max_effort_into
 from safety_filter.qp_arrays import (
     buffer_views,
     filter_views,
@@ -53,8 +53,8 @@ CODE_SOLVED = 1  # DAQP found x; the applied change is in ``du`` (filter: nomina
 CODE_INTERVENED = 2  # filter only: solved and the command ``out`` differs from the nominal
 CODE_FALLBACK = 3  # a barrier row cannot be met in the box: the fallback is Python's
 CODE_FAILED = 4  # DAQP found no solution: fallback or hold, in Python
-CODE_FALLBACK_APPLIED = 5  # as CODE_FALLBACK, the one-row fallback applied in the kernel
-CODE_FAILED_APPLIED = 6  # as CODE_FAILED, the fallback (one row) or hold applied in the kernel
+CODE_FALLBACK_APPLIED = 5  # as CODE_FALLBACK, the fallback applied in the kernel
+CODE_FAILED_APPLIED = 6  # as CODE_FAILED, the fallback or hold applied in the kernel
 CODE_BAD_COMMAND = -1  # the nominal command is not finite
 CODE_BAD_ACTION = -2  # shield_step: the normalised action is not finite
 
@@ -159,46 +159,49 @@ def _model(cst: np.ndarray, o: int):
 
 @njit(cache=True)
 def _no_solution(w: np.ndarray, n: int, n_clf: int, n_obs: int, fallback: bool) -> float:
-    """:func:`fallback_change` in the kernel for at most one barrier row (the closed form of
-    :func:`safety_filter.fallback.max_effort`): writes du (and zero further variables),
-    returns the violation."""
+    """:func:`fallback_change` in the kernel: writes du (and zero further variables) and
+    returns the violation, or -1.0 (nothing applied) when the max-effort linear program has
+    more than ``MAX_LP_ROWS`` rows after pruning (Python solves it,
+    :func:`safety_filter.fallback.max_effort`)."""
     m = n_clf + n_obs
     _, _, A, bu, bl, _, _, _, _, _, du, rest, _, _, _ = buffer_views(w, n, m, n_obs)
-    for i in range(4):
-        lo, hi = bl[i], bu[i]
-        hold = min(max(0.0, lo), hi)
-        if fallback:
-            a = A[n_clf, i]
-            du[i] = hi if a > 0.0 else (lo if a < 0.0 else hold)
-        else:
-            du[i] = hold
+    lo, hi = bl[:4], bu[:4]
+    if fallback and n_obs > 0:
+        if max_effort_into(A[n_clf:], bl[4 + n_clf :], lo, hi, du) < 0:
+            return -1.0
+    else:
+        for i in range(4):
+            du[i] = min(max(0.0, lo[i]), hi[i])
     for i in range(n - 4):
         rest[i] = 0.0
-    if n_obs == 0:
-        return 0.0
-    r = n_clf
-    gap = bl[4 + r] - (A[r, 0] * du[0] + A[r, 1] * du[1] + A[r, 2] * du[2] + A[r, 3] * du[3])
-    return max(0.0, gap)
+    viol = 0.0
+    for j in range(n_obs):
+        r = n_clf + j
+        gap = bl[4 + r] - (A[r, 0] * du[0] + A[r, 1] * du[1] + A[r, 2] * du[2] + A[r, 3] * du[3])
+        viol = max(viol, gap)
+    return viol
 
 
 @njit(cache=True)
 def _solve_built(w: np.ndarray, n: int, n_clf: int, n_obs: int, mem: np.ndarray):
     """(code, exitflag, solve time s, violation) for the QP in the block w (see
-    :func:`solve_arrays`). Without a solution and with at most one barrier row, the
-    fallback (or hold) is applied here (CODE_*_APPLIED); with more rows the code asks
-    Python for it (the linear program)."""
+    :func:`solve_arrays`). Without a solution the fallback (or hold) is applied here
+    (CODE_*_APPLIED), unless its linear program is too large for the kernel: then the code
+    asks Python for it (CODE_FALLBACK, CODE_FAILED)."""
     m = n_clf + n_obs
     _, _, A, bu, bl, _, _, feas, _, _, du, rest, _, x, _ = buffer_views(w, n, m, n_obs)
     for j in range(n_obs):
         if feas[j] < 0.0:
-            if n_obs == 1:
-                return CODE_FALLBACK_APPLIED, 0, 0.0, _no_solution(w, n, n_clf, n_obs, True)
-            return CODE_FALLBACK, 0, 0.0, 0.0
+            viol = _no_solution(w, n, n_clf, n_obs, True)
+            if viol < 0.0:
+                return CODE_FALLBACK, 0, 0.0, 0.0
+            return CODE_FALLBACK_APPLIED, 0, 0.0, viol
     flag, dt = daqp_quadprog_bound(mem)
     if flag != 1 and flag != 2:
-        if n_obs <= 1:
-            return CODE_FAILED_APPLIED, flag, dt, _no_solution(w, n, n_clf, n_obs, n_obs > 0)
-        return CODE_FAILED, flag, dt, 0.0
+        viol = _no_solution(w, n, n_clf, n_obs, n_obs > 0)
+        if viol < 0.0:
+            return CODE_FAILED, flag, dt, 0.0
+        return CODE_FAILED_APPLIED, flag, dt, viol
     for i in range(4):
         du[i] = min(max(x[i], bl[i]), bu[i])
     for i in range(n - 4):
