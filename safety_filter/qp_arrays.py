@@ -170,7 +170,7 @@ def _full_row_margin(psi, nu, c, rp, Arow, lower, du_nom, V, a_n, j_n):
     :func:`~safety_filter.mismatch_kernels.crude_lower_bound` is tried first: when the
     nominal already meets the row with it, it is the margin (a valid, smaller one: the row
     is certified without the cell cover) and the index is -1."""
-    p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg = _unpack_full(rp)
+    p, M_inv, cos_b, sin_b, ring, half, thr, _tb, flags, cfg = _unpack_full(rp)
     extras = margin_extras_from(c, M_inv, thr, flags, cfg, V, a_n, j_n)
     if du_nom.shape[0] == 4:
         crude = crude_lower_bound(nu, c, p, M_inv, cfg[3]) - extras
