@@ -27,19 +27,25 @@ from numba import njit
 
 __all__ = [
     "c_vartheta_coefficients",
+    "cover_bound",
+    "crude_bound",
     "crude_lower_bound",
     "current_lower_bound",
     "deadband_bound",
+    "extras_sum",
     "g_value",
     "linearisation_bound",
+    "linearisation_deadband",
     "margin_extras",
     "margin_extras_from",
     "margin_kernel",
     "margin_kernel_from",
+    "margin_terms",
     "pack_vessel",
     "sample_bounds",
     "sample_data_bound",
     "sample_data_bound_from",
+    "subtract_extras",
     "vartheta_full",
 ]
 
@@ -155,6 +161,21 @@ def current_lower_bound(
     s_v |v_r| bounded separately. Returns (lower bound, index of the binding cell).
     """
     co = c_vartheta_coefficients(nu, c, p, M_inv)
+    return cover_bound(co, psi, nu, cos_b, sin_b, ring, half)
+
+
+@njit(cache=True)
+def cover_bound(
+    co: np.ndarray,
+    psi: float,
+    nu: np.ndarray,
+    cos_b: np.ndarray,
+    sin_b: np.ndarray,
+    ring: np.ndarray,
+    half: np.ndarray,
+) -> tuple[float, int]:
+    """:func:`current_lower_bound` from the coefficients ``co`` of
+    :func:`c_vartheta_coefficients` at (nu, c)."""
     u, v = nu[0], nu[1]
     K0, A, B, kap = co[0], co[1], co[2], co[3]
     q_u, k_u, rho_v, q_v, s_v, k_v = co[4], co[5], co[6], co[7], co[8], co[9]
@@ -226,6 +247,26 @@ def linearisation_bound(c: np.ndarray, M_inv: np.ndarray, thr: np.ndarray, dt: f
         W = math.hypot(w0 - w2 * ly, w1 + w2 * lx)
         out += W * (0.5 * mu_bar * dal * dal + dmu * dal)
     return out
+
+
+@njit(cache=True, inline="always")
+def linearisation_deadband(c: np.ndarray, M_inv: np.ndarray, thr: np.ndarray,
+                           dt: float) -> tuple[float, float]:  # fmt: skip
+    """(:func:`linearisation_bound`, :func:`deadband_bound`) with the amplitudes W_i
+    computed once (the same operations: the same values)."""
+    w0 = c[0] * M_inv[0, 0] + c[1] * M_inv[1, 0] + c[2] * M_inv[2, 0]
+    w1 = c[0] * M_inv[0, 1] + c[1] * M_inv[1, 1] + c[2] * M_inv[2, 1]
+    w2 = c[0] * M_inv[0, 2] + c[1] * M_inv[1, 2] + c[2] * M_inv[2, 2]
+    mu_bar = max(-thr[4], thr[5])
+    dmu, dal = dt * thr[6], dt * thr[7]
+    lin = 0.0
+    dead = 0.0
+    for i in range(2):
+        lx, ly = thr[i], thr[2 + i]
+        W = math.hypot(w0 - w2 * ly, w1 + w2 * lx)
+        lin += W * (0.5 * mu_bar * dal * dal + dmu * dal)
+        dead += W * thr[8]
+    return lin, dead
 
 
 @njit(cache=True)
@@ -381,7 +422,13 @@ def crude_lower_bound(nu: np.ndarray, c: np.ndarray, p: np.ndarray, M_inv: np.nd
     in u_r = u - a or v_r = v - b is bounded over u_r in [u - U, u + U] (v_r likewise):
     |x| x and x^3 are monotone, s_v |v_r| is least at the interval's smallest or largest |v_r|.
     """
-    co = c_vartheta_coefficients(nu, c, p, M_inv)
+    return crude_bound(c_vartheta_coefficients(nu, c, p, M_inv), nu, U)
+
+
+@njit(cache=True, inline="always")
+def crude_bound(co: np.ndarray, nu: np.ndarray, U: float) -> float:
+    """:func:`crude_lower_bound` from the coefficients ``co`` of
+    :func:`c_vartheta_coefficients` at (nu, c)."""
     u, v = nu[0], nu[1]
     lb = co[0] - U * math.hypot(co[1], co[2]) - 0.5 * abs(co[3]) * U * U
     ulo, uhi, vlo, vhi = u - U, u + U, v - U, v + U
@@ -416,19 +463,54 @@ def _sample_triple(nu, p, M_inv, tb, flags, cfg):
 
 
 @njit(cache=True, inline="always")
+def margin_terms(c: np.ndarray, M_inv: np.ndarray, thr: np.ndarray, flags: np.ndarray,
+                 cfg: np.ndarray, V: float, a_n: float,
+                 j_n: float) -> tuple[float, float, float]:  # fmt: skip
+    """(sampled-data, linearisation, deadband) terms of :func:`margin_extras` for the row c
+    from the bounds (V, a_n, j_n) of :func:`sample_bounds`; a term that is off is 0."""
+    dt = cfg[0]
+    sdb = 0.0
+    if flags[0] > 0.0:
+        k = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        sdb = sample_data_bound_from(V, a_n, j_n, k, cfg[2], dt)
+    lin, dead = 0.0, 0.0
+    if flags[1] > 0.0 or flags[2] > 0.0:
+        lin, dead = linearisation_deadband(c, M_inv, thr, dt)
+    return sdb, lin, dead
+
+
+@njit(cache=True, inline="always")
+def extras_sum(flags: np.ndarray, sdb: float, lin: float, dead: float) -> float:
+    """The terms of :func:`margin_terms` summed as :func:`margin_extras` sums them."""
+    out = 0.0
+    if flags[0] > 0.0:
+        out += sdb
+    if flags[1] > 0.0:
+        out += lin
+    if flags[2] > 0.0:
+        out += dead
+    return out
+
+
+@njit(cache=True, inline="always")
+def subtract_extras(lb: float, flags: np.ndarray, sdb: float, lin: float,
+                    dead: float) -> float:  # fmt: skip
+    """lb minus the terms of :func:`margin_terms` in :func:`margin_kernel`'s order."""
+    if flags[0] > 0.0:
+        lb -= sdb
+    if flags[1] > 0.0:
+        lb -= lin
+    if flags[2] > 0.0:
+        lb -= dead
+    return lb
+
+
+@njit(cache=True, inline="always")
 def margin_extras_from(c: np.ndarray, M_inv: np.ndarray, thr: np.ndarray, flags: np.ndarray,
                        cfg: np.ndarray, V: float, a_n: float, j_n: float) -> float:  # fmt: skip
     """:func:`margin_extras` from the bounds (V, a_n, j_n) of :func:`sample_bounds`."""
-    dt = cfg[0]
-    out = 0.0
-    if flags[0] > 0.0:
-        k = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-        out += sample_data_bound_from(V, a_n, j_n, k, cfg[2], dt)
-    if flags[1] > 0.0:
-        out += linearisation_bound(c, M_inv, thr, dt)
-    if flags[2] > 0.0:
-        out += deadband_bound(c, M_inv, thr)
-    return out
+    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n)
+    return extras_sum(flags, sdb, lin, dead)
 
 
 @njit(cache=True)
@@ -462,12 +544,5 @@ def margin_kernel_from(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flag
                        j_n):  # fmt: skip
     """:func:`margin_kernel` from the bounds (V, a_n, j_n) of :func:`sample_bounds`."""
     lb, idx = current_lower_bound(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half)
-    dt = cfg[0]
-    if flags[0] > 0.0:
-        k = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-        lb -= sample_data_bound_from(V, a_n, j_n, k, cfg[2], dt)
-    if flags[1] > 0.0:
-        lb -= linearisation_bound(c, M_inv, thr, dt)
-    if flags[2] > 0.0:
-        lb -= deadband_bound(c, M_inv, thr)
-    return lb, idx
+    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n)
+    return subtract_extras(lb, flags, sdb, lin, dead), idx

@@ -23,11 +23,14 @@ from safety_filter.cbf import barrier_scalars
 from safety_filter.clf import clf_terms_into
 from safety_filter.design_model import design_nu_dot_into, error_dynamics
 from safety_filter.mismatch_kernels import (
-    crude_lower_bound,
-    margin_extras_from,
+    c_vartheta_coefficients,
+    cover_bound,
+    crude_bound,
+    extras_sum,
     margin_kernel,
-    margin_kernel_from,
+    margin_terms,
     sample_bounds,
+    subtract_extras,
 )
 from safety_filter.robust import estimates_margin_row
 from safety_filter.thrust_lag import lag_sample_margin, thrust_lag_terms
@@ -163,17 +166,21 @@ def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray
 
 
 @njit(cache=True, inline="always")
-def _full_row_margin(psi, nu, c, rp, Arow, lower, du_nom, V, a_n, j_n):
-    """(m, index) of the "full" term for one row L_gh Delta_u >= lower - m, given the
-    sample bounds (V, a_n, j_n) of :func:`~safety_filter.mismatch_kernels.sample_bounds` at
-    nu. With a nominal change du_nom (4,) (the shield; empty: none) the cheap bound
+def _full_row_margin(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flags, cfg, Arow,
+                     lower, du_nom, V, a_n, j_n):  # fmt: skip
+    """(m, index) of the "full" term (its arrays unpacked by :func:`_unpack_full`) for one
+    row L_gh Delta_u >= lower - m, given the sample bounds (V, a_n, j_n) of
+    :func:`~safety_filter.mismatch_kernels.sample_bounds` at nu. With a nominal change
+    du_nom (4,) (the shield; empty: none) the cheap bound
     :func:`~safety_filter.mismatch_kernels.crude_lower_bound` is tried first: when the
     nominal already meets the row with it, it is the margin (a valid, smaller one: the row
-    is certified without the cell cover) and the index is -1."""
-    p, M_inv, cos_b, sin_b, ring, half, thr, _tb, flags, cfg = _unpack_full(rp)
-    extras = margin_extras_from(c, M_inv, thr, flags, cfg, V, a_n, j_n)
+    is certified without the cell cover) and the index is -1. Each term is computed once
+    and combined exactly as :func:`~safety_filter.mismatch_kernels.margin_extras` and
+    :func:`~safety_filter.mismatch_kernels.margin_kernel` combine them."""
+    co = c_vartheta_coefficients(nu, c, p, M_inv)
+    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n)
     if du_nom.shape[0] == 4:
-        crude = crude_lower_bound(nu, c, p, M_inv, cfg[3]) - extras
+        crude = crude_bound(co, nu, cfg[3]) - extras_sum(flags, sdb, lin, dead)
         res = -(lower - crude)
         for col in range(4):
             res += Arow[col] * du_nom[col]
@@ -181,8 +188,8 @@ def _full_row_margin(psi, nu, c, rp, Arow, lower, du_nom, V, a_n, j_n):
             return crude, -1
     # the cover's margin exactly as margin_kernel sums it (its terms in this order: the
     # paper scenario's closed loop is sensitive to the last bit of the margin)
-    return margin_kernel_from(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flags, cfg,
-                              V, a_n, j_n)  # fmt: skip
+    lb, idx = cover_bound(co, psi, nu, cos_b, sin_b, ring, half)
+    return subtract_extras(lb, flags, sdb, lin, dead), idx
 
 
 @njit(cache=True, inline="always")
@@ -203,7 +210,7 @@ def _barrier_rows(
     V = rb = a_n = j_n = rd = 0.0
     sample_margin = False
     if full:
-        p, Mi, _, _, _, _, thr_f, tb, flags, cfg = _unpack_full(rp)
+        p, Mi, cos_b, sin_b, ring, half, thr_f, tb, flags, cfg = _unpack_full(rp)
         sample_margin = flags[0] > 0.0
         if sample_margin and obs.shape[0] > 0:
             V, rb, a_n, j_n, rd = sample_bounds(nu, cfg[3], cfg[0], p, Mi, tb)
@@ -237,8 +244,9 @@ def _barrier_rows(
             if k_tau > 0.0 and sample_margin:  # packed_lag_margin, the bounds shared
                 ml = lag_sample_margin(k_tau, cfg[0], J0, J1, _d + obs[j, 2], V, rb, a_n, rd,
                                        Mi, thr_f)  # fmt: skip
-            mf, argf = _full_row_margin(eta[2], nu, c_out[j], rp, Arow, lower + ml, du_nom, V,
-                                        a_n, j_n)  # fmt: skip
+            mf, argf = _full_row_margin(eta[2], nu, c_out[j], p, Mi, cos_b, sin_b, ring, half,
+                                        thr_f, flags, cfg, Arow, lower + ml, du_nom, V, a_n,
+                                        j_n)  # fmt: skip
             bl[nb + row] += ml - mf
             feas_out[j] += mf - ml
             bind_out[j] = argf
