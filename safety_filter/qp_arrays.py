@@ -41,6 +41,7 @@ __all__ = [
     "buffer_size",
     "buffer_views",
     "filter_views",
+    "mat_view",
     "packed_full_margin",
     "shield_qp_arrays",
     "unified_qp_arrays",
@@ -48,6 +49,14 @@ __all__ = [
 
 INF = 1e30
 _NO_NOMINAL = np.empty(0)  # the unified QP has no nominal change to certify
+
+
+@njit(cache=True, inline="always")
+def mat_view(v: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """The contiguous 1-D float64 array v (at least rows * cols long) as a C-ordered (rows,
+    cols) view. ``v[:rows * cols].reshape(...)`` is the same view, but in numba a reshape is
+    a runtime call (about 30 ns); the kernels make a dozen such views per sample."""
+    return np.lib.stride_tricks.as_strided(v, shape=(rows, cols), strides=(cols * 8, 8))
 
 
 @njit(cache=True)
@@ -66,11 +75,11 @@ def buffer_views(w: np.ndarray, n: int, m: int, n_obs: int):
     solver's further variables, the applied command, DAQP's primal and dual solutions.
     """
     o = 0
-    Hq = w[o : o + n * n].reshape((n, n))
+    Hq = mat_view(w[o : o + n * n], n, n)
     o += n * n
     f = w[o : o + n]
     o += n
-    A = w[o : o + m * n].reshape((m, n))
+    A = mat_view(w[o : o + m * n], m, n)
     o += m * n
     bu = w[o : o + 4 + m]
     o += 4 + m
@@ -78,7 +87,7 @@ def buffer_views(w: np.ndarray, n: int, m: int, n_obs: int):
     o += 4 + m
     h = w[o : o + n_obs]
     o += n_obs
-    c = w[o : o + 3 * n_obs].reshape((n_obs, 3))
+    c = mat_view(w[o : o + 3 * n_obs], n_obs, 3)
     o += 3 * n_obs
     feas = w[o : o + n_obs]
     o += n_obs
@@ -101,10 +110,10 @@ def filter_views(w: np.ndarray, n_obs: int):
     """The views of :func:`buffer_views` that building the filter QP writes (n = 4,
     m = n_obs): (Hq, f, A, bu, bl, h, c, feas, du_nom), the same memory, fewer views."""
     o = 0
-    Hq = w[0:16].reshape((4, 4))
+    Hq = mat_view(w[0:16], 4, 4)
     f = w[16:20]
     o = 20
-    A = w[o : o + 4 * n_obs].reshape((n_obs, 4))
+    A = mat_view(w[o : o + 4 * n_obs], n_obs, 4)
     o += 4 * n_obs
     bu = w[o : o + 4 + n_obs]
     o += 4 + n_obs
@@ -112,7 +121,7 @@ def filter_views(w: np.ndarray, n_obs: int):
     o += 4 + n_obs
     h = w[o : o + n_obs]
     o += n_obs
-    c = w[o : o + 3 * n_obs].reshape((n_obs, 3))
+    c = mat_view(w[o : o + 3 * n_obs], n_obs, 3)
     o += 3 * n_obs
     feas = w[o : o + n_obs]
     o += n_obs + 8  # aux
@@ -141,13 +150,13 @@ def _unpack_full(rp: np.ndarray):
     o = 2
     p = rp[o : o + 19]
     o += 19
-    M_inv = rp[o : o + 9].reshape((3, 3))
+    M_inv = mat_view(rp[o : o + 9], 3, 3)
     o += 9
     cos_b = rp[o : o + nd]
     o += nd
     sin_b = rp[o : o + nd]
     o += nd
-    ring = rp[o : o + 4 * nr].reshape((nr, 4))
+    ring = mat_view(rp[o : o + 4 * nr], nr, 4)
     o += 4 * nr
     half = rp[o : o + 2]
     thr = rp[o + 2 : o + 11]

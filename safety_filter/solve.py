@@ -20,6 +20,7 @@ from safety_filter.fallback import max_effort, max_effort_into
 from safety_filter.qp_arrays import (
     buffer_views,
     filter_views,
+    mat_view,
     shield_qp_arrays,
     unified_qp_arrays,
 )
@@ -150,9 +151,9 @@ def unified_constants(model: object, thr: np.ndarray, T: float, k: float, phi: f
 
 @njit(cache=True, inline="always")
 def _model(cst: np.ndarray, o: int):
-    M = cst[o : o + 9].reshape((3, 3))
-    M_inv = cst[o + 9 : o + 18].reshape((3, 3))
-    D_l = cst[o + 18 : o + 27].reshape((3, 3))
+    M = mat_view(cst[o : o + 9], 3, 3)
+    M_inv = mat_view(cst[o + 9 : o + 18], 3, 3)
+    D_l = mat_view(cst[o + 18 : o + 27], 3, 3)
     thr = cst[o + 27 : o + 27 + _THR]
     return M, M_inv, D_l, thr, o + 27 + _THR
 
@@ -296,10 +297,10 @@ def unified_step(s, eta_d, z, cst, obs, est, rp, w, binding, mem, build_only):
     m = 2 + n_obs
     Hq, f, A, bu, bl, h, c, feas, aux, _, _, _, _, _, _ = buffer_views(w, 6, m, n_obs)
     M, M_inv, D_l, thr, o = _model(cst, 10)
-    P1 = cst[o : o + 36].reshape((6, 6))
-    FP1 = cst[o + 36 : o + 72].reshape((6, 6))
-    P2 = cst[o + 72 : o + 81].reshape((3, 3))
-    FP2 = cst[o + 81 : o + 90].reshape((3, 3))
+    P1 = mat_view(cst[o : o + 36], 6, 6)
+    FP1 = mat_view(cst[o + 36 : o + 72], 6, 6)
+    P2 = mat_view(cst[o + 72 : o + 81], 3, 3)
+    FP2 = mat_view(cst[o + 81 : o + 90], 3, 3)
     unified_qp_arrays(
         s, eta_d, z, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], cst[5], est, rp, P1, FP1,
         P2, FP2, cst[3], cst[4], cst[6:10], Hq, f, A, bu, bl, h, binding, c, feas, aux,
