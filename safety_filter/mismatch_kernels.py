@@ -175,58 +175,103 @@ def cover_bound(
     half: np.ndarray,
 ) -> tuple[float, int]:
     """:func:`current_lower_bound` from the coefficients ``co`` of
-    :func:`c_vartheta_coefficients` at (nu, c)."""
+    :func:`c_vartheta_coefficients` at (nu, c).
+
+    The origin cell first, then each ring's cells over all directions in one branch-free
+    loop (:func:`_ring_cells`, which the compiler vectorises), then the least bound in the
+    order (direction, ring): the same operations per cell and the same binding cell as one
+    loop over the cells (tests/test_mismatch.py checks it against that loop).
+    """
     u, v = nu[0], nu[1]
     K0, A, B, kap = co[0], co[1], co[2], co[3]
     q_u, k_u, rho_v, q_v, s_v, k_v = co[4], co[5], co[6], co[7], co[8], co[9]
     akap, aqu, aku, aqv, akv = abs(kap), abs(q_u), abs(k_u), abs(q_v), abs(k_v)
-    cos_h, sin_h = half[0], half[1]
     cp, sp = math.cos(psi), math.sin(psi)
     K = ring.shape[0] - 1
+    nd = cos_b.shape[0]
     best = math.inf
     best_i = 0
-    for j in range(-1, cos_b.shape[0]):
-        if j < 0:  # the origin cell
-            ea, eb = 1.0, 0.0
-            k0, k1 = 0, 1
-        else:
-            ea = cp * cos_b[j] + sp * sin_b[j]  # e = R^T(psi) (cos b_j, sin b_j)
-            eb = -sp * cos_b[j] + cp * sin_b[j]
-            k0, k1 = 1, K + 1
-        for k in range(k0, k1):
-            s, rlo, rhi, dl = ring[k, 0], ring[k, 1], ring[k, 2], ring[k, 3]
-            a, b = s * ea, s * eb
-            ur, vr = u - a, v - b
-            aur, avr = abs(ur), abs(vr)
-            # smooth part of g at q and its gradient (L5); s_v |v_r| is smooth on the
-            # ball if v_r keeps its sign there, else bounded by an interval (L6)
-            gq = K0 + A * a + B * b + kap * a * b + (q_u * aur + k_u * ur * ur) * ur
-            gq += rho_v * vr + (q_v * avr + k_v * vr * vr) * vr
-            ga = A + kap * b - 2.0 * q_u * aur - 3.0 * k_u * ur * ur
-            gb = B + kap * a - rho_v - 2.0 * q_v * avr - 3.0 * k_v * vr * vr
-            if avr > dl:
-                gq += s_v * avr
-                gb -= s_v * (1.0 if vr > 0.0 else -1.0)
-            elif s_v < 0.0:
-                gq += s_v * (avr + dl)
-            # min of grad g(q) . Delta over the cell (L4)
-            if k == 0:
-                lin = -math.sqrt(ga * ga + gb * gb) * dl
-            else:
-                gr = ga * ea + gb * eb
-                gt = -ga * eb + gb * ea
-                dr_lo = min(rlo * cos_h, rhi * cos_h) - s
-                dr_hi = rhi - s
-                lin = min(gr * dr_lo, gr * dr_hi) - abs(gt) * rhi * sin_h
-            # Lipschitz constant of grad g on the ball B(q, delta_k) (L5)
-            ub = aur + dl
-            vb = avr + dl
-            lg = max(2.0 * aqu + 6.0 * aku * ub, 2.0 * aqv + 6.0 * akv * vb) + akap
-            lb = gq + lin - 0.5 * lg * dl * dl
+    # the origin cell: the disc of radius delta_0 around q = 0
+    s, dl = ring[0, 0], ring[0, 3]
+    a, b = s * 1.0, s * 0.0
+    ur, vr = u - a, v - b
+    aur, avr = abs(ur), abs(vr)
+    # smooth part of g at q and its gradient (L5); s_v |v_r| is smooth on the ball if v_r
+    # keeps its sign there, else bounded by an interval (L6)
+    gq = K0 + A * a + B * b + kap * a * b + (q_u * aur + k_u * ur * ur) * ur
+    gq += rho_v * vr + (q_v * avr + k_v * vr * vr) * vr
+    ga = A + kap * b - 2.0 * q_u * aur - 3.0 * k_u * ur * ur
+    gb = B + kap * a - rho_v - 2.0 * q_v * avr - 3.0 * k_v * vr * vr
+    if avr > dl:
+        gq += s_v * avr
+        gb -= s_v * (1.0 if vr > 0.0 else -1.0)
+    elif s_v < 0.0:
+        gq += s_v * (avr + dl)
+    lin = -math.sqrt(ga * ga + gb * gb) * dl  # min of grad g(q) . Delta over the disc (L4)
+    ub = aur + dl
+    vb = avr + dl
+    lg = max(2.0 * aqu + 6.0 * aku * ub, 2.0 * aqv + 6.0 * akv * vb) + akap  # (L5)
+    lb = gq + lin - 0.5 * lg * dl * dl
+    if lb < best:
+        best = lb
+    # the annular sectors: e_j = R^T(psi) (cos b_j, sin b_j), then every ring's cells
+    work = np.empty((2 + K) * nd)
+    ea = work[0:nd]
+    eb = work[nd : 2 * nd]
+    for j in range(nd):
+        ea[j] = cp * cos_b[j] + sp * sin_b[j]
+        eb[j] = -sp * cos_b[j] + cp * sin_b[j]
+    for k in range(1, K + 1):
+        _ring_cells(co, u, v, ring[k], half, ea, eb, work[(1 + k) * nd : (2 + k) * nd])
+    for j in range(nd):
+        for k in range(1, K + 1):
+            lb = work[(1 + k) * nd + j]
             if lb < best:
                 best = lb
-                best_i = 0 if j < 0 else 1 + j * K + (k - 1)
+                best_i = 1 + j * K + (k - 1)
     return best, best_i
+
+
+@njit(cache=True)
+def _ring_cells(co, u, v, ring_k, half, ea, eb, out):
+    """The bound (L4)-(L6) of :func:`current_lower_bound` on the cells of one ring
+    (ring_k = (s_k, rho_lo, rho_hi, delta_k)) in every direction (ea, eb), into out.
+    Branch-free (selects with Python's min / max semantics) so that it vectorises."""
+    K0, A, B, kap = co[0], co[1], co[2], co[3]
+    q_u, k_u, rho_v, q_v, s_v, k_v = co[4], co[5], co[6], co[7], co[8], co[9]
+    akap, aqu, aku, aqv, akv = abs(kap), abs(q_u), abs(k_u), abs(q_v), abs(k_v)
+    s, rlo, rhi, dl = ring_k[0], ring_k[1], ring_k[2], ring_k[3]
+    cos_h, sin_h = half[0], half[1]
+    dr_lo = min(rlo * cos_h, rhi * cos_h) - s
+    dr_hi = rhi - s
+    neg = s_v < 0.0
+    for j in range(ea.shape[0]):
+        e0 = ea[j]
+        e1 = eb[j]
+        a, b = s * e0, s * e1
+        ur, vr = u - a, v - b
+        aur, avr = abs(ur), abs(vr)
+        gq = K0 + A * a + B * b + kap * a * b + (q_u * aur + k_u * ur * ur) * ur
+        gq += rho_v * vr + (q_v * avr + k_v * vr * vr) * vr
+        ga = A + kap * b - 2.0 * q_u * aur - 3.0 * k_u * ur * ur
+        gb = B + kap * a - rho_v - 2.0 * q_v * avr - 3.0 * k_v * vr * vr
+        smooth = avr > dl
+        gq_smooth = gq + s_v * avr
+        gb_smooth = gb - s_v * (1.0 if vr > 0.0 else -1.0)
+        gq_kink = gq + s_v * (avr + dl)
+        gq = gq_smooth if smooth else (gq_kink if neg else gq)
+        gb = gb_smooth if smooth else gb
+        gr = ga * e0 + gb * e1
+        gt = -ga * e1 + gb * e0
+        x_lo = gr * dr_lo
+        x_hi = gr * dr_hi
+        lin = (x_hi if x_hi < x_lo else x_lo) - abs(gt) * rhi * sin_h  # min(x_lo, x_hi)
+        ub = aur + dl
+        vb = avr + dl
+        y_u = 2.0 * aqu + 6.0 * aku * ub
+        y_v = 2.0 * aqv + 6.0 * akv * vb
+        lg = (y_v if y_v > y_u else y_u) + akap  # max(y_u, y_v)
+        out[j] = gq + lin - 0.5 * lg * dl * dl
 
 
 @njit(cache=True)

@@ -21,6 +21,7 @@ from safety_filter.errors import ParameterError
 from safety_filter.mismatch import FullMismatchBound, polar_cells
 from safety_filter.mismatch_kernels import (
     c_vartheta_coefficients,
+    cover_bound,
     crude_lower_bound,
     deadband_bound,
     g_value,
@@ -275,6 +276,81 @@ def test_polar_cells_cover_the_disc() -> None:
     )
     x = rho[:, None] * np.column_stack([np.cos(th), np.sin(th)])
     assert np.all(np.hypot(*(x - q).T) <= ring[k, 3] + 1e-12)
+
+
+def _cover_one_loop(co, psi, nu, cos_b, sin_b, ring, half) -> tuple[float, int]:
+    """(L4)-(L6) as one plain loop over the cells (origin, then direction by ring), in
+    Python floats: the reference for the vectorised :func:`cover_bound`."""
+    u, v = float(nu[0]), float(nu[1])
+    K0, A, B, kap, q_u, k_u, rho_v, q_v, s_v, k_v = (float(x) for x in co)
+    akap, aqu, aku, aqv, akv = abs(kap), abs(q_u), abs(k_u), abs(q_v), abs(k_v)
+    cos_h, sin_h = float(half[0]), float(half[1])
+    cp, sp = math.cos(psi), math.sin(psi)
+    K = ring.shape[0] - 1
+    best, best_i = math.inf, 0
+    for j in range(-1, cos_b.shape[0]):
+        if j < 0:
+            ea, eb, ks = 1.0, 0.0, range(0, 1)
+        else:
+            ea = cp * float(cos_b[j]) + sp * float(sin_b[j])
+            eb = -sp * float(cos_b[j]) + cp * float(sin_b[j])
+            ks = range(1, K + 1)
+        for k in ks:
+            s, rlo, rhi, dl = (float(x) for x in ring[k])
+            a, b = s * ea, s * eb
+            ur, vr = u - a, v - b
+            aur, avr = abs(ur), abs(vr)
+            gq = K0 + A * a + B * b + kap * a * b + (q_u * aur + k_u * ur * ur) * ur
+            gq += rho_v * vr + (q_v * avr + k_v * vr * vr) * vr
+            ga = A + kap * b - 2.0 * q_u * aur - 3.0 * k_u * ur * ur
+            gb = B + kap * a - rho_v - 2.0 * q_v * avr - 3.0 * k_v * vr * vr
+            if avr > dl:
+                gq += s_v * avr
+                gb -= s_v * (1.0 if vr > 0.0 else -1.0)
+            elif s_v < 0.0:
+                gq += s_v * (avr + dl)
+            if k == 0:
+                lin = -math.sqrt(ga * ga + gb * gb) * dl
+            else:
+                gr = ga * ea + gb * eb
+                gt = -ga * eb + gb * ea
+                dr_lo = min(rlo * cos_h, rhi * cos_h) - s
+                lin = min(gr * dr_lo, gr * (rhi - s)) - abs(gt) * rhi * sin_h
+            lg = max(2.0 * aqu + 6.0 * aku * (aur + dl), 2.0 * aqv + 6.0 * akv * (avr + dl))
+            lb = gq + lin - 0.5 * (lg + akap) * dl * dl
+            if lb < best:
+                best, best_i = lb, (0 if j < 0 else 1 + j * K + (k - 1))
+    return best, best_i
+
+
+def test_vectorised_cover_equals_the_one_loop_cover() -> None:
+    """The cover (L4)-(L6) evaluated ring by ring (vectorised) gives exactly, to the last
+    bit, the bound and binding cell of the plain loop over the cells, also with the kink of
+    s_v |v_r| inside cells, signs of s_v both ways and a NaN state."""
+    strat = make_robust(RobustParams(name="full", U_c_hat=1.1), VesselParams(), None, 0.01)
+    p, M_inv = strat._p, strat._M_inv
+    rng = np.random.default_rng(7)
+    ring, half = polar_cells(1.1, 72, 4)
+    beta = 2.0 * math.pi * np.arange(72) / 72
+    cos_b, sin_b = np.cos(beta), np.sin(beta)
+    kinks = 0
+    for psi, nu, c in _random_states(rng, 300):
+        nu = nu.copy()
+        if rng.uniform() < 0.3:
+            nu[1] = rng.uniform(-1.1, 1.1)  # |v_r| small in some cells: the kink case (L6)
+            kinks += 1
+        co = c_vartheta_coefficients(nu, c, p, M_inv)
+        got = cover_bound(co, psi, nu, cos_b, sin_b, ring, half)
+        assert got == _cover_one_loop(co, psi, nu, cos_b, sin_b, ring, half)
+        co[8] = -co[8]  # s_v of the other sign
+        got = cover_bound(co, psi, nu, cos_b, sin_b, ring, half)
+        assert got == _cover_one_loop(co, psi, nu, cos_b, sin_b, ring, half)
+    assert kinks > 50
+    nan = np.array([math.nan, 0.1, 0.0])
+    co = c_vartheta_coefficients(nan, np.array([K_GAIN, 0.0, 0.0]), p, M_inv)
+    got = cover_bound(co, 0.3, nan, cos_b, sin_b, ring, half)
+    ref = _cover_one_loop(co, 0.3, nan, cos_b, sin_b, ring, half)
+    assert (math.isnan(got[0]) or got[0] == ref[0]) and str(got) == str(ref)
 
 
 def test_registry_and_protocol() -> None:
