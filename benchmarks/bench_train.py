@@ -5,8 +5,11 @@ Each configuration builds the VecEnv and PPO model of ``train/hyperparams/ppo.ym
 :func:`train.cli.make_vec` / :func:`train.cli.build_model`), learns one rollout to warm up
 (numba caches, torch), then times ``model.learn`` over ``--steps`` agent steps (whole rollouts:
 collection and the PPO update) per round. Rounds alternate between the configurations to share
-background load; the figure is the median over rounds. Goals: shield / no shield >= 0.8; the
-faster VecEnv is the default.
+background load; the figure is the median over rounds. On a shared (virtual) machine the wall
+time of a round varies by +-15 % with the host's load, so the ratio is also printed as the
+median of the rounds' own ratios and per second of this process's CPU time (which the host's
+other tenants do not inflate; with SubprocVecEnv it counts the main process only). Goals:
+shield / no shield >= 0.8; the faster VecEnv is the default.
 
 ``--compare-fused`` adds the same configurations with ``env_wrapper.fused=false`` (each
 physics substep through the Python wrappers instead of the compiled loop of
@@ -80,18 +83,22 @@ def main() -> None:
           f"shield={cfg.env.robust} actions={cfg.env.actions} "
           f"obstacles={cfg.env.obstacles}")  # fmt: skip
     rates: dict[str, list[float]] = {n: [] for n in names}
+    cpu_rates: dict[str, list[float]] = {n: [] for n in names}
     for r in range(args.rounds):
         for n in names if r % 2 == 0 else reversed(names):
             _, _, model, rollout = built[n]
             steps = max(rollout, args.steps // rollout * rollout)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             model.learn(steps, reset_num_timesteps=False)
             rates[n].append(steps / (time.perf_counter() - t0))
+            cpu_rates[n].append(steps / (time.process_time() - c0))
     med = {n: statistics.median(v) for n, v in rates.items()}
-    print(f"{'configuration':30s} {'agent steps/s':>14s} {'physics steps/s':>16s}  rounds")
+    cpu = {n: statistics.median(v) for n, v in cpu_rates.items()}
+    print(f"{'configuration':30s} {'agent steps/s':>14s} {'physics steps/s':>16s} "
+          f"{'per CPU s':>10s}  rounds (wall)")  # fmt: skip
     for n in names:
         k = cfg.env.action_repeat
-        print(f"{n:30s} {med[n]:14.0f} {med[n] * k:16.0f}  "
+        print(f"{n:30s} {med[n]:14.0f} {med[n] * k:16.0f} {cpu[n]:10.0f}  "
               + " ".join(f"{x:.0f}" for x in rates[n]))  # fmt: skip
     for tag in ("", " unfused"):
         for v in ("dummy", "subproc"):
@@ -101,7 +108,12 @@ def main() -> None:
             u = [n for n in u if tag or not n.endswith(" unfused")]
             if s and u:
                 ratio = med[s[0]] / med[u[0]]
-                print(f"{v}{tag}: shield / no shield throughput = {ratio:.3f} (goal >= 0.8)")
+                paired = statistics.median(
+                    a / b for a, b in zip(rates[s[0]], rates[u[0]], strict=True)
+                )
+                print(f"{v}{tag}: shield / no shield throughput = {ratio:.3f} (goal >= 0.8); "
+                      f"median of the rounds' ratios {paired:.3f}; "
+                      f"per CPU second {cpu[s[0]] / cpu[u[0]]:.3f}")  # fmt: skip
     if args.only is None:
         for kind in ("shield", "no shield"):
             shielded = kind == "shield"

@@ -65,7 +65,7 @@ def buffer_size(n: int, m: int, n_obs: int) -> int:
     return n * n + n + m * n + 2 * (4 + m) + 5 * n_obs + 8 + 12 + (n - 4) + n + (4 + m)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def buffer_views(w: np.ndarray, n: int, m: int, n_obs: int):
     """The QP arrays as views into one block w (one layout for Python and the kernels).
 
