@@ -374,11 +374,17 @@ class FusedChain:
         code, safe, flag, dt, viol = out[8:13]
         return self.shield._after_kernel(action, code, safe, flag, dt, viol, self._a, self._cmd)
 
-    def last_info(self, out: tuple) -> tuple[np.ndarray, bool, bool, dict[str, Any]]:
+    def counters(self) -> dict[str, int] | None:
+        """The shield's cumulative counters (RobustCBFFilter.counters), None if unshielded."""
+        return None if self.shield is None else self.shield.filter.counters
+
+    def last_info(
+        self, out: tuple, report: bool = True
+    ) -> tuple[np.ndarray, bool, bool, dict[str, Any]]:
         """(obs, terminated, truncated, info) of the last substep of a STOP_DONE run.
 
-        ``info`` is what the env's step returned for it, with (shielded) the shield's full
-        report of that step, as Shield.substep builds it.
+        ``info`` is what the env's step returned for it, with (shielded, and ``report``) the
+        shield's full report of that step, as Shield.substep builds it.
         """
         base = self.base
         tc, env_trunc, trunc = out[2], out[3], out[4]
@@ -386,7 +392,7 @@ class FusedChain:
             _ENV_LOGGER.debug("non-finite plant state at t = %s s: %s", base.t, base.s)
         info = base._info(tc, env_trunc)
         sh = self.shield
-        if sh is not None:
+        if sh is not None and report:
             a, cmd = self._a, self._cmd
             if out[8] != CODE_INACTIVE:  # the kernel intervened (see _shield_kernel)
                 rep = sh._report(sh._act.copy(), a, cmd, self._applied, True)

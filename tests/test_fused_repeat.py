@@ -157,6 +157,33 @@ def test_training_stack_identical_over_episodes(robust: str | None) -> None:
     assert seen["episodes"] == 3
 
 
+def test_training_infos_without_the_shield_report() -> None:
+    """shield_report=False (ppo.yml's training setting): fused and substep paths agree, the
+    infos carry no per-step report, and the same episode's info["safety"] (interventions,
+    fallbacks, min h, ...) and trajectory equal those of the reporting stack."""
+    build = lambda report: _collision_course(action_repeat=7, shield_report=report)  # noqa: E731
+    fused, plain = _pair(lambda: build(False))
+    seen = _drive(fused, plain, _random(1), seed=0, max_steps=1000, episodes=3)
+    assert seen["episodes"] == 3 and seen["interventions"] > 0
+    lean, full = build(False), build(True)
+    _same(lean.reset(seed=0), full.reset(seed=0))
+    act = _random(1)
+    for i in range(60):
+        a = act(i)
+        rl, rf = lean.step(a), full.step(a)
+        assert "shield" not in rl[4] and "shield" in rf[4]
+        info_f = {k: v for k, v in rf[4].items() if k != "shield"}
+        _same(rl[:4], rf[:4], f"step {i}")
+        _same(rl[4], info_f, f"step {i} info")
+        if rl[2] or rl[3]:
+            break
+    assert rl[4]["safety"]["interventions"] > 0
+    # evaluation stacks always report
+    ev = make_env(robust="full", shield_report=False, training=False)
+    ev.reset(seed=0)
+    assert "shield" in ev.step(np.zeros(4, dtype=np.float32))[4]
+
+
 def test_unshielded_collisions_and_termination_on_collision_identical() -> None:
     """A hand-built stack whose env ends on collision: the decision ends at that substep."""
 
@@ -233,3 +260,7 @@ def test_env_settings_fused_switch() -> None:
     assert make_env(EnvSettings(fused=False)).get_wrapper_attr("fused") is False
     with pytest.raises(ConfigError, match="fused must be true or false"):
         EnvSettings(fused="no")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="shield_report must be true or false"):
+        EnvSettings(shield_report=1)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="shield_report must be a bool"):
+        SafetyInfo(gym.make("ASVFerry-v0"), shield_report="no")  # type: ignore[arg-type]

@@ -148,6 +148,10 @@ class EnvSettings:
     - ``fused``: run each agent decision's physics substeps in one compiled loop
       (:mod:`safety_filter.repeat`; the same results as substep by substep, faster); False
       steps through the Python wrappers substep by substep (for comparison).
+    - ``shield_report``: (training only) False leaves the shield's per-step report
+      (``info["shield"]``) out of the training infos; ``info["safety"]``, which the training
+      callbacks log, is unchanged (:class:`train.wrappers.SafetyInfo`). Evaluation
+      (``training=False``) always reports.
     """
 
     env_id: str = "ASVFerry-v0"
@@ -163,6 +167,7 @@ class EnvSettings:
     tracking_scale: float = 50.0
     fused: bool = True
     actions: str = "thrusters"
+    shield_report: bool = True
 
     def __post_init__(self) -> None:
         if self.actions not in ACTION_KINDS:
@@ -194,6 +199,8 @@ class EnvSettings:
             raise ConfigError("intervention_penalty needs the shield (it is 0 without one)")
         if not isinstance(self.fused, (bool, np.bool_)):
             raise ConfigError(f"fused must be true or false, got {self.fused!r}")
+        if not isinstance(self.shield_report, (bool, np.bool_)):
+            raise ConfigError(f"shield_report must be true or false, got {self.shield_report!r}")
         parse_randomization(self.randomization)  # validate now, not in a subprocess
 
     @property
@@ -226,8 +233,8 @@ def make_env(
     ``scenario`` replaces the benchmark scenario as the base (before the episode length and
     randomisation). ``training=False`` drops the training-only parts: the obstacle count, the
     episode length, the cross-track limit, randomisation, the intervention penalty and the
-    reward scale (the evaluation stack of a shipped agent: the scenario as given, 420 s by
-    default).
+    reward scale, and ``shield_report`` False (the evaluation stack of a shipped agent: the
+    scenario as given, 420 s by default).
     """
     if settings is None:
         settings = EnvSettings(**overrides)
@@ -263,8 +270,9 @@ def make_env(
         robust, cbf = barrier_config(settings.robust)
         env = Shield(env, robust=robust, cbf=cbf)
     env = SafetyInfo(
-        env, settings.intervention_penalty if training else 0.0, fused=bool(settings.fused)
-    )
+        env, settings.intervention_penalty if training else 0.0, fused=bool(settings.fused),
+        shield_report=bool(settings.shield_report) or not training,
+    )  # fmt: skip
     if settings.action_repeat > 1:
         env = ActionRepeat(env, settings.action_repeat)
     scale = settings.effective_reward_scale if training else 1.0

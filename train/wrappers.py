@@ -99,7 +99,11 @@ class SafetyInfo(gym.Wrapper):
     """Episode safety statistics and the intervention penalty (see the module docstring).
 
     ``info_key`` is the shield's info key; without it (an unshielded env) interventions,
-    fallbacks and infeasible QPs stay 0 and ``min_h`` stays ``inf``.
+    fallbacks and infeasible QPs stay 0 and ``min_h`` stays ``inf``. With ``shield_report``
+    False the infos this wrapper returns leave out the shield's per-step report
+    (``info[info_key]``, read here first): ``info["safety"]`` still carries the episode's
+    counts. A training option: stable-baselines3's DummyVecEnv deep-copies every agent step's
+    info, and nothing in training reads the report.
     """
 
     def __init__(
@@ -108,13 +112,17 @@ class SafetyInfo(gym.Wrapper):
         intervention_penalty: float = 0.0,
         info_key: str = "shield",
         fused: bool = True,
+        shield_report: bool = True,
     ) -> None:
         super().__init__(env)
         self.intervention_penalty = _check_nonneg("intervention_penalty", intervention_penalty)
         self.info_key = info_key
         if not isinstance(fused, (bool, np.bool_)):
             raise ConfigError(f"fused must be a bool, got {fused!r}")
+        if not isinstance(shield_report, (bool, np.bool_)):
+            raise ConfigError(f"shield_report must be a bool, got {shield_report!r}")
         self.fused = bool(fused)
+        self.shield_report = bool(shield_report)
         self._chain: FusedChain | None = None  # found on the first fused decision
         self._chain_checked = False
         self._stats: dict[str, float] = {}
@@ -187,17 +195,18 @@ class SafetyInfo(gym.Wrapper):
         st["penalty"] += penalty
         info["intervention_penalty"] = penalty
         if last or terminated or truncated:
-            self._materialise(info, rep)
+            self._materialise(info, rep["counters"] if rep is not None else None)
+        if rep is not None and not self.shield_report:
+            del info[self.info_key]
         return obs, float(reward) - penalty, terminated, truncated, info
 
-    def _materialise(self, info: dict[str, Any], rep: Any) -> None:
-        """``info["safety"]`` (the shield's cumulative counters from its full report)."""
+    def _materialise(self, info: dict[str, Any], counters: Any) -> None:
+        """``info["safety"]`` (with the shield's cumulative counters, if shielded)."""
         st = self._stats
-        if rep is not None:
-            c = rep["counters"]
-            st["fallbacks"] = c["fallbacks"]
-            st["infeasible"] = c["infeasible"]
-            st["solver_failures"] = c["solver_failures"]
+        if counters is not None:
+            st["fallbacks"] = counters["fallbacks"]
+            st["infeasible"] = counters["infeasible"]
+            st["solver_failures"] = counters["solver_failures"]
         info["safety"] = SafetyStats(st)
 
     def repeat_step(
@@ -238,10 +247,10 @@ class SafetyInfo(gym.Wrapper):
             k += out[0]
             stop = out[1]
             if stop == STOP_DONE:
-                obs, terminated, truncated, info = chain.last_info(out)
+                obs, terminated, truncated, info = chain.last_info(out, self.shield_report)
                 self._untally(tally)
                 info["intervention_penalty"] = float(out[13]) if len(out) > 13 else 0.0
-                self._materialise(info, info.get(self.info_key))
+                self._materialise(info, chain.counters())
                 break
             # a substep the loop cannot do: Python's path (an active shield, a bad action)
             self._untally(tally)

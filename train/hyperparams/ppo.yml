@@ -27,6 +27,7 @@ ASVFerry-v0:
     episode_seconds: 420   # the whole path, so the progress feature covers [0, 1]
     max_cross_track: 40.0  # m: end hopeless episodes early
     intervention_penalty: 0.0
+    shield_report: false   # training infos without the per-step shield report (info["safety"] kept)
     reward_scale: null     # null: 1 / action_repeat (mean physics-step reward)
     tracking_bonus: 1.0    # training-only shaping: + 1.0 max(0, 1 - |p - p_d| / 50 m)
     tracking_scale: 50.0
