@@ -33,7 +33,12 @@ from safety_filter.mismatch_kernels import (
     subtract_extras,
 )
 from safety_filter.robust import estimates_margin_row
-from safety_filter.thrust_lag import lag_sample_margin, thrust_lag_terms
+from safety_filter.thrust_lag import (
+    lag_norms,
+    lag_sample_margin_from,
+    thrust_force,
+    thrust_lag_terms_from,
+)
 
 __all__ = [
     "INF",
@@ -218,17 +223,24 @@ def _barrier_rows(
     # the "full" term's sample bounds depend on nu only: once for every row
     V = rb = a_n = j_n = rd = 0.0
     sample_margin = False
+    n_big0 = n_small0 = n_big1 = n_small1 = 0.0
     if full:
         p, Mi, cos_b, sin_b, ring, half, thr_f, tb, flags, cfg = _unpack_full(rp)
         sample_margin = flags[0] > 0.0
         if sample_margin and obs.shape[0] > 0:
             V, rb, a_n, j_n, rd = sample_bounds(nu, cfg[3], cfg[0], p, Mi, tb)
+            if k_tau > 0.0:
+                n_big0, n_small0, n_big1, n_small1 = lag_norms(Mi, thr_f)
+    # the thrust-lag barrier's applied force: the same for every row
+    f0 = f1 = f2 = 0.0
+    if k_tau > 0.0:
+        f0, f1, f2 = thrust_force(mu0, alpha0, thr)
     for j in range(obs.shape[0]):
         row = row0 + j
         Arow = A[row]
         h, _d, J0, J1, Jd0, Jd1, Lfh = barrier_scalars(eta, nu, obs[j], k, a, G, Arow[:4])
         if k_tau > 0.0:
-            Ja, Jda, a_b, a_b_dot = thrust_lag_terms(J0, J1, Jd0, Jd1, mu0, alpha0, M_inv, thr)
+            Ja, Jda, a_b, a_b_dot = thrust_lag_terms_from(J0, J1, Jd0, Jd1, f0, f1, f2, M_inv, thr)
             h += k_tau * (Ja - a_b)
             Lfh += k_tau * (Jda - a_b_dot)
             scale = 1.0 + k_tau / (k * T)
@@ -251,8 +263,9 @@ def _barrier_rows(
         if full:  # as apply_python_margins: bl -= m; feas += m; binding = index
             ml = 0.0
             if k_tau > 0.0 and sample_margin:  # packed_lag_margin, the bounds shared
-                ml = lag_sample_margin(k_tau, cfg[0], J0, J1, _d + obs[j, 2], V, rb, a_n, rd,
-                                       Mi, thr_f)  # fmt: skip
+                ml = lag_sample_margin_from(k_tau, cfg[0], J0, J1, _d + obs[j, 2], V, rb, a_n,
+                                            rd, Mi, thr_f, n_big0, n_small0, n_big1,
+                                            n_small1)  # fmt: skip
             mf, argf = _full_row_margin(eta[2], nu, c_out[j], p, Mi, cos_b, sin_b, ring, half,
                                         thr_f, flags, cfg, Arow, lower + ml, du_nom, V, a_n,
                                         j_n)  # fmt: skip

@@ -45,7 +45,15 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["K_TAU", "lag_sample_margin", "thrust_lag_terms"]
+__all__ = [
+    "K_TAU",
+    "lag_norms",
+    "lag_sample_margin",
+    "lag_sample_margin_from",
+    "thrust_force",
+    "thrust_lag_terms",
+    "thrust_lag_terms_from",
+]
 
 #: s^2, the thrust-lag gain the shield sweep validates for milliAmpere (docs, Section 9):
 #: ``CBFParams(k_tau=K_TAU)``.
@@ -60,14 +68,32 @@ def thrust_lag_terms(
     """(J a_tau, J_dot a_tau, a_b, a_b_dot) (m/s^2, m/s^3) for the barrier row
     J = (J0, J1, 0) and its time derivative J_dot = (Jd0, Jd1, 0), at the applied thrust
     (mu0 (N), alpha0 (rad)); ``thr`` is :meth:`asv_gym.params.ThrusterParams.array`."""
+    f0, f1, f2 = thrust_force(mu0, alpha0, thr)
+    return thrust_lag_terms_from(J0, J1, Jd0, Jd1, f0, f1, f2, M_inv, thr)
+
+
+@njit(cache=True, inline="always")
+def thrust_force(
+    mu0: np.ndarray, alpha0: np.ndarray, thr: np.ndarray
+) -> tuple[float, float, float]:
+    """tau = B(alpha0) mu0 (16) (N, N, N m): the same for every barrier row of a sample."""
     f0 = 0.0
     f1 = 0.0
     f2 = 0.0
-    for i in range(2):  # tau = B(alpha0) mu0 (16)
+    for i in range(2):
         ca, sa = math.cos(alpha0[i]), math.sin(alpha0[i])
         f0 += ca * mu0[i]
         f1 += sa * mu0[i]
         f2 += (-thr[2 + i] * ca + thr[i] * sa) * mu0[i]
+    return f0, f1, f2
+
+
+@njit(cache=True, inline="always")
+def thrust_lag_terms_from(
+    J0: float, J1: float, Jd0: float, Jd1: float, f0: float, f1: float, f2: float,
+    M_inv: np.ndarray, thr: np.ndarray,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    """:func:`thrust_lag_terms` from the applied force (f0, f1, f2) of :func:`thrust_force`."""
     Ja = 0.0
     Jda = 0.0
     for c in range(3):  # J a_tau = g . tau with g = M^-T J^T
@@ -115,6 +141,31 @@ def lag_sample_margin(
     over one sample (module docstring). V, rb, a_n, rdot_b bound |p_dot|, |r|, |p_ddot|,
     |r_dot| over the sample (:func:`safety_filter.mismatch_kernels.sample_bounds`); rho is
     the distance to the obstacle centre (m) at the sample."""
+    n0, n1, n2, n3 = lag_norms(M_inv, thr)
+    return lag_sample_margin_from(k_tau, T, J0, J1, rho, V, rb, a_n, rdot_b, M_inv, thr, n0, n1,
+                                  n2, n3)  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def lag_norms(M_inv: np.ndarray, thr: np.ndarray) -> tuple[float, float, float, float]:
+    """(largest, smallest singular value of W_1, the same of W_2) of the per-thruster maps
+    W_i of :func:`lag_sample_margin` (vessel constants: the same for every row)."""
+    out = np.empty(4)
+    for i in range(2):
+        lx, ly = thr[i], thr[2 + i]
+        W00, W01 = M_inv[0, 0] - ly * M_inv[0, 2], M_inv[1, 0] - ly * M_inv[1, 2]
+        W10, W11 = M_inv[0, 1] + lx * M_inv[0, 2], M_inv[1, 1] + lx * M_inv[1, 2]
+        out[2 * i], out[2 * i + 1] = _norms_2x2(W00, W01, W10, W11)
+    return out[0], out[1], out[2], out[3]
+
+
+@njit(cache=True, inline="always")
+def lag_sample_margin_from(
+    k_tau: float, T: float, J0: float, J1: float, rho: float, V: float, rb: float, a_n: float,
+    rdot_b: float, M_inv: np.ndarray, thr: np.ndarray, big0: float, small0: float, big1: float,
+    small1: float,
+) -> float:  # fmt: skip
+    """:func:`lag_sample_margin` with the norms of :func:`lag_norms` computed once."""
     if not (math.isfinite(V) and math.isfinite(a_n)):
         return math.inf
     mu_bar = max(abs(thr[4]), abs(thr[5]))
@@ -128,7 +179,7 @@ def lag_sample_margin(
         lx, ly = thr[i], thr[2 + i]
         W00, W01 = M_inv[0, 0] - ly * M_inv[0, 2], M_inv[1, 0] - ly * M_inv[1, 2]
         W10, W11 = M_inv[0, 1] + lx * M_inv[0, 2], M_inv[1, 1] + lx * M_inv[1, 2]
-        big, small = _norms_2x2(W00, W01, W10, W11)
+        big, small = (big0, small0) if i == 0 else (big1, small1)
         w = math.hypot(W00 * J0 + W01 * J1, W10 * J0 + W11 * J1)
         lin += w * (0.5 * mu_bar * da * da + dmu * da)  # (18), as in (E2)
         da_tau += big * (dmu + mu_bar * da)
