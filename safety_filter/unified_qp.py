@@ -156,7 +156,7 @@ class UnifiedQP(RebindsOnUnpickle):
         fb = infeasible or b.n_obs > 0
         status = STATUS_FALLBACK if infeasible else exitflag_status(flag)
         if code == CODE_FALLBACK_APPLIED or code == CODE_FAILED_APPLIED:
-            du = b.du.copy()  # the kernel applied the fallback (one row) or the hold
+            du = b.du.copy()  # the kernel applied the fallback or the hold
         else:
             du, viol = fallback_change(b.A, b.bu, b.bl, N_CLF_ROWS, b.n_obs, fb)
         self._record(du, np.zeros(2), status, False, fb, 0.0 if infeasible else dt, viol)

@@ -206,7 +206,7 @@ def test_filter_fused_equals_python_margin_path(cases, always, solver_index):
 
 @pytest.mark.skipif(not dc.compiled_available(), reason="compiled DAQP path off")
 def test_compiled_fused_filter_equals_the_all_python_path(cases):
-    """Compiled build, margin, solve and one-row fallback vs daqp.solve, Python margins and
+    """Compiled build, margin, solve and fallback vs daqp.solve, Python margins and
     safety_filter.fallback.max_effort from Python."""
     obs1, obs3, items = cases
     for obs in (obs1, obs3):

@@ -147,6 +147,29 @@ def test_shielded_full_ahead_fallbacks_identical() -> None:
     assert seen["episodes"] == 1 and seen["interventions"] > 0 and seen["fallbacks"] > 0
 
 
+def test_fallbacks_with_several_obstacles_stay_in_the_fused_loop(monkeypatch) -> None:
+    """Three obstacles, full ahead: the max-effort fallback over several barrier rows is
+    applied inside the compiled loop (no substep handed back to Python) and the result is
+    the substep-by-substep path's."""
+    obstacles = (Circle(7.5, -12.99, 4.0), Circle(10.0, -9.0, 3.0), Circle(4.0, -16.0, 3.0))
+
+    def build() -> gym.Env:
+        sc = benchmark_scenario(
+            obstacles=obstacles, start=StartState(nu=(1.5, 0.0, 0.0)), duration=5.0
+        )
+        return make_env(scenario=sc, action_repeat=10, robust="full")
+
+    handed_back = []
+    finish = FusedChain.finish_shield
+    monkeypatch.setattr(
+        FusedChain, "finish_shield", lambda self, *a: handed_back.append(1) or finish(self, *a)
+    )
+    fused, plain = _pair(build)
+    seen = _drive(fused, plain, lambda i: np.array([1.0, 1.0, 0.0, 0.0]), seed=0, max_steps=60)
+    assert seen["episodes"] == 1 and seen["fallbacks"] > 0
+    assert fused.unwrapped.obstacles.shape[0] == 3 and not handed_back
+
+
 @pytest.mark.parametrize("robust", ["full", None])
 def test_training_stack_identical_over_episodes(robust: str | None) -> None:
     """The training stack (randomised scenarios, the 40 m cross-track end, reward scale and

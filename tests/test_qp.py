@@ -224,6 +224,65 @@ def test_multi_row_fallback_drops_rows_that_never_bind(rng):
     np.testing.assert_array_equal(max_effort(rows, lower, lo, hi), [1.0, -1.0, 1.0, 1.0])
 
 
+def _highs_worst(rows, lower, lo, hi) -> float:
+    """max over the box of min_j (rows_j x - lower_j) by HiGHS (scipy), the reference."""
+    from scipy.optimize import linprog
+
+    A_ub = np.hstack([-rows, np.ones((rows.shape[0], 1))])
+    bounds = [(float(a), float(b)) for a, b in zip(lo, hi, strict=True)] + [(None, None)]
+    ref = linprog(np.r_[np.zeros(4), -1.0], A_ub=A_ub, b_ub=-lower, bounds=bounds)
+    assert ref.status == 0
+    return -ref.fun
+
+
+def test_compiled_fallback_lp_equals_highs(rng):
+    """The compiled vertex enumeration of the max-effort LP (safety_filter.fallback) reaches
+    HiGHS's optimum on 1,500 random problems with 2-8 rows: scaled rows, zero columns,
+    zero-width and off-centre boxes (the actuator box (61e)-(61f) at a thrust limit)."""
+    from safety_filter.fallback import MAX_LP_ROWS, max_effort_into
+
+    worst_gap = 0.0
+    for _ in range(1500):
+        k = int(rng.integers(2, MAX_LP_ROWS + 1))
+        rows = rng.normal(size=(k, 4)) * rng.choice([1e-3, 1.0, 1e3])
+        if rng.uniform() < 0.2:
+            rows[:, rng.integers(4)] = 0.0
+        lower = rng.normal(size=k) * 2.0 * np.abs(rows).max()
+        lo, hi = -rng.uniform(0.0, 2.0, 4), rng.uniform(0.0, 2.0, 4)
+        if rng.uniform() < 0.2:
+            i = rng.integers(4)
+            lo[i] = hi[i] = rng.normal()
+        if rng.uniform() < 0.2:
+            lo[rng.integers(4)] = 0.3
+        hi = np.maximum(hi, lo)
+        du = np.empty(4)
+        assert max_effort_into(rows, lower, lo, hi, du) >= 1
+        assert np.all(du >= lo) and np.all(du <= hi)
+        got = (rows @ du - lower).min()
+        scale = np.abs(rows).sum() + np.abs(lower).sum()
+        worst_gap = max(worst_gap, (_highs_worst(rows, lower, lo, hi) - got) / scale)
+        np.testing.assert_array_equal(max_effort(rows, lower, lo, hi), du)
+    assert worst_gap < 1e-12
+
+
+def test_fallback_lp_beyond_the_compiled_size_uses_highs(rng):
+    """More than MAX_LP_ROWS binding rows: the kernel declines (-1, du untouched) and
+    max_effort solves the LP with HiGHS."""
+    from safety_filter.fallback import MAX_LP_ROWS, max_effort_into
+
+    n = MAX_LP_ROWS + 4
+    ang = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    rows = np.zeros((n, 4))
+    rows[:, 0], rows[:, 1] = np.cos(ang), np.sin(ang)  # every row binds near the centre
+    lower = np.full(n, 0.5)
+    lo, hi = -np.ones(4), np.ones(4)
+    du = np.full(4, 7.0)
+    assert max_effort_into(rows, lower, lo, hi, du) == -1
+    np.testing.assert_array_equal(du, 7.0)
+    x = max_effort(rows, lower, lo, hi)
+    assert (rows @ x - lower).min() == pytest.approx(_highs_worst(rows, lower, lo, hi), abs=1e-9)
+
+
 class _Failing:
     name = "failing"
 
