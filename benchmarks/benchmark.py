@@ -32,7 +32,6 @@ import logging
 import math
 import os
 import platform
-import subprocess
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -59,6 +58,7 @@ from benchmarks.suite import (
     Case,
     make_cases,
 )
+from train.cli import git_commit
 
 __all__ = ["DEFAULT_SUITE_SIZE", "QUICK_DURATION", "QUICK_SUITE_SIZE", "main", "parse_args"]
 
@@ -189,17 +189,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return args
 
 
-def _git_commit() -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).resolve().parent,
-            capture_output=True, text=True, timeout=10, check=True,
-        )  # fmt: skip
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() or None
-
-
 def _drop_unavailable(specs: list[ControllerSpec], agent: Path) -> tuple[list, dict[str, str]]:
     need = [s.name for s in specs if s.needs_agent]
     if not need:
@@ -282,7 +271,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     wall = time.perf_counter() - t_start
     meta: dict[str, Any] = {
         "command": " ".join(["python benchmarks/benchmark.py", *(argv or sys.argv[1:])]),
-        "git_commit": _git_commit(),
+        "git_commit": git_commit(),
         "python": platform.python_version(),
         "seed": args.seed,
         "suite_size": args.suite_size,

@@ -163,6 +163,9 @@ def test_short_shielded_run_trains_saves_loads_predicts(tmp_path: Path) -> None:
     assert meta["total_env_steps"] == 256 and meta["total_physics_steps"] >= 2000
     assert meta["training_safety"]["collisions"] == 0.0
     assert meta["versions"]["stable_baselines3"] and meta["versions"]["torch"]
+    from train.cli import git_commit
+
+    assert meta["git_commit"] == git_commit()  # the checkout that trained it (None outside git)
     assert "Box(-1.0, 1.0, (28,), float32)" in meta["observation_space"]
     assert len(list((tmp_path / "log" / "checkpoints").glob("ppo_*_steps.zip"))) >= 1
     assert (tmp_path / "log" / "eval" / "evaluations.npz").is_file()  # EvalCallback ran

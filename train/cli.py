@@ -20,6 +20,7 @@ import json
 import logging
 import platform
 import shlex
+import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -98,6 +99,24 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         n_eval_episodes=args.n_eval_episodes, checkpoint_freq=args.checkpoint_freq,
         progress_bar=not args.no_progress_bar, threads=args.threads,
     )  # fmt: skip
+
+
+def git_commit(where: Path | None = None) -> str | None:
+    """The short commit of the checkout at ``where`` (this package's by default), with
+    "-dirty" if tracked files differ from it; None outside a git checkout."""
+    cwd = where if where is not None else Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=cwd,
+                             capture_output=True, text=True, timeout=10, check=True)  # fmt: skip
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=cwd, capture_output=True, text=True, timeout=10,
+                               check=True)  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None
+    commit = rev.stdout.strip()
+    if not commit:
+        return None
+    return commit + ("-dirty" if dirty.stdout.strip() else "")
 
 
 def _versions() -> dict[str, str]:
@@ -200,6 +219,7 @@ def train(cfg: TrainConfig, command: str | None = None, verbose: int = 1) -> dic
         "observation_space": repr(model.observation_space),
         "action_space": repr(model.action_space),
         "versions": _versions(),
+        "git_commit": git_commit(),
         "training_safety": counts,
         "learning_signal": "shielded MDP: PPO stores and learns from the proposed action; "
         "the shield is part of the environment",
