@@ -19,9 +19,11 @@ optimum is at a vertex: 5 linearly independent active constraints, some rows S (
 and 5 - |S| coordinates at a bound. The kernel enumerates every such choice (rows S,
 coordinates F = the |S| - 1 free ones, a bound for each other coordinate), solves the
 |S| x |S| system of the rows in S for (Delta_u_F, t) and keeps the feasible candidate with
-the largest t. That is 168 small solves for three rows; with more than ``MAX_LP_ROWS`` kept
-rows (combinatorially many vertices) :func:`max_effort` uses HiGHS through scipy instead,
-and the compiled callers hand the sample back to Python for it.
+the largest t (the first in enumeration order among equal ones: where the optimum is not
+unique, e.g. a coordinate no kept row depends on, that coordinate sits at its lower bound,
+while the one-row closed form holds it). That is 168 small solves for three rows; with more
+than ``MAX_LP_ROWS`` kept rows (combinatorially many vertices) :func:`max_effort` uses HiGHS
+through scipy instead, and the compiled callers hand the sample back to Python for it.
 """
 
 from __future__ import annotations
