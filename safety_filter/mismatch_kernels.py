@@ -236,7 +236,9 @@ def cover_bound(
 def _ring_cells(co, u, v, ring_k, half, ea, eb, out):
     """The bound (L4)-(L6) of :func:`current_lower_bound` on the cells of one ring
     (ring_k = (s_k, rho_lo, rho_hi, delta_k)) in every direction (ea, eb), into out.
-    Branch-free (selects with Python's min / max semantics) so that it vectorises."""
+    Branch-free (selects with Python's min / max semantics) so that it vectorises. The cell
+    terms repeat the origin cell's in :func:`cover_bound` on purpose: one inlined helper for
+    both kept the compiler from vectorising this loop (1.2 -> 1.9 us a cover)."""
     K0, A, B, kap = co[0], co[1], co[2], co[3]
     q_u, k_u, rho_v, q_v, s_v, k_v = co[4], co[5], co[6], co[7], co[8], co[9]
     akap, aqu, aku, aqv, akv = abs(kap), abs(q_u), abs(k_u), abs(q_v), abs(k_v)
