@@ -37,9 +37,7 @@ __all__ = [
     "linearisation_bound",
     "linearisation_deadband",
     "margin_extras",
-    "margin_extras_from",
     "margin_kernel",
-    "margin_kernel_from",
     "margin_terms",
     "pack_vessel",
     "sample_bounds",
@@ -497,7 +495,8 @@ def margin_extras(nu: np.ndarray, c: np.ndarray, p: np.ndarray, M_inv: np.ndarra
     """The sampled-data, linearisation and deadband terms that :func:`margin_kernel`
     subtracts from the current bound (m/s, >= 0)."""
     V, a_n, j_n = _sample_triple(nu, p, M_inv, tb, flags, cfg)
-    return margin_extras_from(c, M_inv, thr, flags, cfg, V, a_n, j_n)
+    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n)
+    return extras_sum(flags, sdb, lin, dead)
 
 
 @njit(cache=True, inline="always")
@@ -552,14 +551,6 @@ def subtract_extras(lb: float, flags: np.ndarray, sdb: float, lin: float,
     return lb
 
 
-@njit(cache=True, inline="always")
-def margin_extras_from(c: np.ndarray, M_inv: np.ndarray, thr: np.ndarray, flags: np.ndarray,
-                       cfg: np.ndarray, V: float, a_n: float, j_n: float) -> float:  # fmt: skip
-    """:func:`margin_extras` from the bounds (V, a_n, j_n) of :func:`sample_bounds`."""
-    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n)
-    return extras_sum(flags, sdb, lin, dead)
-
-
 @njit(cache=True)
 def margin_kernel(
     psi: float,
@@ -581,15 +572,7 @@ def margin_kernel(
     flags = (sample_margin, linearisation_margin, deadband_margin) as 0/1 floats;
     cfg = (dt, phi, rho_min, U_c_hat).
     """
-    V, a_n, j_n = _sample_triple(nu, p, M_inv, tb, flags, cfg)
-    return margin_kernel_from(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flags, cfg,
-                              V, a_n, j_n)  # fmt: skip
-
-
-@njit(cache=True, inline="always")
-def margin_kernel_from(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flags, cfg, V, a_n,
-                       j_n):  # fmt: skip
-    """:func:`margin_kernel` from the bounds (V, a_n, j_n) of :func:`sample_bounds`."""
     lb, idx = current_lower_bound(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half)
+    V, a_n, j_n = _sample_triple(nu, p, M_inv, tb, flags, cfg)
     sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n)
     return subtract_extras(lb, flags, sdb, lin, dead), idx
