@@ -150,13 +150,18 @@ def lag_sample_margin(
 def lag_norms(M_inv: np.ndarray, thr: np.ndarray) -> tuple[float, float, float, float]:
     """(largest, smallest singular value of W_1, the same of W_2) of the per-thruster maps
     W_i of :func:`lag_sample_margin` (vessel constants: the same for every row)."""
-    out = np.empty(4)
-    for i in range(2):
-        lx, ly = thr[i], thr[2 + i]
-        W00, W01 = M_inv[0, 0] - ly * M_inv[0, 2], M_inv[1, 0] - ly * M_inv[1, 2]
-        W10, W11 = M_inv[0, 1] + lx * M_inv[0, 2], M_inv[1, 1] + lx * M_inv[1, 2]
-        out[2 * i], out[2 * i + 1] = _norms_2x2(W00, W01, W10, W11)
-    return out[0], out[1], out[2], out[3]
+    big0, small0 = _thruster_norms(M_inv, thr, 0)
+    big1, small1 = _thruster_norms(M_inv, thr, 1)
+    return big0, small0, big1, small1
+
+
+@njit(cache=True, inline="always")
+def _thruster_norms(M_inv: np.ndarray, thr: np.ndarray, i: int) -> tuple[float, float]:
+    """(largest, smallest) singular value of thruster i's map W_i."""
+    lx, ly = thr[i], thr[2 + i]
+    W00, W01 = M_inv[0, 0] - ly * M_inv[0, 2], M_inv[1, 0] - ly * M_inv[1, 2]
+    W10, W11 = M_inv[0, 1] + lx * M_inv[0, 2], M_inv[1, 1] + lx * M_inv[1, 2]
+    return _norms_2x2(W00, W01, W10, W11)
 
 
 @njit(cache=True, inline="always")
