@@ -55,9 +55,9 @@ class _Timed:
         self._cmd = f.command
         f.command = self  # type: ignore[method-assign]
 
-    def __call__(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def __call__(self, z: np.ndarray, u: np.ndarray, refine: object = None) -> np.ndarray:
         t0 = time.process_time_ns()
-        out = self._cmd(z, u)
+        out = self._cmd(z, u, refine)
         self.times.append(time.process_time_ns() - t0)
         return out
 
@@ -193,6 +193,9 @@ def spin_sweep(episodes: int, seconds: float, seed: int) -> None:
           f"{_cost(times)}")  # fmt: skip
 
 
+_PARAMS: dict = {}
+
+
 def _tracking_run(label: str, duration: float, shield: str | None) -> None:
     from asv_gym.env import ASVFerryEnv
     from baselines.clf_qp import CLFQP
@@ -201,7 +204,7 @@ def _tracking_run(label: str, duration: float, shield: str | None) -> None:
     env = ASVFerryEnv()
     timer = None
     if shield == "invariant":
-        env = InvariantShield(env, InvariantParams())
+        env = InvariantShield(env, InvariantParams(**_PARAMS))
     elif shield is not None:
         from safety_filter.named import barrier_config
         from safety_filter.shield import Shield

@@ -211,6 +211,48 @@ def test_shield_through_the_env_api():
     assert backup > 0
 
 
+def test_far_field_applies_each_samples_nominal_unheld(filt):
+    """Where the far certificate (I2) holds for one sample, the shield applies the nominal of
+    that very sample (no 5-sample hold); near the obstacle it decides every ``hold`` samples."""
+    f = InvariantFilter(PRESETS["A"], ThrusterParams(), OBS)
+    z = np.array([-90.0, 0.0, 0.0, 1.0, 0.0, 0.0, 100.0, 100.0, 0.0, 0.0])
+    assert f.far_certificate(z, 1) >= f.params.far_exit + f.params.delta_gap
+    rng = np.random.default_rng(3)
+    for _ in range(12):
+        u = np.array([*rng.uniform(-290.0, 500.0, 2), *rng.uniform(-math.pi, math.pi, 2)])
+        np.testing.assert_array_equal(f.command(z, u), u)
+    assert f.far_samples == 12 and f.decisions == 0
+    near = S0.copy()  # 10 m from the obstacle: no far certificate, decisions every hold
+    assert f.far_certificate(near, 1) < f.params.far_exit + f.params.delta_gap
+    f.reset()
+    held = [f.command(near, np.array([0.0, 0.0, k * 0.1, k * 0.1])) for k in range(5)]
+    assert f.decisions == 1
+    assert all(np.array_equal(h, held[0]) for h in held)
+
+
+def test_refined_nominal_is_the_first_candidate_and_is_verified(filt):
+    """A refine map (the smooth barrier's QP in InvariantShield) sets the first candidate; its
+    output is still verified (a refined command that drives at the obstacle is rejected)."""
+    f = InvariantFilter(PRESETS["A"], ThrusterParams(), OBS)
+    z = S0.copy()
+    away = math.atan2(z[1], z[0]) - z[2]  # both thrusters pushing straight away
+    safe = np.array([500.0, 500.0, away, away])
+    out = f.command(z, at_obstacle(z), refine=lambda u: safe)
+    np.testing.assert_allclose(out, safe)
+    assert f.refined and not f.in_backup
+    f.reset()
+    fast = np.array([-26.0, 0.0, 0.0, 1.5, 0.0, 0.0, 300.0, 300.0, 0.0, 0.0])  # 1.5 m/s at it
+    ahead = np.array([500.0, 500.0, 0.0, 0.0])
+    assert f.verify(fast, ahead, f.params.hold) < 0.0
+    out = f.command(fast, safe, refine=lambda u: ahead)
+    assert f.rejections == 1 and not np.allclose(out, ahead)
+    f.reset()
+    with pytest.raises(CommandError, match="refine"):
+        f.command(z, safe, refine=lambda u: np.full(4, np.nan))
+    with pytest.raises(ParameterError, match="unknown barrier"):
+        InvariantParams(refine="fulll+lag")
+
+
 def test_bad_input_is_rejected(filt):
     with pytest.raises(ParameterError, match="hold"):
         InvariantParams(hold=0)

@@ -30,7 +30,16 @@ from numba import njit
 from safety_filter.invariant.backup import backup_command, nearest_obstacle
 from safety_filter.invariant.plant import plant_step
 
-__all__ = ["candidate_margin", "far_closing", "hull_clearance", "is_terminal"]
+__all__ = [
+    "A_BAR", "R_DOT_BAR", "candidate_margin", "far_certificate", "far_closing", "hull_clearance",
+    "is_terminal",
+]  # fmt: skip
+
+#: Bounds (I2) on the ground acceleration (m/s^2) and yaw acceleration (rad/s^2) for ground
+#: speeds <= 4 m/s and |r| <= 1.75 rad/s (the far-field table's range), |V_c| <= 1.1 m/s,
+#: any thruster state (docs/invariance.md, Section 6).
+A_BAR = 9.5
+R_DOT_BAR = 2.5
 
 # indices into the packed parameter vector `prm` (see InvariantParams.array)
 P_RHULL, P_KR, P_RT, P_MUT, P_COST, P_VT, P_NMAX, P_DT, P_VBIN, P_RBIN, P_FAREXIT, P_YAW = range(12)
@@ -58,6 +67,32 @@ def hull_clearance(z: np.ndarray, obstacles: np.ndarray, r_hull: float) -> float
         g = math.hypot(z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]) - obstacles[j, 2]
         best = min(best, g)
     return best - r_hull
+
+
+@njit(cache=True)
+def far_certificate(
+    z: np.ndarray, n_hold: int, obstacles: np.ndarray, far: np.ndarray, prm: np.ndarray
+) -> float:
+    """Lower bound (m) of every candidate's value at z from the far field alone, or -inf.
+
+    Over the hold t_h = n_hold T the ground speed grows by at most A_BAR t_h and |r| by at
+    most R_DOT_BAR t_h ((I2), docs/invariance.md), i.e. by at most k_v speed bins and k_r
+    yaw bins, and the position moves at most t_h (|v| + A_BAR t_h / 2); so after the hold,
+    for any command and current, the state lies in bins <= (i + k_v, j + k_r) of the table
+    (which is monotone), and its clearance less Delta is at least the value returned.
+    """
+    if far.size == 0:
+        return -math.inf
+    t_h = n_hold * prm[P_DT]
+    k_v = math.ceil(A_BAR * t_h / prm[P_VBIN])
+    k_r = math.ceil(R_DOT_BAR * t_h / prm[P_RBIN])
+    speed = math.hypot(z[3], z[4])
+    i = int(speed / prm[P_VBIN]) + k_v
+    j = int(abs(z[5]) / prm[P_RBIN]) + k_r
+    if i >= far.shape[0] or j >= far.shape[1]:
+        return -math.inf
+    move = t_h * (speed + 0.5 * A_BAR * t_h)
+    return hull_clearance(z, obstacles, prm[P_RHULL]) - move - far[i, j]
 
 
 @njit(cache=True)

@@ -16,23 +16,24 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from asv_gym.params import ThrusterParams, VesselParams
 from safety_filter.errors import CommandError, ParameterError
 from safety_filter.invariant.backup import backup_command
-from safety_filter.invariant.check import P_RBIN, P_VBIN, candidate_margin, hull_clearance
+from safety_filter.invariant.check import (
+    A_BAR,
+    R_DOT_BAR,
+    candidate_margin,
+    far_certificate,
+    hull_clearance,
+)
 from safety_filter.invariant.farfield import far_table_for
 from safety_filter.invariant.params import InvariantParams, current_cover
 
 __all__ = ["A_BAR", "R_DOT_BAR", "InvariantFilter", "blend_commands"]
-
-#: Bounds (I2) on the ground acceleration (m/s^2) and yaw acceleration (rad/s^2) for ground
-#: speeds <= 4 m/s and |r| <= 1.75 rad/s (the far-field table's range), |V_c| <= 1.1 m/s,
-#: any thruster state (docs/invariance.md, Section 6).
-A_BAR = 9.5
-R_DOT_BAR = 2.5
 
 
 def blend_commands(u: np.ndarray, b: np.ndarray, lam: float) -> np.ndarray:
@@ -111,6 +112,8 @@ class InvariantFilter:
         self._held = np.zeros(4)
         self._backup = True
         self.blend = 0.0
+        self.refined = False
+        self.far_samples = 0
         self.decisions = 0
         self.rejections = 0
 
@@ -120,27 +123,9 @@ class InvariantFilter:
         return self._backup
 
     def far_certificate(self, z: np.ndarray, n_hold: int) -> float:
-        """Lower bound (m) of every candidate's value at z from the far field alone, or -inf.
-
-        Over the hold t_h = n_hold T the ground speed grows by at most A_BAR t_h and |r| by at
-        most R_DOT_BAR t_h ((I2), docs/invariance.md), i.e. by at most k_v speed bins and k_r
-        yaw bins, and the position moves at most t_h (|v| + A_BAR t_h / 2); so after the
-        hold, for any command and current, the state lies in bins <= (i + k_v, j + k_r) of
-        the table, and its clearance less Delta is at least the value returned.
-        """
-        if self.far.size == 0:
-            return -math.inf
-        t_h = n_hold * self.dt
-        k_v = math.ceil(A_BAR * t_h / self.prm[P_VBIN])
-        k_r = math.ceil(R_DOT_BAR * t_h / self.prm[P_RBIN])
-        speed = math.hypot(z[3], z[4])
-        i = int(speed / self.prm[P_VBIN]) + k_v
-        j = int(abs(z[5]) / self.prm[P_RBIN]) + k_r
-        if i >= self.far.shape[0] or j >= self.far.shape[1]:
-            return -math.inf
-        move = t_h * (speed + 0.5 * A_BAR * t_h)
-        # the table is monotone, so bin (i, j) bounds every bin at or below it
-        return self.clearance(z) - move - self.far[i, j]
+        """Lower bound (m) of every candidate's value at z from the far field alone (I2),
+        or -inf (:func:`safety_filter.invariant.check.far_certificate`)."""
+        return far_certificate(z, n_hold, self.obstacles, self.far, self.prm)
 
     def verify(self, z: np.ndarray, cmd: np.ndarray, n_hold: int) -> float:
         """Clearance margin (m) of "hold cmd for n_hold samples, then backup" over the cover."""
@@ -163,29 +148,58 @@ class InvariantFilter:
         e = self.obstacles[j, :2] - z[:2]
         return np.ascontiguousarray(self.covers[np.argsort(-(self.covers @ e))])
 
-    def command(self, z: np.ndarray, nominal: np.ndarray) -> np.ndarray:
-        """The thruster command (mu1, mu2, alpha1, alpha2) (N, N, rad, rad) for this sample."""
+    def command(
+        self,
+        z: np.ndarray,
+        nominal: np.ndarray,
+        refine: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """The thruster command (mu1, mu2, alpha1, alpha2) (N, N, rad, rad) for this sample.
+
+        ``refine`` (optional), called at each decision, maps the nominal to the first
+        candidate: the nominal filtered by a smooth barrier's CBF-QP (``InvariantShield``
+        passes the ``refine`` barrier of :class:`InvariantParams`). Its output is verified
+        like any other candidate, so it shapes tracking, never the guarantee.
+        """
         z = self._state(z)
         u = np.asarray(nominal, dtype=np.float64)
         if u.shape != (4,) or not np.isfinite(u).all():
             raise CommandError(f"nominal command must be a finite (4,) array, got {nominal!r}")
+        p = self.params
+        if self.far_certificate(z, 1) >= p.far_exit + p.delta_gap:
+            # far field: any command for one sample ends in T_far (I2), so this sample's
+            # nominal is applied as it is and the next sample decides afresh
+            self.far_samples += 1
+            self._countdown = 0
+            self._backup = False
+            self.blend, self.refined = 1.0, False
+            self._held[:] = u
+            return u.copy()
         if self._countdown == 0:
             self.decisions += 1
             self._countdown = self.params.hold
-            self._decide(z, u)
+            self._decide(z, u, refine)
         self._countdown -= 1
         if self._backup:
-            p = self.params
             backup_command(z, self.obstacles, self.thr, p.k_r, p.yaw_share, self._cmd)
             return self._cmd.copy()
         return self._held.copy()
 
-    def _decide(self, z: np.ndarray, u: np.ndarray) -> None:
-        """Accept the first verified of: the nominal, its force turned tangential (no part
-        towards the nearest obstacle) at full and at projected magnitude, blends of that with
-        the backup; else run the backup."""
+    def _decide(
+        self, z: np.ndarray, u: np.ndarray, refine: Callable[[np.ndarray], np.ndarray] | None
+    ) -> None:
+        """Accept the first verified of: the nominal (first refined by ``refine`` if given),
+        its force turned tangential (no part towards the nearest obstacle) at full and at
+        projected magnitude, blends of that with the backup; else run the backup."""
         n = self.params.hold
         self.blend = 1.0
+        self.refined = False
+        if refine is not None:
+            q = np.asarray(refine(u), dtype=np.float64)
+            if q.shape != (4,) or not np.isfinite(q).all():
+                raise CommandError(f"refine must return a finite (4,) command, got {q!r}")
+            self.refined = bool(np.abs(q - u).max() > 1e-9)
+            u = q
         if self.verify(z, u, n) >= 0.0:
             self._held = u.copy()
             self._backup = False

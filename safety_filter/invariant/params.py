@@ -37,6 +37,9 @@ class InvariantParams:
     v_T: float = 0.3  # m/s, terminal ground speed away from the obstacle
     far_exit: float = 1.0  # m, a rollout may end once clearance - Delta(z) >= this (T_far)
     far_field: bool = True  # use the measured far-field table (A-F) where one exists
+    #: barrier name (safety_filter.named) whose CBF-QP filters the nominal into the first
+    #: candidate at each decision (still verified by the rollouts); None: the raw nominal
+    refine: str | None = "full+lag"
 
     def __post_init__(self) -> None:
         names = ("U_c_hat", "delta_gap", "horizon", "k_r", "r_T", "v_T", "far_exit", "slide_force")
@@ -52,6 +55,10 @@ class InvariantParams:
             )
         if not all(0.0 < b < 1.0 for b in self.blends):
             raise ParameterError(f"blends must lie in (0, 1), got {self.blends}")
+        if self.refine is not None:
+            from safety_filter.named import barrier_config
+
+            barrier_config(self.refine)  # a ParameterError naming the valid forms
         if self.hold < 1:
             raise ParameterError(f"hold must be >= 1 sample, got {self.hold}")
         if not 0.0 < self.yaw_share <= 1.0:

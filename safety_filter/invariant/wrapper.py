@@ -16,8 +16,10 @@ import gymnasium as gym
 import numpy as np
 
 from asv_gym.actions import action_to_command, check_action, command_to_action
+from safety_filter.filter import RobustCBFFilter
 from safety_filter.invariant.filter import InvariantFilter
 from safety_filter.invariant.params import InvariantParams
+from safety_filter.named import barrier_config
 
 __all__ = ["InvariantShield"]
 
@@ -31,10 +33,21 @@ class InvariantShield(gym.Wrapper):
         super().__init__(env)
         self.params = params if params is not None else InvariantParams()
         self.filter: InvariantFilter | None = None
+        self._qp: RobustCBFFilter | None = None
 
     def _build(self) -> InvariantFilter:
         u = self.env.unwrapped
+        self._qp = None
+        if self.params.refine is not None:
+            robust, cbf = barrier_config(self.params.refine)
+            self._qp = RobustCBFFilter(
+                u.vessel, u.thruster_params, u.obstacles, T=u.dt, robust=robust, cbf=cbf
+            )
         return InvariantFilter(u.vessel, u.thruster_params, u.obstacles, self.params, u.dt)
+
+    def _refine(self, nominal: np.ndarray) -> np.ndarray:
+        """The nominal filtered by the refine barrier's CBF-QP at the present state."""
+        return self._qp.filter(self.env.unwrapped.s, nominal)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
@@ -63,7 +76,7 @@ class InvariantShield(gym.Wrapper):
         a = check_action(action)
         mu, al = action_to_command(a, self.filter.thr)
         nominal = np.array([mu[0], mu[1], al[0], al[1]])
-        cmd = self.filter.command(u.s, nominal)
+        cmd = self.filter.command(u.s, nominal, self._refine if self._qp is not None else None)
         applied = command_to_action(cmd[:2].copy(), cmd[2:].copy(), self.filter.thr)
         obs, rew, term, trunc, info = self.env.step(applied)
         backup = self.filter.in_backup
@@ -73,5 +86,6 @@ class InvariantShield(gym.Wrapper):
             "held": (not backup) and bool(np.abs(applied - a).max() > 1e-9),
             "decisions": self.filter.decisions,
             "rejections": self.filter.rejections,
+            "refined": (not backup) and self.filter.refined,
         }
         return obs, rew, term, trunc, info
