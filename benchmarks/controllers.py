@@ -42,6 +42,7 @@ from safety_filter.shield import Shield
 
 __all__ = [
     "CONTROLLERS",
+    "INVARIANT",
     "RANDOM_HOLD",
     "ControllerSpec",
     "RandomPolicy",
@@ -53,6 +54,11 @@ __all__ = [
 
 #: Conditional integration of the "+aw" controller: integrate while |y_1| <= 1 m, |y_2| <= 5 deg.
 ANTI_WINDUP = (1.0, math.radians(5.0))
+
+#: Shield name of the invariant shield (:class:`safety_filter.invariant.InvariantShield`,
+#: docs/invariance.md); its rows are opt-in: it costs about 0.5 ms per physics step near an
+#: obstacle.
+INVARIANT = "invariant"
 
 #: Hold time (s) of each random action: long enough to move the thrusters (30 deg/s).
 RANDOM_HOLD = 2.0
@@ -69,6 +75,7 @@ class ControllerSpec:
     shield: str | None = None
     description: str = ""
     anti_windup: bool = False
+    opt_in: bool = False  # run only when selected by name or pattern (slow rows)
 
     @property
     def needs_agent(self) -> bool:
@@ -76,7 +83,11 @@ class ControllerSpec:
 
 
 def _spec(
-    nominal: str, shield: str | None = None, robust: str | None = None, aw: bool = False
+    nominal: str,
+    shield: str | None = None,
+    robust: str | None = None,
+    aw: bool = False,
+    opt_in: bool = False,
 ) -> ControllerSpec:
     base = f"{nominal}/{robust}" if robust else nominal
     base += "+aw" if aw else ""
@@ -90,9 +101,11 @@ def _spec(
     }[nominal]
     if aw:
         desc += ", anti-windup by conditional integration"
-    if shield:
+    if shield == INVARIANT:
+        desc += ", invariant shield (backup rollouts, safety_filter.invariant)"
+    elif shield:
         desc += f", shield with robust term {shield!r}"
-    return ControllerSpec(name, nominal, robust, shield, desc, aw)
+    return ControllerSpec(name, nominal, robust, shield, desc, aw, opt_in)
 
 
 #: Every controller of the benchmark, in table order.
@@ -108,6 +121,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         _spec("clf-qp", shield="paper"),
         _spec("clf-qp", shield="full"),
         _spec("clf-qp", shield="full+lag"),
+        _spec("clf-qp", shield=INVARIANT, opt_in=True),
         _spec("dp-allocation"),
         _spec("dp-allocation", shield="full+lag"),
         _spec("ppo"),
@@ -128,13 +142,19 @@ def controller_names() -> list[str]:
 def select_controllers(patterns: Iterable[str] | None) -> list[ControllerSpec]:
     """The controllers matching any of ``patterns`` (exact names or shell patterns such as
     ``"clf-cbf-qp/*"``), in table order; None selects all. Raises ValueError naming the
-    valid names when a pattern matches nothing."""
+    valid names when a pattern matches nothing. Opt-in rows (``shield(invariant)+...``) run
+    only when a pattern names them: by their exact name, or a pattern with "invariant"."""
     if patterns is None:
-        return list(CONTROLLERS.values())
+        return [s for s in CONTROLLERS.values() if not s.opt_in]
     chosen: set[str] = set()
     for pat in patterns:
         pat = pat.strip()
-        hits = [n for n in CONTROLLERS if n == pat or fnmatch.fnmatchcase(n, pat)]
+        hits = [
+            n
+            for n, s in CONTROLLERS.items()
+            if n == pat
+            or (fnmatch.fnmatchcase(n, pat) and (not s.opt_in or INVARIANT in pat))
+        ]
         if not hits:
             raise ValueError(
                 f"unknown controller {pat!r}; choose from {', '.join(CONTROLLERS)} "
@@ -198,7 +218,11 @@ def _model_based(spec: ControllerSpec, scenario: Scenario, seed: int) -> Rig:
     from baselines.dp_allocation import DPAllocation
 
     env: gym.Env = ASVFerryEnv(scenario=scenario)
-    if spec.shield:
+    if spec.shield == INVARIANT:
+        from safety_filter.invariant import InvariantShield
+
+        env = InvariantShield(env)
+    elif spec.shield:
         robust, cbf = barrier_config(spec.shield)
         env = Shield(env, robust=robust, cbf=cbf)
     if spec.nominal == "clf-cbf-qp":

@@ -4,7 +4,8 @@ See ``docs/invariance.md``. :class:`InvariantFilter` is the pure filter (safe se
 ``contains``, the per-sample decision); :class:`InvariantShield` wraps an ``ASVFerry-v0``.
 
 Experimental: a prototype next to the default shield, not yet wired into ``Shield`` or the
-barrier names. Its invariance argument rests on assumptions that are checked numerically,
+barrier names (the benchmark's opt-in row ``shield(invariant)+clf-qp`` and the falsifier's
+``--barrier invariant`` build it by name). Its invariance argument rests on assumptions that are checked numerically,
 not proven (``docs/invariance.md`` names them), and a decision near an obstacle costs
 milliseconds.
 """
@@ -13,5 +14,6 @@ from __future__ import annotations
 
 from safety_filter.invariant.filter import InvariantFilter
 from safety_filter.invariant.params import InvariantParams, current_cover
+from safety_filter.invariant.wrapper import InvariantShield
 
-__all__ = ["InvariantFilter", "InvariantParams", "current_cover"]
+__all__ = ["InvariantFilter", "InvariantParams", "InvariantShield", "current_cover"]

@@ -113,6 +113,7 @@ class InvariantFilter:
         self._backup = True
         self.blend = 0.0
         self.refined = False
+        self.modified = False  # the command held is not the decision sample's raw nominal
         self.far_samples = 0
         self.decisions = 0
         self.rejections = 0
@@ -172,7 +173,7 @@ class InvariantFilter:
             self.far_samples += 1
             self._countdown = 0
             self._backup = False
-            self.blend, self.refined = 1.0, False
+            self.blend, self.refined, self.modified = 1.0, False, False
             self._held[:] = u
             return u.copy()
         if self._countdown == 0:
@@ -200,11 +201,13 @@ class InvariantFilter:
                 raise CommandError(f"refine must return a finite (4,) command, got {q!r}")
             self.refined = bool(np.abs(q - u).max() > 1e-9)
             u = q
+        self.modified = self.refined
         if self.verify(z, u, n) >= 0.0:
             self._held = u.copy()
             self._backup = False
             return
         self.rejections += 1
+        self.modified = True
         p = self.params
         for keep in (True, False):
             t = self._tangential(z, u, keep)

@@ -3,13 +3,18 @@
 Reads the plant state ``env.unwrapped.s`` (the shield assumes full state knowledge), the
 vessel, thrusters, obstacles and ``dt`` of the env, and replaces each action by the
 shield's command (:class:`InvariantFilter`). ``info["shield"]`` reports per step whether the
-backup ran (``"backup"``, also ``"intervened"``), whether an accepted nominal command of an
-earlier sample was held instead of this sample's (``"held"``), and the decision counts.
+backup ran (``"backup"``), whether the command differs from the nominal of the decision it
+comes from (``"intervened"``: the backup, or a candidate other than the raw nominal, e.g. the
+``refine`` barrier's QP output), whether an accepted nominal command of an earlier sample was
+held instead of this sample's (``"held"``), the decision counts, the shield's wall time
+(``"solve_time"``, s) and ``"counters"`` (steps, interventions, fallbacks = backup samples,
+infeasible = 0; reset at every reset), as :class:`~safety_filter.shield.Shield` reports.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from typing import Any
 
 import gymnasium as gym
@@ -52,6 +57,7 @@ class InvariantShield(gym.Wrapper):
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
         self.filter = self._build()
+        self._counts = {"steps": 0, "interventions": 0, "fallbacks": 0, "infeasible": 0}
         z = self.env.unwrapped.s
         m = self.filter.margin(z)
         info["shield"] = {"start_margin": m}
@@ -76,16 +82,26 @@ class InvariantShield(gym.Wrapper):
         a = check_action(action)
         mu, al = action_to_command(a, self.filter.thr)
         nominal = np.array([mu[0], mu[1], al[0], al[1]])
+        t0 = time.perf_counter()
         cmd = self.filter.command(u.s, nominal, self._refine if self._qp is not None else None)
+        solve_time = time.perf_counter() - t0
         applied = command_to_action(cmd[:2].copy(), cmd[2:].copy(), self.filter.thr)
         obs, rew, term, trunc, info = self.env.step(applied)
-        backup = self.filter.in_backup
+        f = self.filter
+        backup = f.in_backup
+        intervened = backup or f.modified
+        c = self._counts
+        c["steps"] += 1
+        c["interventions"] += intervened
+        c["fallbacks"] += backup
         info["shield"] = {
             "backup": backup,
-            "intervened": backup,
-            "held": (not backup) and bool(np.abs(applied - a).max() > 1e-9),
-            "decisions": self.filter.decisions,
-            "rejections": self.filter.rejections,
-            "refined": (not backup) and self.filter.refined,
+            "intervened": intervened,
+            "held": (not intervened) and bool(np.abs(applied - a).max() > 1e-9),
+            "refined": (not backup) and f.refined,
+            "decisions": f.decisions,
+            "rejections": f.rejections,
+            "solve_time": solve_time,
+            "counters": dict(c),
         }
         return obs, rew, term, trunc, info
