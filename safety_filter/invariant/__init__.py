@@ -5,9 +5,9 @@ See ``docs/invariance.md``. :class:`InvariantFilter` is the pure filter (safe se
 
 Experimental: a prototype next to the default shield, not yet wired into ``Shield`` or the
 barrier names (the benchmark's opt-in row ``shield(invariant)+clf-qp`` and the falsifier's
-``--barrier invariant`` build it by name). Its invariance argument rests on assumptions that are checked numerically,
-not proven (``docs/invariance.md`` names them), and a decision near an obstacle costs
-milliseconds.
+``--barrier invariant`` build it by name). Its invariance argument rests on assumptions
+that are checked numerically, not proven (``docs/invariance.md`` names them), and a
+decision near an obstacle costs milliseconds.
 """
 
 from __future__ import annotations

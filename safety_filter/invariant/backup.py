@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from asv_gym.model import wrap_angle
+from asv_gym.params import ALPHA_RATE, L_X, MU_MAX, MU_MIN, MU_RATE
 
 __all__ = ["backup_command", "nearest_obstacle"]
 
@@ -67,8 +68,8 @@ def backup_command(
     c, s = math.cos(psi), math.sin(psi)
     eb0 = c * ex + s * ey
     eb1 = -s * ex + c * ey
-    mu_min, mu_max, mu_rate, alpha_rate = thr[4], thr[5], thr[6], thr[7]
-    lever = thr[0] - thr[1]
+    mu_min, mu_max, mu_rate, alpha_rate = thr[MU_MIN], thr[MU_MAX], thr[MU_RATE], thr[ALPHA_RATE]
+    lever = thr[L_X] - thr[L_X + 1]
     n_max = yaw_share * mu_max * abs(lever)
     n_d = min(max(-k_r * r, -n_max), n_max)
     q0 = n_d / lever  # exact for l_x1 + l_x2 = 0, l_y = 0 (milliAmpere, ThrusterParams)

@@ -27,6 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
+from asv_gym.params import MU_MAX, MU_MIN
 from safety_filter.invariant.backup import backup_command, nearest_obstacle
 from safety_filter.invariant.plant import plant_step
 
@@ -115,7 +116,7 @@ def is_terminal(z: np.ndarray, obstacles: np.ndarray, thr: np.ndarray, prm: np.n
     c, s = math.cos(z[2]), math.sin(z[2])
     eb0 = c * ex + s * ey
     eb1 = -s * ex + c * ey
-    f_min = prm[P_MUT] * min(thr[5], -thr[4])
+    f_min = prm[P_MUT] * min(thr[MU_MAX], -thr[MU_MIN])
     for i in range(2):
         mu = z[6 + i]
         along = mu * (math.cos(z[8 + i]) * eb0 + math.sin(z[8 + i]) * eb1)

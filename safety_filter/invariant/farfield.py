@@ -23,7 +23,7 @@ import sys
 import numpy as np
 from numba import njit
 
-from asv_gym.params import PRESETS, ThrusterParams, VesselParams
+from asv_gym.params import MU_MAX, MU_MIN, PRESETS, ThrusterParams, VesselParams
 from safety_filter.invariant.check import P_RHULL, candidate_margin
 from safety_filter.invariant.params import InvariantParams
 
@@ -83,19 +83,22 @@ def _closing_samples(
         z[3], z[4] = c * vx + s * vy, -s * vx + c * vy
         z[5] = np.random.uniform(j_r * 0.25, (j_r + 1) * 0.25) * (1.0 if k % 2 == 0 else -1.0)
         if family == 0:
-            z[6], z[7] = thr[5], thr[5]
+            z[6], z[7] = thr[MU_MAX], thr[MU_MAX]
             z[8], z[9] = 0.0, 0.0
             bc = inward
             uc = U_c_hat
         elif family == 1:
             # both thrusters lateral and opposed, driving the present yaw rate
-            z[6], z[7] = thr[5], thr[5]
+            z[6], z[7] = thr[MU_MAX], thr[MU_MAX]
             sgn = 1.0 if z[5] >= 0.0 else -1.0
             z[8], z[9] = sgn * math.pi / 2, -sgn * math.pi / 2
             bc = inward
             uc = U_c_hat
         else:
-            z[6], z[7] = np.random.uniform(thr[4], thr[5]), np.random.uniform(thr[4], thr[5])
+            z[6], z[7] = (
+                np.random.uniform(thr[MU_MIN], thr[MU_MAX]),
+                np.random.uniform(thr[MU_MIN], thr[MU_MAX]),
+            )
             z[8], z[9] = np.random.uniform(-math.pi, math.pi), np.random.uniform(-math.pi, math.pi)
             bc = np.random.uniform(-math.pi, math.pi)
             uc = U_c_hat * math.sqrt(np.random.uniform(0.0, 1.0))

@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 
 from asv_gym.model import wrap_angle
+from asv_gym.params import ALPHA_RATE, DEADBAND, L_X, L_Y, MU_MAX, MU_MIN, MU_RATE
 
 __all__ = ["plant_step"]
 
@@ -70,7 +71,13 @@ def plant_step(
     thr: np.ndarray,
 ) -> None:
     """Advance z (10,) by one sample dt in place under cmd = (mu1, mu2, alpha1, alpha2)."""
-    mu_min, mu_max, mu_rate, alpha_rate, db = thr[4], thr[5], thr[6], thr[7], thr[8]
+    mu_min, mu_max, mu_rate, alpha_rate, db = (
+        thr[MU_MIN],
+        thr[MU_MAX],
+        thr[MU_RATE],
+        thr[ALPHA_RATE],
+        thr[DEADBAND],
+    )
     dmu_max, dal_max = mu_rate * dt, alpha_rate * dt
     t0 = 0.0
     t1 = 0.0
@@ -88,7 +95,7 @@ def plant_step(
         ca, sa = math.cos(a), math.sin(a)
         t0 += ca * f
         t1 += sa * f
-        t2 += (-thr[2 + i] * ca + thr[i] * sa) * f
+        t2 += (-thr[L_Y + i] * ca + thr[L_X + i] * sa) * f
     V0, V1 = V_c[0], V_c[1]
     x0, x1, x2, x3, x4, x5 = z[0], z[1], z[2], z[3], z[4], z[5]
     a0, a1, a2, a3, a4, a5 = _deriv(x2, x3, x4, x5, t0, t1, t2, V0, V1, M, M_inv, D_l, d)
