@@ -16,7 +16,7 @@ import asv_gym  # noqa: F401  (registers ASVFerry-v0)
 from asv_gym.params import PRESETS, ThrusterParams
 from asv_gym.scenario import benchmark_scenario
 from asv_gym.state import physics_step
-from safety_filter.errors import CommandError, ParameterError
+from safety_filter.errors import CommandError, ParameterError, StateError
 from safety_filter.invariant import InvariantFilter, InvariantParams
 from safety_filter.invariant.backup import backup_command
 from safety_filter.invariant.check import P_NMAX, is_terminal
@@ -260,8 +260,10 @@ def test_bad_input_is_rejected(filt):
         InvariantFilter(PRESETS["A"], ThrusterParams(), np.zeros((0, 3)))
     with pytest.raises(CommandError, match="nominal"):
         filt.command(S0, np.array([np.nan, 0.0, 0.0, 0.0]))
-    with pytest.raises(CommandError, match="state"):
+    with pytest.raises(StateError, match="state"):
         filt.margin(np.zeros(3))
+    with pytest.raises(StateError, match="finite"):  # fails closed: nothing is applied
+        filt.command(np.full(10, np.nan), np.zeros(4))
 
 
 def test_cover_gap_is_below_delta_gap(filt):

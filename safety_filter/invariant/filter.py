@@ -21,7 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from asv_gym.params import ThrusterParams, VesselParams
-from safety_filter.errors import CommandError, ParameterError
+from safety_filter.errors import CommandError, ParameterError, StateError
 from safety_filter.invariant.backup import backup_command
 from safety_filter.invariant.check import (
     A_BAR,
@@ -252,5 +252,5 @@ class InvariantFilter:
     def _state(z: np.ndarray) -> np.ndarray:
         a = np.ascontiguousarray(np.asarray(z, dtype=np.float64)[:10])
         if a.shape != (10,) or not np.isfinite(a).all():
-            raise CommandError(f"state must be a finite array of >= 10 entries, got {z!r}")
+            raise StateError(f"state must be a finite array of >= 10 entries, got {z!r}")
         return a
