@@ -26,6 +26,7 @@ from gymnasium import spaces
 
 from asv_gym.actions import command_to_action
 from asv_gym.errors import ActionError, ConfigError
+from asv_gym.model import wrap_angle
 from asv_gym.params import ThrusterParams
 
 __all__ = [
@@ -38,11 +39,8 @@ __all__ = [
     "tau_to_action",
 ]
 
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap(a: float) -> float:
-    return a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
+#: asv_gym.model.wrap_angle as plain Python (the same rule, without numba's dispatch cost)
+_wrap = wrap_angle.py_func
 
 
 def extended_thrust_matrix(thrusters: ThrusterParams) -> np.ndarray:

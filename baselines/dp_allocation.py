@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from asv_gym.allocation import allocate, extended_thrust_matrix
+from asv_gym.model import wrap_angle
 from asv_gym.params import ThrusterParams, VesselParams
 from asv_gym.residual import TrackingGains, TrackingLaw
 from baselines.plant_policy import PlantPolicy
@@ -30,11 +31,8 @@ from safety_filter.errors import ParameterError
 
 __all__ = ["DPAllocation"]
 
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap(a: float) -> float:
-    return a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
+#: asv_gym.model.wrap_angle as plain Python (the same rule, without numba's dispatch cost)
+_wrap = wrap_angle.py_func
 
 
 class DPAllocation(PlantPolicy):
