@@ -5,7 +5,10 @@
 
 - ``ASVFerry-v0``: :class:`asv_gym.env.ASVFerryEnv`. No ``TimeLimit`` is registered: the env
   truncates itself at its scenario's duration (42 000 steps of 0.01 s in the default 420 s),
-  so ``gymnasium.make("ASVFerry-v0", duration=480.0)`` runs 480 s.
+  so ``gymnasium.make("ASVFerry-v0", duration=480.0)`` runs 480 s. Its
+  ``vector_entry_point`` is :class:`asv_gym.vector.ASVFerryVectorEnv`, the compiled vector
+  env: ``gymnasium.make_vec("ASVFerry-v0", num_envs=N, vectorization_mode=
+  "vector_entry_point", barrier="full+lag", action_repeat=10)``.
 - ``ASVFerryShielded-v0``: the same env under :class:`safety_filter.shield.Shield` with the
   barrier :data:`SHIELDED_BARRIER` (the wrapper is an ``EnvSpec.additional_wrappers`` entry,
   so ``gymnasium.make(env.spec)`` rebuilds a shielded stack; ``barrier=`` is the Shield's
@@ -58,7 +61,11 @@ SHIELDED_BARRIER = "full+lag"
 def register_envs() -> None:
     """Register ``ASVFerry-v0`` and ``ASVFerryShielded-v0`` with Gymnasium (idempotent)."""
     if "ASVFerry-v0" not in registry:
-        register(id="ASVFerry-v0", entry_point="asv_gym.env:ASVFerryEnv")
+        register(
+            id="ASVFerry-v0",
+            entry_point="asv_gym.env:ASVFerryEnv",
+            vector_entry_point="asv_gym.vector:ASVFerryVectorEnv",
+        )
     if "ASVFerryShielded-v0" not in registry:
         register(
             id="ASVFerryShielded-v0",
