@@ -70,6 +70,10 @@ BUDGETS: dict[str, Budget] = {
     ],
     "benchmarks.bench_env": [("--steps", ["200"]), ("--rounds", ["1"])],
     "benchmarks.bench_filter": [("--steps", ["200"]), ("--rounds", ["1"])],
+    "benchmarks.bench_vector": [
+        ("--num-envs", ["2"]), ("--action-repeat", ["2"]), ("--steps", ["2"]),
+        ("--dummy-steps", ["1"]), ("--rounds", ["1"]),
+    ],
     "benchmarks.bench_train": [
         ("--steps", ["16"]), ("--rounds", ["1"]), ("--only", ["dummy"]),
         ("--hyperparams", ["n_envs=1", "n_steps=16", "batch_size=16"]),

@@ -61,6 +61,8 @@ def _same(x: Any, y: Any, where: str = "") -> None:
             assert np.array_equal(x > 0.0, y > 0.0), f"{where}: {x} vs {y}"
         else:
             assert np.array_equal(x, y, equal_nan=True), f"{where}: {x} != {y}"
+    elif isinstance(x, float) and where.endswith("solve_time"):
+        assert (x > 0.0) == (y > 0.0), f"{where}: {x!r} vs {y!r}"
     elif isinstance(x, float) and isinstance(y, float) and math.isnan(x):
         assert math.isnan(y), where
     else:
@@ -325,3 +327,34 @@ def test_sb3_adapter_learns_and_autoresets() -> None:
                 batch_size=64, n_epochs=1, seed=0, device="cpu")  # fmt: skip
     model.learn(256)
     assert model.num_timesteps >= 256
+
+
+def test_sb3_adapter_matches_dummy_vec_env() -> None:
+    """The adapter's observations, rewards, dones and per-env infos (terminal observations
+    included) are SB3 DummyVecEnv's of the single stacks, with the same seeds."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from train.vec_env import make_sb3_vec_env
+
+    n, k = 2, 5
+    kw = {"scenario": COURSE.replace(duration=0.4), "randomization": RANDOM}
+    venv = make_sb3_vec_env(n, barrier="full+lag", action_repeat=k, **kw)
+    dummy = DummyVecEnv([lambda e=e: e for e in _singles(n, k, "full+lag", **kw)])
+    venv.seed(5)
+    dummy.seed(5)
+    _same(venv.reset(), dummy.reset(), "reset")
+    act = _uniform(6, n)
+    ends = 0
+    for t in range(20):
+        a = act(t)
+        venv.step_async(a)
+        dummy.step_async(a)
+        mine, ref = venv.step_wait(), dummy.step_wait()
+        _same(mine[0], ref[0], f"obs {t}")
+        _same(mine[1], ref[1], f"rewards {t}")
+        _same(mine[2], ref[2], f"dones {t}")
+        for i in range(n):
+            _same(mine[3][i], ref[3][i], f"info {t} env {i}")
+        ends += int(mine[2].sum())
+    assert ends >= 2 * n

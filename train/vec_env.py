@@ -7,9 +7,9 @@ seeds of :meth:`seed` and the options of ``set_options`` used once, env i seeded
 ``seed + i``); ``step_wait`` returns ``(obs, rewards, dones, infos)`` with ``infos`` a list
 of one dict per env, and an env that ended is reset in the same step (SB3's autoreset): its
 observation is the new episode's, ``infos[i]["terminal_observation"]`` the final one,
-``infos[i]["TimeLimit.truncated"]`` True when it was truncated and not terminated, its reset
-info in ``reset_infos[i]``. This needs the vector env's ``SAME_STEP`` autoreset mode
-(:func:`make_sb3_vec_env` builds it so).
+``infos[i]["TimeLimit.truncated"]`` (every step, as SB3's DummyVecEnv sets it) True when it
+was truncated and not terminated, its reset info in ``reset_infos[i]``. This needs the vector
+env's ``SAME_STEP`` autoreset mode (:func:`make_sb3_vec_env` builds it so).
 
 Needs the ``[rl]`` extra (stable-baselines3).
 """
@@ -26,26 +26,33 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from asv_gym.vector import ASVFerryVectorEnv
 from train.errors import ConfigError
 
-__all__ = ["SB3VectorEnv", "make_sb3_vec_env", "unbatch_info"]
+__all__ = ["SB3VectorEnv", "make_sb3_vec_env", "unbatch_infos"]
 
 
-def unbatch_info(info: dict[str, Any], i: int) -> dict[str, Any]:
-    """Env i's info dict from a batched Gymnasium vector info (keys whose mask is set)."""
-    out: dict[str, Any] = {}
+def unbatch_infos(info: dict[str, Any], n: int) -> list[dict[str, Any]]:
+    """The n envs' info dicts from a batched Gymnasium vector info (``info[key]`` an array
+    over the envs, ``info["_" + key]`` the mask of the envs that have it; nested dicts
+    likewise). Numbers become Python scalars, array rows independent of the batch."""
+    out: list[dict[str, Any]] = [{} for _ in range(n)]
+    _fill(info, out, n)
+    return out
+
+
+def _fill(info: dict[str, Any], out: list[dict[str, Any]], n: int) -> None:
     for key, val in info.items():
         if key.startswith("_"):
             continue
-        mask = info.get("_" + key)
-        if mask is not None and not mask[i]:
-            continue
         if isinstance(val, dict):
-            out[key] = unbatch_info(val, i)
+            items: list[Any] = [{} for _ in range(n)]
+            _fill(val, items, n)
+        elif isinstance(val, np.ndarray) and val.dtype != object:
+            items = list(val.copy()) if val.ndim > 1 else val.tolist()
         else:
-            x = val[i]
-            out[key] = (
-                x.copy() if isinstance(x, np.ndarray) else x.item() if hasattr(x, "item") else x
-            )
-    return out
+            items = list(val)
+        mask = info.get("_" + key)
+        rows = range(n) if mask is None or mask.all() else np.flatnonzero(mask).tolist()
+        for i in rows:
+            out[i][key] = items[i]
 
 
 class SB3VectorEnv(VecEnv):
@@ -75,7 +82,7 @@ class SB3VectorEnv(VecEnv):
         seed: Any = None if all(s is None for s in seeds) else seeds
         opts = self._options[0] if self._options else {}
         obs, info = self.venv.reset(seed=seed, options=dict(opts) or None)
-        self.reset_infos = [unbatch_info(info, i) for i in range(self.num_envs)]
+        self.reset_infos = unbatch_infos(info, self.num_envs)
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -87,20 +94,15 @@ class SB3VectorEnv(VecEnv):
         obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
         dones = terminated | truncated
         n = self.num_envs
+        infos = unbatch_infos(info, n)
         if dones.any():
-            final = info.get("final_info", {})
-            infos = []
-            for i in range(n):
-                if dones[i]:
-                    d = unbatch_info(final, i)
-                    d["terminal_observation"] = info["final_obs"][i]
-                    d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-                    self.reset_infos[i] = unbatch_info(info, i)
-                else:
-                    d = unbatch_info(info, i)
-                infos.append(d)
-        else:
-            infos = [unbatch_info(info, i) for i in range(n)]
+            final = unbatch_infos(info["final_info"], n)
+            for i in np.flatnonzero(dones).tolist():
+                self.reset_infos[i] = infos[i]
+                infos[i] = final[i]
+                infos[i]["terminal_observation"] = info["final_obs"][i]
+        for d, limit in zip(infos, (truncated & ~terminated).tolist(), strict=True):
+            d["TimeLimit.truncated"] = limit
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
