@@ -12,9 +12,10 @@ scenario (one obstacle), with the same seeds and actions on every side (uniform 
 - the SB3 adapter (:class:`train.vec_env.SB3VectorEnv`, infos unbatched to one dict per env)
   and SB3's ``DummyVecEnv`` of N single ``ActionRepeat(Shield(env), k)`` envs (shielded).
 
-Each figure is the best of ``--rounds`` timed runs of ``--steps`` decisions (``--dummy-steps``
-for the DummyVecEnv), one process, one core (``--cpu`` pins it on Linux); the machine's load
-shows in the spread, so compare the ratios, which are measured side by side.
+Each figure is the least CPU time of the process over ``--rounds`` runs of ``--steps``
+decisions (``--dummy-steps`` for the DummyVecEnv): one process on one core (``--cpu`` pins
+it on Linux), CPU time so that other processes' load on the machine does not count as ours
+(it still slows the caches); compare the ratios, which are measured side by side.
 
     python benchmarks/bench_vector.py --steps 100 --rounds 3
 """
@@ -67,14 +68,15 @@ def shield_physics_loop(envs, filts, actions, k, a, cmd, act):
 
 
 def _best(setup: Callable[[], None], body: Callable[[], None], rounds: int) -> float:
-    """The shortest of ``rounds`` timed runs of ``body`` (s), each after an untimed
-    ``setup`` (the resets)."""
+    """The least CPU time of this process (s, ``time.process_time``: one core, whatever the
+    machine's other load) over ``rounds`` runs of ``body``, each after an untimed ``setup``
+    (the resets)."""
     best = float("inf")
     for _ in range(rounds):
         setup()
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         body()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best
 
 
@@ -132,8 +134,8 @@ def main(argv: list[str] | None = None) -> None:
         return setup, body
 
     print(f"N = {n} envs, k = {k} substeps per decision, {steps} decisions per run "
-          f"({phys} physics steps), best of {args.rounds}, barrier {args.barrier!r}, "
-          f"cpu={args.cpu}")  # fmt: skip
+          f"({phys} physics steps), least CPU time of {args.rounds}, barrier "
+          f"{args.barrier!r}, cpu={args.cpu}")  # fmt: skip
     plain_vec = _vector(n, k, None, seed)
     shield_vec = _vector(n, k, args.barrier, seed)
     plain_k, shield_k = kernel(False), kernel(True)
