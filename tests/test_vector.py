@@ -31,6 +31,7 @@ from asv_gym.vector_actions import VectorForceActions, VectorResidualActions
 from asv_gym.wrappers import ActionRepeat
 from safety_filter.params import ShieldParams
 from safety_filter.shield import Shield
+from train.errors import ConfigError as TrainConfigError
 
 #: the ferry at 1.5 m/s heading for an obstacle 9 m ahead: the shield must act (2 s)
 COURSE = benchmark_scenario(
@@ -298,7 +299,7 @@ def test_partial_reset_with_other_obstacle_counts() -> None:
 
 def test_sb3_adapter_learns_and_autoresets() -> None:
     """SB3's VecEnv conventions (terminal_observation, TimeLimit.truncated, reset_infos) and
-    a short PPO run on the adapter."""
+    a short PPO run on the adapter with residual actions under the shield."""
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor
@@ -323,6 +324,11 @@ def test_sb3_adapter_learns_and_autoresets() -> None:
                 assert venv.reset_infos[i]["t"] == 0.0
             assert isinstance(infos[i]["shield"]["intervened"], bool)
     assert ends == 2
+    with pytest.raises(TrainConfigError, match="actions"):
+        make_sb3_vec_env(2, actions="rudder")
+    venv = make_sb3_vec_env(2, actions="residual", barrier="full+lag", action_repeat=10,
+                            scenario=COURSE.replace(duration=0.5))  # fmt: skip
+    assert venv.action_space.shape == (3,)
     model = PPO("MlpPolicy", VecCheckNan(VecMonitor(venv), raise_exception=True), n_steps=64,
                 batch_size=64, n_epochs=1, seed=0, device="cpu")  # fmt: skip
     model.learn(256)

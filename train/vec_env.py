@@ -24,6 +24,8 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from asv_gym.vector import ASVFerryVectorEnv
+from asv_gym.vector_actions import VectorForceActions, VectorResidualActions
+from train.envs import ACTION_KINDS
 from train.errors import ConfigError
 
 __all__ = ["SB3VectorEnv", "make_sb3_vec_env", "unbatch_infos"]
@@ -134,9 +136,16 @@ class SB3VectorEnv(VecEnv):
         return [None for _ in range(self.num_envs)]
 
 
-def make_sb3_vec_env(num_envs: int, **kwargs: Any) -> SB3VectorEnv:
+def make_sb3_vec_env(num_envs: int, actions: str = "thrusters", **kwargs: Any) -> SB3VectorEnv:
     """An :class:`SB3VectorEnv` over ``ASVFerryVectorEnv(num_envs, **kwargs)`` with the
-    ``SAME_STEP`` autoreset."""
-    return SB3VectorEnv(
-        ASVFerryVectorEnv(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
-    )
+    ``SAME_STEP`` autoreset; ``actions`` one of :data:`train.envs.ACTION_KINDS`: the env's
+    thruster actions, or its force / residual layer
+    (:mod:`asv_gym.vector_actions`, default parameters)."""
+    if actions not in ACTION_KINDS:
+        raise ConfigError(f"actions must be one of {list(ACTION_KINDS)}, got {actions!r}")
+    venv: Any = ASVFerryVectorEnv(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+    if actions == "force":
+        venv = VectorForceActions(venv)
+    elif actions == "residual":
+        venv = VectorResidualActions(venv)
+    return SB3VectorEnv(venv)
