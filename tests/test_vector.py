@@ -297,6 +297,7 @@ def test_partial_reset_with_other_obstacle_counts() -> None:
     assert info["distances"].dtype == object and len(info["distances"][0]) == 2
 
 
+@pytest.mark.slow
 def test_sb3_adapter_learns_and_autoresets() -> None:
     """SB3's VecEnv conventions (terminal_observation, TimeLimit.truncated, reset_infos) and
     a short PPO run on the adapter with residual actions under the shield."""
