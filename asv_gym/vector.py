@@ -16,7 +16,8 @@ The results are those of N single envs ``ActionRepeat(Shield(env, barrier=...), 
 same trajectories, rewards, terminations, truncations and infos, batched the Gymnasium 1.x
 way (``info[key]`` an array over the envs and ``info["_" + key]`` the mask of the envs that
 reported it, as :meth:`gymnasium.vector.VectorEnv._add_info` merges them; ``info["shield"]``
-the shield's report of each env's last substep, a dict of such arrays).
+the shield's report of each env's last substep, a dict of such arrays; built from the batch
+arrays by :mod:`asv_gym.vector_info`).
 
 Autoreset: ``metadata["autoreset_mode"]`` is the mode given (default
 :attr:`gymnasium.vector.AutoresetMode.NEXT_STEP`: an env that terminated or truncated is
@@ -41,8 +42,16 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numba.typed import List
 
-from asv_gym.env import TERMINATION_REASONS, ASVFerryEnv
+from asv_gym.env import ASVFerryEnv
 from asv_gym.errors import ActionError, ConfigError, EpisodeOverError
+from asv_gym.vector_info import (
+    REASONS,
+    TIME_LIMIT_CODE,
+    inactive_report_columns,
+    interleave,
+    put_report,
+    select,
+)
 from asv_gym.vector_kernel import (
     RES_CODE,
     RES_SIZE,
@@ -74,10 +83,6 @@ __all__ = ["MAX_ACTION_REPEAT", "ASVFerryVectorEnv"]
 
 #: The largest ``action_repeat`` (physics substeps per decision), as train.envs bounds it.
 MAX_ACTION_REPEAT = 10_000
-
-#: the env's termination reasons by code, for a vectorised look-up
-_REASONS = np.array([TERMINATION_REASONS[c] for c in range(len(TERMINATION_REASONS))], object)
-_TIME_LIMIT = 5  # TERMINATION_REASONS' code of a truncation (ASVFerryEnv._info)
 
 
 def _int_arg(name: str, value: object, lo: int, hi: int) -> int:
@@ -180,7 +185,7 @@ class ASVFerryVectorEnv(VectorEnv):
         self._obs = np.zeros((n, *self.single_observation_space.shape), dtype=np.float32)
         self._s = np.zeros((n, b0.s.shape[0]))
         self._eta_d = np.zeros((n, 3, 3))
-        self._a, self._cmd, self._act, self._out = (np.zeros((n, 4)) for _ in range(4))
+        self._a, self._cmd, self._act = (np.zeros((n, 4)) for _ in range(3))
         self._counts = np.zeros((n, len(COUNTERS)), dtype=np.int64)
         self._acts = np.zeros((n, 4))
         self._autoreset_envs = np.zeros(n, dtype=np.bool_)
@@ -215,8 +220,8 @@ class ASVFerryVectorEnv(VectorEnv):
         if self.shields:
             shield_batch(self._acts, self._envs, self._filts, run, self._clocks, self._tallies,
                          self._res, gather, self._obs, self._s, self._eta_d, self._dist,
-                         self._a, self._cmd, self._act, self._h, self._binding, self._counts,
-                         self._out)  # fmt: skip
+                         self._a, self._cmd, self._act, self._h, self._binding,
+                         self._counts)  # fmt: skip
         else:
             plain_batch(self._acts, self._envs, run, self._clocks, self._tallies, self._res,
                         gather, self._obs, self._s, self._eta_d, self._dist)  # fmt: skip
@@ -345,12 +350,13 @@ class ASVFerryVectorEnv(VectorEnv):
         """Account the substeps the kernel ran in each env's Python state (step count, the
         filter's decision) and finish in Python what it handed back; returns the infos of
         the decisions whose last substep ran in Python."""
-        res = self._res
+        rows = self._res.tolist()
         py: dict[int, dict[str, Any]] = {}
         self._applied: dict[int, np.ndarray] = {}
         shields = self.shields
         for i in np.flatnonzero(stepped).tolist():
-            k, stop, code = res[i, RES_SUBSTEPS], res[i, RES_STOP], res[i, RES_CODE]
+            row = rows[i]
+            k, stop, code = row[RES_SUBSTEPS], row[RES_STOP], row[RES_CODE]
             if k:
                 self._account(i, k, stop, code)
             if stop != STOP_DONE:
@@ -427,7 +433,7 @@ class ASVFerryVectorEnv(VectorEnv):
         code = np.where(stepped, res[:, RES_TERMINATION], 0)
         terminated = code > 0
         rewards = np.where(stepped, tal[:, T_REWARD], 0.0)
-        code = np.where((code == 0) & truncated, _TIME_LIMIT, code)
+        code = np.where((code == 0) & truncated, TIME_LIMIT_CODE, code)
         ragged = self._n_obs < 0
         if ragged:
             dist = np.empty(n, dtype=object)
@@ -441,7 +447,7 @@ class ASVFerryVectorEnv(VectorEnv):
             "distances": dist,
             "d_min": tal[:, T_DMIN].copy(),
             "collision": tal[:, T_COLLISION] > 0.0,
-            "termination": _REASONS[code],
+            "termination": REASONS[code],
             "termination_code": code,
             "state": self._s.copy(),
             "eta_d": self._eta_d.copy(),
@@ -456,7 +462,7 @@ class ASVFerryVectorEnv(VectorEnv):
         cols["substeps"] = tal[:, T_SUBSTEPS].astype(np.int64)
         masks = {key: np.ones(n, dtype=np.bool_) for key in cols}
         masks["substeps"] = stepped.copy()
-        infos = _interleave(cols, masks, stepped.any() or not reset_infos)
+        infos = interleave(cols, masks, stepped.any() or not reset_infos)
         if self.shields and stepped.any():
             infos[self.info_key] = self._shield_info(stepped, py, ragged)
             infos["_" + self.info_key] = stepped.copy()
@@ -469,38 +475,15 @@ class ASVFerryVectorEnv(VectorEnv):
         inactive rows from the batch arrays (the report of Shield._inactive_report), the
         others from the Shield's own report."""
         n = self.num_envs
-        off = ~stepped
-        status = np.full(n, None, dtype=object)
-        status[stepped] = STATUS_INACTIVE
         if ragged:
             h = np.empty(n, dtype=object)
             binding = np.empty(n, dtype=object)
             for i, sh in enumerate(self.shields):
                 h[i], binding[i] = sh.filter.buf.h.copy(), sh.filter.buf.binding.copy()
         else:
-            h, binding = self._h.copy(), self._binding.copy()
-        cmd, a = self._cmd.copy(), self._a.copy()
-        cmd[off] = 0.0
-        a[off] = 0.0
-        if not ragged:
-            h[off] = 0.0
-            binding[off] = 0
-        counts = self._counts.copy()
-        counts[off] = 0
-        cols: dict[str, Any] = {
-            "nominal_command": cmd,
-            "applied_command": cmd.copy(),
-            "intervened": np.zeros(n, dtype=np.bool_),
-            "qp_status": status,
-            "solve_time": np.zeros(n),
-            "slack": np.zeros(n),
-            "h": h,
-            "binding_estimate": binding,
-            "fallback": np.zeros(n, dtype=np.bool_),
-            "counters": {name: counts[:, j] for j, name in enumerate(COUNTERS)},
-            "nominal_action": a,
-            "applied_action": a.copy(),
-        }
+            h, binding = self._h, self._binding
+        cols = inactive_report_columns(stepped, STATUS_INACTIVE, self._cmd, self._a, h,
+                                       binding, self._counts, COUNTERS)  # fmt: skip
         reports = dict(py)
         for i, applied in self._applied.items():
             if i not in py:
@@ -511,17 +494,10 @@ class ASVFerryVectorEnv(VectorEnv):
                     )
                 }  # fmt: skip
         for i, info in reports.items():
-            rep = info[self.info_key]
-            for key, col in cols.items():
-                if key == "counters":
-                    for name, c in col.items():
-                        c[i] = rep[key][name]
-                else:
-                    col[i] = rep[key]
-        masks = {key: stepped.copy() for key in cols}
-        out = _interleave(cols, masks, True)
+            put_report(cols, i, info[self.info_key])
+        out = interleave(cols, {key: stepped.copy() for key in cols}, True)
         cnt = cols["counters"]
-        out["counters"] = _interleave(cnt, {k: stepped.copy() for k in cnt}, True)
+        out["counters"] = interleave(cnt, {k: stepped.copy() for k in cnt}, True)
         return out
 
     def _same_step_reset(
@@ -533,8 +509,8 @@ class ASVFerryVectorEnv(VectorEnv):
         fobs = np.full(n, None, dtype=object)
         for i in np.flatnonzero(done):
             fobs[i] = final_obs[i]
-        final_info = _select(infos, done, False)
-        kept = _select(infos, ~done, True)
+        final_info = select(infos, done, False)
+        kept = select(infos, ~done, True)
         for i in np.flatnonzero(done):
             _, info = self._reset_env(int(i), None, None)
             kept = self._add_info(kept, info, int(i))
@@ -554,32 +530,3 @@ class ASVFerryVectorEnv(VectorEnv):
             f"ASVFerryVectorEnv(num_envs={self.num_envs}, action_repeat={self.action_repeat}, "
             f"shield={shield!r}, autoreset_mode={self.autoreset_mode.value!r})"
         )
-
-
-def _interleave(cols: dict[str, Any], masks: dict[str, np.ndarray], keep: bool) -> dict:
-    """``{key: values, "_key": mask}`` in the order of ``cols`` (VectorEnv._add_info's
-    layout), keeping only the keys some env reported (all when ``keep``)."""
-    out: dict[str, Any] = {}
-    for key, col in cols.items():
-        m = masks[key]
-        if keep or m.any():
-            out[key], out["_" + key] = col, m
-    return out
-
-
-def _select(infos: dict[str, Any], rows: np.ndarray, copy: bool) -> dict[str, Any]:
-    """The batched info restricted to ``rows``: masks and-ed with it (the values kept, or
-    copied)."""
-    out: dict[str, Any] = {}
-    for key, val in infos.items():
-        if key.startswith("_"):
-            continue
-        mask = infos["_" + key] & rows
-        if not mask.any():
-            continue
-        if isinstance(val, dict):
-            out[key] = _select(val, rows, copy)
-        else:
-            out[key] = val.copy() if copy else val
-        out["_" + key] = mask
-    return out

@@ -67,12 +67,12 @@ def plain_batch(actions, envs, run, clocks, tallies, res, gather, obs, s, eta_d,
 @njit(cache=True)
 def shield_batch(
     actions, envs, filts, run, clocks, tallies, res, gather, obs, s, eta_d, dist, a, cmd, act,
-    h, binding, counts, out,
+    h, binding, counts,
 ):  # fmt: skip
     """:func:`plain_batch` with the shield of filter i on every substep of env i; ``a``,
     ``cmd``, ``act`` (N, 4) are the decision loop's clipped action, nominal command and
     mapped-back applied action of each env's last substep. Gathered rows also copy the
-    filter's h, binding estimates, counters and applied command."""
+    filter's h (58), binding estimates and counters."""
     for i in range(len(envs)):
         env = envs[i]
         filt = filts[i]
@@ -87,9 +87,7 @@ def shield_batch(
         if gather[i]:
             _gather_env(env, i, obs, s, eta_d, dist)
             n_obs = filt.obs.shape[0]
-            views = buffer_views(filt.w, 4, n_obs, n_obs)
             if h.shape[1] == n_obs:
-                h[i, :] = views[5]
+                h[i, :] = buffer_views(filt.w, 4, n_obs, n_obs)[5]
                 binding[i, :] = filt.binding
             counts[i, :] = filt.counts
-            out[i, :] = views[12]
