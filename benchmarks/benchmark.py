@@ -6,10 +6,14 @@ Usage::
     python benchmarks/benchmark.py --quick                # 2 scenarios of 240 s
     python benchmarks/benchmark.py --suite-size 40 --seed 3 --workers 2 --out results/big
     python benchmarks/benchmark.py --controllers 'clf-cbf-qp/*' 'shield(full)+clf-qp'
+    python benchmarks/benchmark.py --backend ray --address auto   # on a Ray cluster
+    python benchmarks/benchmark.py --resume                       # after an interrupt
 
 Runs each selected controller (:mod:`benchmarks.controllers`) on the fixed paper scenario
 and on ``--suite-size`` randomised scenarios (:mod:`benchmarks.suite`), episodes in parallel
-over ``--workers`` processes (:mod:`benchmarks.runner`); computes the metrics of
+over ``--workers`` processes or Ray tasks (``--backend ray``, on a new local instance or the
+cluster of ``--address``: :mod:`benchmarks.backend`; the same table either way); computes the
+metrics of
 :mod:`benchmarks.metrics`; prints two tables and writes to ``--out`` (default ``results/``):
 ``benchmark.csv`` (one row per controller: suite summary and paper episode), ``episodes.csv``
 (one row per episode), the plots ``tracks_paper.png``, ``barrier_paper.png``,
@@ -17,12 +21,16 @@ over ``--workers`` processes (:mod:`benchmarks.runner`); computes the metrics of
 rows, the git commit, and the SHA-256 of every file of the set: :mod:`benchmarks.results`).
 Every file is written to a temporary name and renamed; the previous run's files are removed
 first, so the directory never mixes two runs, and a directory without ``benchmark.json``
-holds an unfinished set. ``--out`` is created (or rejected) before the run.
+holds an unfinished set. ``--out`` is created (or rejected) before the run. Every finished
+episode is kept in ``<out>/episodes.journal`` (:mod:`benchmarks.journal`) until the set is
+written; ``--resume`` runs only the episodes an interrupted run of the same command did not
+finish.
 
 PPO rows are skipped, with a logged reason, when the agent (``--agent``) or its loader is
 not available (torch and stable-baselines3 come with the ``rl`` extra); the other rows need
 neither. The exit status is 0, 1 when some episode failed (its traceback is logged), 2 for
-bad arguments or an output directory that cannot be written.
+bad arguments, an output directory that cannot be written or a Ray cluster that cannot be
+joined.
 """
 
 from __future__ import annotations
@@ -38,8 +46,16 @@ from typing import Any
 
 from asv_gym.provenance import git_commit, package_versions
 from benchmarks.agent import DEFAULT_AGENT, agent_unavailable
-from benchmarks.cli_args import OneLineParser, at_least, positive
+from benchmarks.cli_args import (
+    OneLineParser,
+    add_backend_options,
+    at_least,
+    backend_from_args,
+    engine_errors,
+    positive,
+)
 from benchmarks.controllers import ControllerSpec, controller_names, select_controllers
+from benchmarks.journal import Journal
 from benchmarks.metrics import FINISH_RADIUS, EpisodeMetrics, SuiteSummary, summarize
 from benchmarks.report import (
     PLOT_FILES,
@@ -65,6 +81,7 @@ from benchmarks.suite import (
 
 __all__ = [
     "DEFAULT_SUITE_SIZE",
+    "JOURNAL",
     "MANIFEST",
     "QUICK_DURATION",
     "QUICK_SUITE_SIZE",
@@ -85,6 +102,10 @@ QUICK_DURATION = 240.0
 #: The manifest of a benchmark results set, written last, and the other files of a set.
 MANIFEST = "benchmark.json"
 SET_FILES = ("benchmark.csv", "episodes.csv", *PLOT_FILES)
+#: The finished episodes of a run until its set is written (``--resume`` reads it).
+JOURNAL = "episodes.journal"
+#: The program's name in its messages.
+PROG = "python benchmarks/benchmark.py"
 #: Distributions whose versions the manifest records.
 VERSIONED = ("asv-safety-gym", "numpy", "numba", "scipy", "gymnasium", "daqp", "clarabel")
 
@@ -103,7 +124,7 @@ def _cores() -> int:
 
 def _parser() -> argparse.ArgumentParser:
     p = OneLineParser(
-        prog="python benchmarks/benchmark.py",
+        prog=PROG,
         description="Benchmark every controller on the paper scenario and a randomised suite.",
         epilog="controllers: " + ", ".join(controller_names()),
     )
@@ -125,8 +146,10 @@ def _parser() -> argparse.ArgumentParser:
         "--workers",
         type=at_least(1),
         default=_cores(),
-        help="worker processes (default: the number of cores, %(default)s)",
+        help="worker processes, or CPUs of a local Ray instance (default: the number of "
+        "cores, %(default)s)",
     )
+    add_backend_options(p, resume=f"<out>/{JOURNAL}")
     p.add_argument(
         "--controllers",
         nargs="+",
@@ -187,6 +210,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         result_set(args.out).check()
     except OSError as exc:
         parser.error(f"--out {str(args.out)!r} cannot be written: {exc}")
+    args.engine = backend_from_args(parser, args)
     return args
 
 
@@ -244,11 +268,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     cases = make_cases(args.suite_size, args.seed, args.duration)
     jobs = _jobs(specs, cases, args.seed, args.agent)
+    where = f"{args.workers} workers" if args.address is None else f"Ray at {args.address}"
     logger.info(
-        "%d controllers x (paper + %d suite scenarios) = %d episodes of %g s on %d workers",
-        len(specs), args.suite_size, len(jobs), args.duration, args.workers,
+        "%d controllers x (paper + %d suite scenarios) = %d episodes of %g s on %s (%s)",
+        len(specs), args.suite_size, len(jobs), args.duration, where, args.backend,
     )  # fmt: skip
-    results = run_jobs(jobs, args.workers, progress=not args.no_progress)
+    with engine_errors(PROG), Journal(args.out / JOURNAL, resume=args.resume) as journal:
+        results = run_jobs(jobs, args.engine, progress=not args.no_progress, journal=journal)
     paper, summary, histories, failed = _collect(specs, results)
     for r in failed:
         logger.error("episode %s on %s failed:\n%s", r.controller, r.case, r.error)
@@ -282,6 +308,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "suite_size": args.suite_size,
         "duration_s": args.duration,
         "workers": args.workers,
+        "backend": args.backend,
+        "address": args.address,
         "wall_time_s": wall,
         "controllers": {s.name: s.description for s in specs},
         "skipped": skipped,
@@ -302,6 +330,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "episodes": episode_rows(ep),
     }
     files.append(out.finish(jsonable(data)))  # last: the manifest names the finished set
+    journal.remove()  # the set holds every episode now
     logger.info("wrote %s", ", ".join(str(f) for f in files))
     logger.info("wall time %.1f s", wall)
     return 1 if failed else 0

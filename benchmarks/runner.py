@@ -1,22 +1,20 @@
-"""Running benchmark episodes: the per-physics-step recorder, one episode, and the worker pool.
+"""Running benchmark episodes: the per-physics-step recorder, one episode, and the jobs.
 
 Every episode runs the stack ``[ActionRepeat(k)](Recorder(rig.env))``: the recorder sits
 below the decision-rate wrapper, so it sees every 0.01 s physics step even for an agent that
-decides every k steps. Episodes are independent jobs (controller x case); each worker process
-builds its own env and controller per job (numba's on-disk cache compiles each kernel once).
+decides every k steps. Episodes are independent jobs (controller x case) run on a
+:class:`benchmarks.backend.Backend` (local processes or Ray); each worker builds its own env
+and controller per job (numba's on-disk cache compiles each kernel once).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import os
 import time
 import traceback
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from multiprocessing import get_context
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -24,7 +22,9 @@ import numpy as np
 
 from asv_gym.plotting import History
 from asv_gym.wrappers import ActionRepeat
+from benchmarks.backend import Backend, run_all
 from benchmarks.controllers import CONTROLLERS, Rig, build_rig
+from benchmarks.journal import Journal
 from benchmarks.metrics import ControlLog, EpisodeMetrics, episode_metrics
 from benchmarks.suite import Case
 
@@ -195,56 +195,15 @@ def run_job(job: Job) -> EpisodeResult:
         )  # fmt: skip
 
 
-class _NoBar:
-    """Stands in for a tqdm bar when there is none."""
-
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _progress_bar(total: int, enabled: bool) -> Any:
-    """A tqdm bar over ``total`` episodes, or a silent stand-in (disabled, or tqdm, which
-    comes with the rl extra, not installed: logged once)."""
-    if not enabled:
-        return _NoBar()
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        logger.info("no progress bar: tqdm is not installed (pip install tqdm)")
-        return _NoBar()
-    return tqdm(total=total, desc="episodes", unit="ep")
-
-
-def _init_worker(level: int) -> None:
-    logging.basicConfig(level=level)
-
-
-def run_jobs(jobs: Sequence[Job], workers: int = 1, progress: bool = True) -> list[EpisodeResult]:
-    """Run ``jobs`` on ``workers`` processes (1: in this process); results in job order."""
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    bar = _progress_bar(len(jobs), progress)
-    out: list[EpisodeResult | None] = [None] * len(jobs)
-    try:
-        if workers == 1 or len(jobs) <= 1:
-            for i, job in enumerate(jobs):
-                out[i] = run_job(job)
-                bar.update()
-        else:
-            os.environ.setdefault("OMP_NUM_THREADS", "1")  # inherited by the workers
-            ctx = get_context("spawn")
-            level = logging.getLogger().getEffectiveLevel()
-            with ProcessPoolExecutor(
-                min(workers, len(jobs)), mp_context=ctx, initializer=_init_worker,
-                initargs=(level,),
-            ) as pool:  # fmt: skip
-                futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
-                for fut in as_completed(futures):
-                    out[futures[fut]] = fut.result()
-                    bar.update()
-    finally:
-        bar.close()
-    return [r for r in out if r is not None]
+def run_jobs(
+    jobs: Sequence[Job],
+    backend: Backend | int = 1,
+    progress: bool = True,
+    journal: Journal | None = None,
+) -> list[EpisodeResult]:
+    """Run ``jobs`` on ``backend`` (an int: that many local processes, 1: this process);
+    results in job order. With ``journal``, its finished jobs are not run again and each new
+    result is added to it as it arrives."""
+    if not isinstance(backend, Backend):
+        backend = Backend("process", backend)
+    return run_all(backend, run_job, jobs, journal, progress)

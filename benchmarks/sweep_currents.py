@@ -8,10 +8,15 @@ Usage (``python benchmarks/sweep_currents.py`` is the same command)::
     python -m benchmarks.sweep_currents --part shield   # shield sweep and braking curves
     python -m benchmarks.sweep_currents --directions 36 --speeds 1.1 --workers 2
     python -m benchmarks.sweep_currents --csv results/sweep.csv --shield-csv results/shield.csv
+    python -m benchmarks.sweep_currents --csv results/sweep.csv --resume   # after an interrupt
+    python -m benchmarks.sweep_currents --backend ray --address auto       # on a Ray cluster
 
 ``--csv`` / ``--shield-csv`` write the controller / shield rows, each file to a temporary
 name and renamed (:mod:`asv_gym.atomic`); their directories are created, or rejected, before
-the sweep runs. Explicit ``--directions`` / ``--speeds`` win over ``--quick``;
+the sweep runs. Until a CSV is written, its finished runs are kept in ``<csv>.journal``
+(:mod:`benchmarks.journal`); ``--resume`` runs only the rest. The runs go to ``--workers``
+local processes or to Ray (``--backend ray``, ``--address``: :mod:`benchmarks.backend`),
+with the same rows either way. Explicit ``--directions`` / ``--speeds`` win over ``--quick``;
 ``--duration`` / ``--shield-duration`` shorten the runs (smoke tests).
 
 Controller sweep: :func:`asv_gym.scenario.benchmark_scenario` (U_c, beta_c) closed loop with
@@ -38,10 +43,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import multiprocessing as mp
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -51,7 +55,18 @@ from asv_gym.path import reference
 from asv_gym.scenario import benchmark_scenario
 from asv_gym.state import STATE_SIZE, physics_step
 from asv_gym.tracking import position_error
-from benchmarks.cli_args import OneLineParser, at_least, check_output, nonnegative, positive
+from benchmarks.backend import Backend, run_all
+from benchmarks.cli_args import (
+    OneLineParser,
+    add_backend_options,
+    at_least,
+    backend_from_args,
+    check_output,
+    engine_errors,
+    nonnegative,
+    positive,
+)
+from benchmarks.journal import Journal, journal_beside
 from benchmarks.report import write_csv
 from safety_filter.named import barrier_config
 from safety_filter.params import CBFParams
@@ -62,6 +77,7 @@ SHIELD_V0 = (0.0, 0.5, 1.0)  # m/s, start speeds of the shield study (up to the 
 CONTROLLER_DURATION = 420.0  # s, a controller run: the paper scenario
 SHIELD_DURATION = 120.0  # s, a shield run
 QUICK = (12, [1.0, 1.1])  # --quick: directions, U_c (m/s)
+PROG = "python -m benchmarks.sweep_currents"
 
 
 def parse_name(name: str) -> tuple[str, bool, CBFParams]:
@@ -291,7 +307,7 @@ def shield_table(rows: list[dict], names: list[str]) -> str:
 # ----------------------------------------------------------------------------- main
 def _parser() -> argparse.ArgumentParser:
     ap = OneLineParser(
-        prog="python -m benchmarks.sweep_currents",
+        prog=PROG,
         description=__doc__,
         formatter_class=argparse.RawTextHelpFormatter,
     )
@@ -322,7 +338,12 @@ def _parser() -> argparse.ArgumentParser:
         help="robust term names of the shield sweep (suffix +lag)",
     )
     ap.add_argument("--quick", action="store_true", help="12 directions x {1.0, 1.1} m/s")
-    ap.add_argument("--workers", type=count, default=2, help="processes")
+    ap.add_argument(
+        "--workers",
+        type=count,
+        default=2,
+        help="processes, or CPUs of a local Ray instance (default 2)",
+    )
     ap.add_argument("--part", choices=["controller", "shield", "all"], default="controller")
     ap.add_argument(
         "--duration",
@@ -338,6 +359,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--csv", type=str, default=None, help="write the controller rows here")
     ap.add_argument("--shield-csv", type=str, default=None, help="write the shield rows here")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_options(ap, resume="<csv>.journal beside --csv / --shield-csv")
     return ap  # fmt: skip
 
 
@@ -357,20 +380,44 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     for opt, path in (("--csv", a.csv), ("--shield-csv", a.shield_csv)):
         if path is not None:
             check_output(ap, opt, path)  # before the sweep, not after it
+    if a.resume:
+        for part, opt, path in (("controller", "--csv", a.csv),
+                                ("shield", "--shield-csv", a.shield_csv)):  # fmt: skip
+            if a.part in (part, "all") and path is None:
+                ap.error(f"--resume needs {opt} (the journal of the {part} runs is beside it)")
+    a.engine = backend_from_args(ap, a)
     return a
+
+
+def _run(a: argparse.Namespace, fn: Callable[[tuple], dict], jobs: list[tuple],
+         csv: str | None) -> list[dict]:  # fmt: skip
+    """``fn`` over ``jobs`` on the chosen engine, rows in job order; with ``csv`` the
+    finished runs are journalled beside it (and skipped with ``--resume``)."""
+    engine: Backend = a.engine
+    journal = Journal(journal_beside(csv), resume=a.resume) if csv else None
+    try:
+        with engine_errors(PROG):
+            return run_all(engine, fn, jobs, journal, not a.no_progress, desc="runs")
+    finally:
+        if journal is not None:
+            journal.close()
+
+
+def _write(path: str, rows: list[dict]) -> None:
+    """The CSV of ``rows``, then (the rows are safe in it) the end of its journal."""
+    print(f"wrote {write_csv(path, rows)}")
+    journal_beside(path).unlink(missing_ok=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the sweep; returns the exit status."""
     a = parse_args(argv)
     n_dir, speeds = a.directions, a.speeds
-    ctx = mp.get_context("fork")
     if a.part in ("controller", "all"):
         betas = [-180.0 + 360.0 * i / n_dir for i in range(n_dir)]
         jobs = [(n, U, b, a.duration) for U in speeds for b in betas for n in a.robust]
         t0 = time.perf_counter()
-        with ctx.Pool(min(a.workers, len(jobs))) as pool:
-            rows = pool.map(run_controller, jobs, chunksize=1)
+        rows = _run(a, run_controller, jobs, a.csv)
         print(f"controller sweep: {n_dir} directions x U_c {speeds}, {len(jobs)} runs, "
               f"{time.perf_counter() - t0:.0f} s wall")  # fmt: skip
         print(controller_table(rows, a.robust, speeds))
@@ -378,7 +425,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             bad = sorted({x["beta"] for x in rows if x["name"] == n and x["min_d"] < 0})
             print(f"collision directions ({n}): {bad}")
         if a.csv:
-            print(f"wrote {write_csv(a.csv, rows)}")
+            _write(a.csv, rows)
     if a.part in ("shield", "all"):
         vessel, thr = VesselParams(), ThrusterParams()
         text, _ = braking_table(vessel, thr)
@@ -388,8 +435,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         betas = [-180.0 + 360.0 * i / n_dir for i in range(n_dir)]
         jobs = shield_jobs(names, speeds, betas, a.shield_duration)
         t0 = time.perf_counter()
-        with ctx.Pool(min(a.workers, len(jobs))) as pool:
-            rows = pool.map(run_shield, jobs, chunksize=4)
+        rows = _run(a, run_shield, jobs, a.shield_csv)
         print(f"shield sweep: {n_dir} directions x U_c {speeds} x V0 {list(SHIELD_V0)}, "
               f"{len(jobs)} runs, {time.perf_counter() - t0:.0f} s wall")  # fmt: skip
         print(shield_table(rows, names))
@@ -398,7 +444,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                    if x["name"] == n and x["min_d"] < 0]  # fmt: skip
             print(f"collisions ({n}): {len(bad)}" + (f", e.g. {bad[:6]}" if bad else ""))
         if a.shield_csv:
-            print(f"wrote {write_csv(a.shield_csv, rows)}")
+            _write(a.shield_csv, rows)
     return 0
 
 

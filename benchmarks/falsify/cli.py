@@ -27,12 +27,19 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from asv_gym.atomic import check_writable_dir
-from benchmarks.cli_args import OneLineParser, at_least
+from benchmarks.cli_args import (
+    OneLineParser,
+    add_backend_options,
+    at_least,
+    backend_from_args,
+    engine_errors,
+)
 from benchmarks.falsify.episode import MAX_HORIZON, make_shield, run_case
 from benchmarks.falsify.errors import FalsifyError
 from benchmarks.falsify.policies import DEFAULT_FAMILIES
 from benchmarks.falsify.report import load_cases, summary_text, write_results
 from benchmarks.falsify.search import SearchConfig, run_search
+from benchmarks.journal import Journal, journal_beside
 from safety_filter.errors import SafetyFilterError
 
 __all__ = ["main", "parse_args"]
@@ -87,6 +94,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--case", type=at_least(0), default=None,
                    help="with --replay: only the case of this index (0: the worst)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_options(p, resume="<out>.journal, every episode of the run")
     return p
 
 
@@ -128,6 +136,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         check_writable_dir(args.out)
     except OSError as exc:
         parser.error(f"--out: {exc}")
+    args.engine = backend_from_args(parser, args)
     return args
 
 
@@ -159,9 +168,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.replay is not None:
         return replay(args)
     cfg = args.config
-    res = run_search(cfg, progress=not args.no_progress,
-                     checkpoint=lambda r: write_results(args.out, r))  # fmt: skip
+    with (
+        engine_errors("python -m benchmarks.falsify"),
+        Journal(journal_beside(args.out), resume=args.resume) as journal,
+    ):
+        res = run_search(cfg, progress=not args.no_progress,
+                         checkpoint=lambda r: write_results(args.out, r),
+                         backend=args.engine, journal=journal)  # fmt: skip
     write_results(args.out, res)
+    journal.remove()  # every episode's outcome that is kept is in --out now
     print(summary_text([res]))
     print(f"worst cases: {args.out}")
     return 0

@@ -10,8 +10,11 @@ candidate whose start could not be put in the safe set scores :data:`PENALTY`. M
 candidates uniform in the unit cube, the families in turn.
 
 Every candidate is one call of :func:`benchmarks.falsify.episode.evaluate` (a pure function
-of the vector and the seed) on a :class:`concurrent.futures.ProcessPoolExecutor` (or in this
-process for one worker).
+of the vector and the seed) on a :class:`benchmarks.backend.Backend`: local worker processes
+(or this process for one worker) or Ray, with the same results. With a
+:class:`benchmarks.journal.Journal` every evaluation is kept as it arrives; a resumed search
+replays the same deterministic steps and takes the journalled evaluations instead of running
+them again.
 """
 
 from __future__ import annotations
@@ -19,19 +22,18 @@ from __future__ import annotations
 import heapq
 import logging
 import math
-import os
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 
 import numpy as np
 
+from benchmarks.backend import Backend
 from benchmarks.falsify.episode import Evaluation, Task, evaluate
 from benchmarks.falsify.errors import FalsifyError
 from benchmarks.falsify.policies import DEFAULT_FAMILIES, family
 from benchmarks.falsify.space import SCENARIO_DIM, StartBox
+from benchmarks.journal import Journal
 
 __all__ = ["KINDS", "PENALTY", "SearchConfig", "SearchResult", "Tally", "run_search"]
 
@@ -119,25 +121,6 @@ class SearchResult:
     finished: bool = False
 
 
-class _Runner:
-    """Evaluates task batches in order, in this process or on a process pool."""
-
-    def __init__(self, workers: int) -> None:
-        self._pool: ProcessPoolExecutor | None = None
-        if workers > 1:
-            os.environ.setdefault("OMP_NUM_THREADS", "1")  # inherited by the workers
-            self._pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
-
-    def map(self, tasks: Sequence[Task]) -> Iterator[Evaluation]:
-        if self._pool is None:
-            return map(evaluate, tasks)
-        return self._pool.map(evaluate, tasks)
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(cancel_futures=True)
-
-
 class _Progress:
     """tqdm when importable, else a log line every 10 % of the episodes."""
 
@@ -179,19 +162,22 @@ def run_search(
     cfg: SearchConfig,
     progress: bool = True,
     checkpoint: Callable[[SearchResult], None] | None = None,
+    backend: Backend | None = None,
+    journal: Journal | None = None,
 ) -> SearchResult:
     """Run the adversarial search and the Monte Carlo of ``cfg``; ``checkpoint`` is called
-    with the partial result after every CMA-ES generation and Monte Carlo batch."""
+    with the partial result after every CMA-ES generation and Monte Carlo batch. ``backend``
+    (default: ``cfg.workers`` local processes) runs the episodes; ``journal`` keeps them."""
     import cma
 
     res = SearchResult(cfg, {k: Tally(cfg.keep) for k in KINDS})
     t0 = time.perf_counter()
     bar = _Progress(cfg.budget + cfg.mc, progress)
-    runner = _Runner(cfg.workers)
+    runner = (backend or Backend("process", cfg.workers)).open()
 
     def consume(kind: str, tasks: Sequence[Task]) -> list[Evaluation]:
         out = []
-        for ev in runner.map(tasks):
+        for ev in runner.map(evaluate, tasks, journal):
             res.tallies[kind].add(ev)
             out.append(ev)
             bar.update(sum(t.collisions for t in res.tallies.values()))
@@ -231,7 +217,7 @@ def run_search(
             i += 1
             res.cma_runs = i
         rng = np.random.default_rng([cfg.seed, 2**20])
-        batch = max(4, 4 * cfg.workers)
+        batch = max(4, 4 * runner.slots)  # the batch size does not change the draws
         for j0 in range(0, cfg.mc, batch):
             group: list[Task] = []
             for j in range(j0, min(cfg.mc, j0 + batch)):
