@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 if TYPE_CHECKING:
     from benchmarks.journal import Journal
 
-__all__ = ["BACKENDS", "WINDOW", "Backend", "BackendError", "Executor", "run_all"]
+__all__ = ["BACKENDS", "WINDOW", "Backend", "BackendError", "Executor", "run_all", "start_ray"]
 
 logger = logging.getLogger(__name__)
 
@@ -243,25 +243,33 @@ def _probe(address: str) -> None:
         raise BackendError(f"no Ray cluster reachable at --address {address!r}: {exc}") from None
 
 
+def start_ray(backend: Backend) -> bool:
+    """Join the Ray cluster of ``backend.address`` or start a local instance of
+    ``backend.workers`` CPUs, unless a Ray session is open in this process already; True
+    when this call opened the session (the caller then shuts it down with ``ray.shutdown``).
+    Raises :class:`BackendError` (ray missing, a cluster that cannot be reached or joined)."""
+    ray = _import_ray()
+    if ray.is_initialized():
+        return False
+    kw: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING}
+    if backend.address is None:
+        kw.update(address="local", num_cpus=backend.workers)
+    else:
+        _probe(backend.address)
+        kw.update(address=backend.address)
+    try:
+        ray.init(**kw)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        where = backend.address or "a new local instance"
+        msg = " ".join(str(exc).split())
+        raise BackendError(f"cannot start Ray on {where}: {msg}") from None
+    return True
+
+
 class _RayExecutor(Executor):
     def __init__(self, backend: Backend) -> None:
-        ray = _import_ray()
-        self._ray = ray
-        self._owned = False
-        if not ray.is_initialized():
-            kw: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING}
-            if backend.address is None:
-                kw.update(address="local", num_cpus=backend.workers)
-            else:
-                _probe(backend.address)
-                kw.update(address=backend.address)
-            try:
-                ray.init(**kw)
-            except (ConnectionError, RuntimeError, ValueError) as exc:
-                where = backend.address or "a new local instance"
-                msg = " ".join(str(exc).split())
-                raise BackendError(f"cannot start Ray on {where}: {msg}") from None
-            self._owned = True
+        self._owned = start_ray(backend)
+        self._ray = ray = _import_ray()
         self.slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self._remote: dict[Callable, Any] = {}
 

@@ -140,3 +140,42 @@ def test_bad_engine_options_exit_2_in_one_line(
         assert exc.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and message in err[0], (argv, err)
+
+
+#: A tiny training run of each seed (after ``--`` of ``python -m train.seeds``).
+TINY_TRAIN = ["--", "--n-timesteps", "16", "--eval-freq", "0", "--checkpoint-freq", "0",
+              "--hyperparams", "n_steps=8", "batch_size=8"]  # fmt: skip
+
+
+@pytest.mark.slow
+def test_a_tune_grid_of_seeds_and_settings_trains_what_the_local_runner_trains(
+    local_ray: None, tmp_path: Path
+) -> None:
+    pytest.importorskip("ray.tune", reason="Ray Tune is not installed (the [ray] extra)")
+    pytest.importorskip("stable_baselines3", reason="needs the [rl] extra")
+    import json
+
+    from stable_baselines3 import PPO
+
+    from train.seeds import main as seeds_main
+
+    head = ["--config", "ppo", "--seeds", "3", "--eval-seconds", "1", "--no-plot",
+            "--grid", "gamma=0.9", "gamma=0.99"]  # fmt: skip
+    for kind in ("process", "ray"):
+        root = tmp_path / kind
+        assert seeds_main([*head, "--root", str(root), "--backend", kind, *TINY_TRAIN]) == 0
+    runs = sorted(p.relative_to(tmp_path / "ray") for p in (tmp_path / "ray").glob("*/seed_*"))
+    assert [str(p) for p in runs] == ["gamma=0.9/seed_3", "gamma=0.99/seed_3"]
+    for run in runs:
+        a, b = (PPO.load(tmp_path / kind / run / "final.zip") for kind in ("process", "ray"))
+        assert a.gamma == b.gamma == float(run.parent.name.split("=")[1])
+        pa, pb = a.policy.state_dict(), b.policy.state_dict()
+        assert all((pa[k] == pb[k]).all() for k in pa)  # the same training, bit for bit
+        ev = [json.loads((tmp_path / kind / run / "final_eval.json").read_text())
+              for kind in ("process", "ray")]  # fmt: skip
+        for e in ev:
+            e.pop("wall_time_s")
+        assert ev[0] == ev[1]
+    summary = json.loads((tmp_path / "ray" / "summary.json").read_text())
+    assert [m["method"] for m in summary["methods"]] == ["gamma=0.9", "gamma=0.99"]
+    assert (tmp_path / "ray" / "tune").is_dir()  # Tune's experiment state
