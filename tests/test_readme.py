@@ -48,6 +48,24 @@ NOT_RUN = {
     "python -m pytest -q -m not slow": "the test suite itself, its quick part",
     "bash .ci/run": "CI itself: a clean install into a new virtual environment (minutes)",
     "tensorboard --logdir runs/": "a server that runs until it is stopped",
+    "ray start --head --port 6379": "starts a Ray cluster's head node (a server; cluster setup)",
+    "ray start --address HEAD_IP:6379": "joins a node to a Ray cluster (cluster setup)",
+    "ray stop": "stops every Ray process of the machine (cluster setup)",
+    "python benchmarks/benchmark.py --backend ray --address auto --suite-size 200": (
+        "needs a running Ray cluster; tests/test_ray.py runs the benchmark on a local instance"
+    ),
+    "python -m benchmarks.sweep_currents --backend ray --address auto --part all --csv "
+    "results/sweep.csv --shield-csv results/shield.csv": (
+        "needs a running Ray cluster; tests/test_ray.py runs a sweep on a local instance"
+    ),
+    "python -m benchmarks.falsify --barrier full+lag --budget 2000 --mc 10000 --backend ray "
+    "--address auto": (
+        "needs a running Ray cluster; tests/test_ray.py runs the falsifier on a local instance"
+    ),
+    "python -m train.seeds --config ppo --seeds 0 1 2 3 --grid learning_rate=1e-4 "
+    "learning_rate=3e-4 --backend ray --address auto": (
+        "needs a running Ray cluster; tests/test_ray.py runs a Tune grid on a local instance"
+    ),
 }
 
 #: ``"{tmp}"`` in a value is the command's temporary output directory.
