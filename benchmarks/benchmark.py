@@ -22,9 +22,9 @@ rows, the git commit, and the SHA-256 of every file of the set: :mod:`benchmarks
 Every file is written to a temporary name and renamed; the previous run's files are removed
 first, so the directory never mixes two runs, and a directory without ``benchmark.json``
 holds an unfinished set. ``--out`` is created (or rejected) before the run. Every finished
-episode is kept in ``<out>/episodes.journal`` (:mod:`benchmarks.journal`) until the set is
-written; ``--resume`` runs only the episodes an interrupted run of the same command did not
-finish.
+episode is kept in ``<out>.journal`` beside the directory (:mod:`benchmarks.journal`) until
+the set is written; ``--resume`` runs only the episodes an interrupted run of the same
+command did not finish.
 
 PPO rows are skipped, with a logged reason, when the agent (``--agent``) or its loader is
 not available (torch and stable-baselines3 come with the ``rl`` extra); the other rows need
@@ -55,7 +55,7 @@ from benchmarks.cli_args import (
     positive,
 )
 from benchmarks.controllers import ControllerSpec, controller_names, select_controllers
-from benchmarks.journal import Journal
+from benchmarks.journal import Journal, journal_beside
 from benchmarks.metrics import FINISH_RADIUS, EpisodeMetrics, SuiteSummary, summarize
 from benchmarks.report import (
     PLOT_FILES,
@@ -81,7 +81,6 @@ from benchmarks.suite import (
 
 __all__ = [
     "DEFAULT_SUITE_SIZE",
-    "JOURNAL",
     "MANIFEST",
     "QUICK_DURATION",
     "QUICK_SUITE_SIZE",
@@ -102,8 +101,6 @@ QUICK_DURATION = 240.0
 #: The manifest of a benchmark results set, written last, and the other files of a set.
 MANIFEST = "benchmark.json"
 SET_FILES = ("benchmark.csv", "episodes.csv", *PLOT_FILES)
-#: The finished episodes of a run until its set is written (``--resume`` reads it).
-JOURNAL = "episodes.journal"
 #: The program's name in its messages.
 PROG = "python benchmarks/benchmark.py"
 #: Distributions whose versions the manifest records.
@@ -149,7 +146,7 @@ def _parser() -> argparse.ArgumentParser:
         help="worker processes, or CPUs of a local Ray instance (default: the number of "
         "cores, %(default)s)",
     )
-    add_backend_options(p, resume=f"<out>/{JOURNAL}")
+    add_backend_options(p, resume="<out>.journal beside the directory")
     p.add_argument(
         "--controllers",
         nargs="+",
@@ -273,7 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "%d controllers x (paper + %d suite scenarios) = %d episodes of %g s on %s (%s)",
         len(specs), args.suite_size, len(jobs), args.duration, where, args.backend,
     )  # fmt: skip
-    with engine_errors(PROG), Journal(args.out / JOURNAL, resume=args.resume) as journal:
+    with engine_errors(PROG), Journal(journal_beside(args.out), resume=args.resume) as journal:
         results = run_jobs(jobs, args.engine, progress=not args.no_progress, journal=journal)
     paper, summary, histories, failed = _collect(specs, results)
     for r in failed:

@@ -76,7 +76,7 @@ def test_the_benchmark_table_on_ray_is_the_process_pools(
         rows = _csv(tmp_path / "ray" / name)
         assert rows == _csv(tmp_path / "process" / name) and rows
     assert len(_csv(tmp_path / "ray" / "episodes.csv")) == 4  # 2 controllers x 2 cases
-    assert not (tmp_path / "ray" / benchmark.JOURNAL).exists()  # the set is complete
+    assert not (tmp_path / "ray.journal").exists()  # the set is complete
 
 
 @pytest.mark.slow
