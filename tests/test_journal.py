@@ -134,3 +134,63 @@ def test_an_interrupted_sweep_keeps_what_it_finished_and_resumes(
     monkeypatch.setattr(sweep_currents, "run_controller", real)
     assert sweep_currents.main(argv) == 0
     assert resumed == _rows(out)  # the same rows as an uninterrupted sweep
+
+
+@pytest.mark.slow
+def test_an_interrupted_benchmark_resumes_with_its_unfinished_episodes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from benchmarks import benchmark, runner
+
+    out = tmp_path / "res"
+    argv = ["--suite-size", "1", "--duration", "2", "--workers", "1", "--no-progress",
+            "--no-plots", "--controllers", "dp-allocation", "--out", str(out)]  # fmt: skip
+    real = runner.run_job
+    ran: list[str] = []
+
+    def interrupted(job: runner.Job) -> runner.EpisodeResult:
+        if ran:
+            raise KeyboardInterrupt
+        ran.append(job.case.name)
+        return real(job)
+
+    monkeypatch.setattr(runner, "run_job", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        benchmark.main(argv)
+    assert ran == ["paper"] and journal_beside(out).exists()
+    rest: list[str] = []
+
+    def counted(job: runner.Job) -> runner.EpisodeResult:
+        rest.append(job.case.name)
+        return real(job)
+
+    monkeypatch.setattr(runner, "run_job", counted)
+    assert benchmark.main([*argv, "--resume"]) == 0
+    assert rest == ["suite-000"] and not journal_beside(out).exists()
+    with (out / "episodes.csv").open() as fh:
+        assert [r["case"] for r in csv.DictReader(fh)] == ["paper", "suite-000"]
+
+
+@pytest.mark.slow
+def test_a_resumed_falsifier_replays_its_search_from_the_journal(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from benchmarks.falsify import search
+    from benchmarks.falsify.report import results_dict
+
+    cfg = search.SearchConfig(barrier="full+lag", budget=5, mc=2, horizon=2.0, mc_horizon=2.0,
+                              families=("pwc",), restarts=1, keep=4)  # fmt: skip
+    path = tmp_path / "f.json.journal"
+    with Journal(path) as j:
+        first = search.run_search(cfg, progress=False, journal=j)
+
+    def no_episode(task: object) -> None:
+        raise AssertionError("a journalled episode ran again")
+
+    monkeypatch.setattr(search, "evaluate", no_episode)
+    with Journal(path, resume=True) as j:
+        assert len(j) == 7
+        again = search.run_search(cfg, progress=False, journal=j)
+    a, b = results_dict(first), results_dict(again)
+    a["summary"].pop("wall_s"), b["summary"].pop("wall_s")
+    assert a == b
