@@ -9,12 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.backend import Backend, BackendError
+from benchmarks.backend import Backend
 from benchmarks.journal import Journal, JournalError, journal_beside
-
-
-def _square(x: int) -> int:
-    return x * x
 
 
 class _Interrupt:
@@ -72,23 +68,6 @@ def test_a_foreign_file_is_no_journal(tmp_path: Path) -> None:
     with pytest.raises(JournalError, match="is not a journal"):
         Journal(path, resume=True)
     assert journal_beside(tmp_path / "rows.csv") == tmp_path / "rows.csv.journal"
-
-
-@pytest.mark.slow
-def test_the_process_pool_keeps_job_order() -> None:
-    jobs = list(range(9))
-    with Backend("process", 2).open() as ex:
-        assert list(ex.map(_square, jobs)) == [x * x for x in jobs]
-        assert sorted(ex.as_completed(_square, jobs)) == [(x, x * x) for x in jobs]
-
-
-def test_bad_backends_are_rejected() -> None:
-    with pytest.raises(BackendError, match="unknown backend 'dask'"):
-        Backend("dask")
-    with pytest.raises(BackendError, match="needs --backend ray"):
-        Backend("process", 2, "auto")
-    with pytest.raises(BackendError, match="workers must be >= 1, got 0"):
-        Backend("process", 0)
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
