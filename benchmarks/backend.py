@@ -7,9 +7,10 @@ options of :func:`benchmarks.cli_args.add_backend_options`); :meth:`Backend.open
 (:meth:`Executor.map`) or as they finish (:meth:`Executor.as_completed`, ``(index, result)``
 pairs). Jobs are pure functions of their arguments, so every engine gives the same results;
 only the wall time differs. At most :attr:`Executor.slots` times :data:`WINDOW` jobs are in
-flight at once, so a run of millions of jobs keeps little in memory and an interrupt stops it
-soon. With a :class:`benchmarks.journal.Journal`, finished jobs are read from it instead of
-run, and each new result is added to it as it arrives (an interrupted run resumes).
+flight at once (a finished job's slot is refilled at once, in job order), so a run of
+millions of jobs keeps little in memory and an interrupt stops it soon. With a
+:class:`benchmarks.journal.Journal`, finished jobs are read from it instead of run, and each
+new result is added to it as it arrives (an interrupted run resumes).
 
 - ``process``: ``workers`` spawned processes (:class:`concurrent.futures.ProcessPoolExecutor`),
   or this process for one worker.
@@ -132,7 +133,7 @@ class Executor:
             yield from done.items()
             done.clear()
         nxt = 0  # ordered: the next index to yield
-        for i, r in self._execute(fn, [jobs[i] for i in todo], todo, ordered):
+        for i, r in self._execute(fn, [jobs[i] for i in todo], todo):
             if journal is not None:
                 journal.add(jobs[i], r)
             if not ordered:
@@ -147,8 +148,9 @@ class Executor:
             nxt += 1
 
     def _execute(
-        self, fn: Callable[[J], R], jobs: Sequence[J], index: Sequence[int], ordered: bool
+        self, fn: Callable[[J], R], jobs: Sequence[J], index: Sequence[int]
     ) -> Iterator[tuple[int, R]]:
+        """``(index[k], fn(jobs[k]))`` as the jobs finish (:meth:`_run` restores the order)."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -162,7 +164,7 @@ class Executor:
 
 
 class _SerialExecutor(Executor):
-    def _execute(self, fn, jobs, index, ordered):  # type: ignore[no-untyped-def]
+    def _execute(self, fn, jobs, index):  # type: ignore[no-untyped-def]
         for i, job in zip(index, jobs, strict=True):
             yield i, fn(job)
 
@@ -186,7 +188,7 @@ class _PoolExecutor(Executor):
             )  # fmt: skip
         return self._pool
 
-    def _execute(self, fn, jobs, index, ordered):  # type: ignore[no-untyped-def]
+    def _execute(self, fn, jobs, index):  # type: ignore[no-untyped-def]
         if not jobs:
             return
         pool = self._executor()
@@ -202,14 +204,10 @@ class _PoolExecutor(Executor):
 
         fill()
         while pending:
-            if ordered:
-                i, fut = pending.popleft()
-                yield i, fut.result()
-            else:
-                finished, _ = wait([f for _, f in pending], return_when=FIRST_COMPLETED)
-                for item in [p for p in pending if p[1] in finished]:
-                    pending.remove(item)
-                    yield item[0], item[1].result()
+            finished, _ = wait([f for _, f in pending], return_when=FIRST_COMPLETED)
+            for item in [p for p in pending if p[1] in finished]:
+                pending.remove(item)
+                yield item[0], item[1].result()
             fill()
 
     def close(self) -> None:
@@ -278,10 +276,10 @@ class _RayExecutor(Executor):
             self._remote[fn] = self._ray.remote(num_cpus=1, max_retries=0)(fn)
         return self._remote[fn]
 
-    def _execute(self, fn, jobs, index, ordered):  # type: ignore[no-untyped-def]
+    def _execute(self, fn, jobs, index):  # type: ignore[no-untyped-def]
         ray, task = self._ray, self._task(fn)
         work = iter(zip(index, jobs, strict=True))
-        pending: dict[Any, int] = {}  # ObjectRef -> index, in submission order
+        pending: dict[Any, int] = {}  # ObjectRef -> index
 
         def fill() -> None:
             while len(pending) < WINDOW * self.slots:
@@ -293,10 +291,7 @@ class _RayExecutor(Executor):
         fill()
         try:
             while pending:
-                if ordered:
-                    ref = next(iter(pending))
-                else:
-                    [ref], _ = ray.wait(list(pending), num_returns=1)
+                [ref], _ = ray.wait(list(pending), num_returns=1)
                 i = pending.pop(ref)
                 yield i, ray.get(ref)
                 fill()
