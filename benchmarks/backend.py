@@ -25,6 +25,7 @@ new result is added to it as it arrives (an interrupted run resumes).
 from __future__ import annotations
 
 import contextlib
+import copy
 import logging
 import os
 import socket
@@ -293,7 +294,9 @@ class _RayExecutor(Executor):
             while pending:
                 [ref], _ = ray.wait(list(pending), num_returns=1)
                 i = pending.pop(ref)
-                yield i, ray.get(ref)
+                # a copy: Ray's numpy arrays are read-only views of its object store, which
+                # ends with the session; the process pool's results are plain writable arrays
+                yield i, copy.deepcopy(ray.get(ref))
                 fill()
         finally:
             for ref in pending:
