@@ -274,7 +274,7 @@ class RobustCBFFilter(RebindsOnUnpickle):
                 check_command(cmd)
             if code == CODE_NON_FINITE_STATE:
                 return self.note(s, cmd, code)
-            apply_python_margins(self.robust, s, b)
+            apply_python_margins(self.robust, s, b, self.obstacles)
             safe = float((b.A @ b.du_nom - b.bl[4:]).min()) >= 0.0
             code = filter_finish(core, s, safe)
         else:
@@ -354,7 +354,7 @@ class RobustCBFFilter(RebindsOnUnpickle):
             b.A, b.bu, b.bl, b.h, b.binding, b.c, b.feas, b.du_nom, self.params.certify,
         )  # fmt: skip
         if self._python_margin and b.n_obs:
-            apply_python_margins(self.robust, s, b)
+            apply_python_margins(self.robust, s, b, self.obstacles)
             worst = float((b.A @ b.du_nom - b.bl[4:]).min())
         safe = worst >= 0.0 or b.n_obs == 0
         dec = self._dec

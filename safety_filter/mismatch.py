@@ -31,6 +31,7 @@ from safety_filter.mismatch_kernels import (
     margin_kernel,
     pack_vessel,
     sample_data_bound,
+    sample_rho,
     vartheta_full,
 )
 from safety_filter.params import RobustParams
@@ -120,7 +121,9 @@ class FullMismatchBound:
 
     Optional terms (docs, Section 4), each subtracted from the bound:
     ``sample_margin``: the zero-order hold over ``dt`` for h = d + k d_dot and sigma(h) = phi h,
-    with k = |c| (c = k J, |J| = 1) and the distance to the obstacle centre >= ``rho_min``;
+    with k = |c| (c = k J, |J| = 1) and the distance to the obstacle centre >= rho_min. rho_min
+    comes from the obstacle of the row: its radius (the centre distance while the ferry is
+    outside it), or the smaller ``rho_min`` if one is given (a floor, m; None: the radius);
     ``linearisation_margin``: the remainder of (18) under the rate limits of ``thrusters``;
     ``deadband_margin``: the force deadband of ``thrusters``.
     """
@@ -135,11 +138,15 @@ class FullMismatchBound:
     linearisation_margin: bool = True
     deadband_margin: bool = True
     phi: float = 0.1  # 1/s, sigma(h) = phi h (Table I); Lemma 3 needs phi dt < 1
-    rho_min: float = 13.0  # m, lower bound of the distance to the obstacle centre
+    #: m, optional floor of the distance to an obstacle's centre in (S6); the bound uses
+    #: min(radius, rho_min) per obstacle; None: the obstacle's radius
+    rho_min: float | None = None
     #: registry name and the compiled fast path's estimates (none: the paper's maps are not
     #: used; the compiled path evaluates :attr:`kernel_full_params` instead)
     name: ClassVar[str] = "full"
     kernel_estimates: ClassVar[None] = None
+    #: :meth:`margin` takes the obstacle's radius (see :mod:`safety_filter.robust`)
+    margin_needs_radius: ClassVar[bool] = True
     _p: np.ndarray = field(init=False, repr=False, compare=False)
     _M_inv: np.ndarray = field(init=False, repr=False, compare=False)
     _cos_b: np.ndarray = field(init=False, repr=False, compare=False)
@@ -162,7 +169,7 @@ class FullMismatchBound:
             raise ParameterError(f"U_c_hat must be >= 0 m/s, got {self.U_c_hat!r}")
         nd = _int_at_least("n_directions", self.n_directions, 1)
         ns = _int_at_least("n_speeds", self.n_speeds, 1)
-        for name in ("dt", "phi", "rho_min"):
+        for name in ("dt", "phi") + (("rho_min",) if self.rho_min is not None else ()):
             if _finite(name, getattr(self, name)) <= 0.0:
                 raise ParameterError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if self.phi * self.dt >= 1.0:  # Lemma 3 needs 1 - phi T > 0
@@ -185,7 +192,8 @@ class FullMismatchBound:
                 float(self.deadband_margin),
             ]
         )
-        cfg = np.array([float(self.dt), float(self.phi), float(self.rho_min), U])
+        rho_floor = math.inf if self.rho_min is None else float(self.rho_min)
+        cfg = np.array([float(self.dt), float(self.phi), rho_floor, U])
         for name, val in (
             ("_p", pack_vessel(self.vessel)),
             ("_M_inv", np.ascontiguousarray(self.vessel.M_inv, dtype=float)),
@@ -212,17 +220,44 @@ class FullMismatchBound:
         return self._packed
 
     # --- the Protocol of safety_filter.robust -------------------------------------------
-    def margin(self, psi: float, nu: np.ndarray, c: np.ndarray) -> tuple[float, int]:
+    def margin(
+        self, psi: float, nu: np.ndarray, c: np.ndarray, radius: float | None = None
+    ) -> tuple[float, int]:
         """(lower bound of c . vartheta_full over |V_c| <= U_c_hat minus the enabled sampled-data
-        terms, index of the binding grid point). nu (3,) float64, c (3,) float64 = k J."""
+        terms, index of the binding grid point). nu (3,) float64, c (3,) float64 = k J;
+        ``radius`` (m) of the row's obstacle (may be omitted when ``rho_min`` is set or
+        ``sample_margin`` is off)."""
         return margin_kernel(
             psi, nu, c, self._p, self._M_inv, self._cos_b, self._sin_b, self._ring,
-            self._half, self._thr, self._tb, self._flags, self._cfg,
+            self._half, self._thr, self._tb, self._flags, self._cfg, self._radius(radius),
         )  # fmt: skip
 
+    def sample_rho(self, radius: float | None = None) -> float:
+        """rho_min (m) of the sampled-data term (S6) for an obstacle of this radius (m):
+        min(radius, rho_min) (:func:`~safety_filter.mismatch_kernels.sample_rho`)."""
+        return sample_rho(self._cfg[2], self._radius(radius))
+
+    def _radius(self, radius: float | None) -> float:
+        """The obstacle radius (m) for the kernels: checked; inf when omitted (allowed with a
+        floor ``rho_min`` or without the sampled-data term, which alone uses it)."""
+        if radius is None:
+            if self.rho_min is None and self.sample_margin:
+                raise ParameterError(
+                    "the full term's margin needs the obstacle radius (m): pass radius=, "
+                    "or give FullMismatchBound a rho_min"
+                )
+            return math.inf
+        r = _finite("radius", radius)
+        if r <= 0.0:
+            raise ParameterError(f"radius must be > 0 m, got {radius!r}")
+        return r
+
     # --- diagnostics (not on the hot path) ------------------------------------------------
-    def terms(self, psi: float, nu: np.ndarray, c: np.ndarray) -> MarginTerms:
-        """The margin split into its parts (m/s)."""
+    def terms(
+        self, psi: float, nu: np.ndarray, c: np.ndarray, radius: float | None = None
+    ) -> MarginTerms:
+        """The margin split into its parts (m/s); ``radius`` as in :meth:`margin`."""
+        rho = self.sample_rho(radius)
         nu = np.ascontiguousarray(nu, dtype=float)
         c = np.ascontiguousarray(c, dtype=float)
         cur, idx = current_lower_bound(
@@ -231,7 +266,7 @@ class FullMismatchBound:
         k = float(np.linalg.norm(c))
         smp = (
             sample_data_bound(
-                nu, k, self.rho_min, self.U_c_hat, self.dt, self._p, self._M_inv, self._tb
+                nu, k, rho, self.U_c_hat, self.dt, self._p, self._M_inv, self._tb
             )
             if self.sample_margin
             else 0.0

@@ -45,6 +45,7 @@ __all__ = [
     "sample_bounds",
     "sample_data_bound",
     "sample_data_bound_from",
+    "sample_rho",
     "subtract_extras",
     "vartheta_full",
 ]
@@ -439,6 +440,15 @@ def sample_data_bound(
 
 
 @njit(cache=True, inline="always")
+def sample_rho(rho_floor: float, radius: float) -> float:
+    """The lower bound rho_min of the distance to the centre of an obstacle of this radius
+    (m) in (S6): the distance to the centre is >= radius while the ferry is outside the
+    obstacle, the only case the barrier row of that obstacle protects. ``rho_floor`` (m) is
+    an optional smaller floor (inf: none): rho_min = min(radius, rho_floor)."""
+    return min(radius, rho_floor)
+
+
+@njit(cache=True, inline="always")
 def sample_data_bound_from(V: float, a_n: float, j_n: float, k: float, rho_min: float,
                            dt: float) -> float:  # fmt: skip
     """:func:`sample_data_bound` from the bounds (V, a_n, j_n) of :func:`sample_bounds`
@@ -492,12 +502,12 @@ def crude_bound(co: np.ndarray, nu: np.ndarray, U: float) -> float:
 
 @njit(cache=True)
 def margin_extras(nu: np.ndarray, c: np.ndarray, p: np.ndarray, M_inv: np.ndarray,
-                  thr: np.ndarray, tb: np.ndarray, flags: np.ndarray,
-                  cfg: np.ndarray) -> float:  # fmt: skip
+                  thr: np.ndarray, tb: np.ndarray, flags: np.ndarray, cfg: np.ndarray,
+                  radius: float) -> float:  # fmt: skip
     """The sampled-data, linearisation and deadband terms that :func:`margin_kernel`
-    subtracts from the current bound (m/s, >= 0)."""
+    subtracts from the current bound for an obstacle of this radius (m) (m/s, >= 0)."""
     V, a_n, j_n = _sample_triple(nu, p, M_inv, tb, flags, cfg)
-    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n)
+    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n, radius)
     return extras_sum(flags, sdb, lin, dead)
 
 
@@ -512,15 +522,16 @@ def _sample_triple(nu, p, M_inv, tb, flags, cfg):
 
 @njit(cache=True, inline="always")
 def margin_terms(c: np.ndarray, M_inv: np.ndarray, thr: np.ndarray, flags: np.ndarray,
-                 cfg: np.ndarray, V: float, a_n: float,
-                 j_n: float) -> tuple[float, float, float]:  # fmt: skip
+                 cfg: np.ndarray, V: float, a_n: float, j_n: float,
+                 radius: float) -> tuple[float, float, float]:  # fmt: skip
     """(sampled-data, linearisation, deadband) terms of :func:`margin_extras` for the row c
-    from the bounds (V, a_n, j_n) of :func:`sample_bounds`; a term that is off is 0."""
+    of an obstacle of this radius (m) from the bounds (V, a_n, j_n) of
+    :func:`sample_bounds`; a term that is off is 0. rho_min is :func:`sample_rho`."""
     dt = cfg[0]
     sdb = 0.0
     if flags[0] > 0.0:
         k = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-        sdb = sample_data_bound_from(V, a_n, j_n, k, cfg[2], dt)
+        sdb = sample_data_bound_from(V, a_n, j_n, k, sample_rho(cfg[2], radius), dt)
     lin, dead = 0.0, 0.0
     if flags[1] > 0.0 or flags[2] > 0.0:
         lin, dead = linearisation_deadband(c, M_inv, thr, dt)
@@ -568,13 +579,15 @@ def margin_kernel(
     tb: np.ndarray,
     flags: np.ndarray,
     cfg: np.ndarray,
+    radius: float,
 ) -> tuple[float, int]:
-    """The robust term of (61d) for the "full" strategy: (M1) of the docs.
+    """The robust term of (61d) for the "full" strategy: (M1) of the docs, for the row c of
+    an obstacle of this radius (m).
 
     flags = (sample_margin, linearisation_margin, deadband_margin) as 0/1 floats;
-    cfg = (dt, phi, rho_min, U_c_hat).
+    cfg = (dt, phi, rho_floor, U_c_hat) with rho_floor of :func:`sample_rho` (inf: none).
     """
     lb, idx = current_lower_bound(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half)
     V, a_n, j_n = _sample_triple(nu, p, M_inv, tb, flags, cfg)
-    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n)
+    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n, radius)
     return subtract_extras(lb, flags, sdb, lin, dead), idx

@@ -121,14 +121,21 @@ def python_margin(robust: RobustTerm) -> bool:
     )
 
 
-def apply_python_margins(robust: RobustTerm, s: np.ndarray, buf: QPBuffers) -> None:
-    """Subtract m = robust.margin(psi, nu, c) from each barrier row's bound (61d).
+def apply_python_margins(
+    robust: RobustTerm, s: np.ndarray, buf: QPBuffers, obstacles: np.ndarray
+) -> None:
+    """Subtract m = robust.margin(psi, nu, c) from each barrier row's bound (61d); a strategy
+    with ``margin_needs_radius`` also gets the row's obstacle radius (m), ``obstacles`` (n, 3).
 
     Only for strategies the kernel evaluates no margin for (see :func:`python_margin`).
     """
     row0 = 4 + buf.n_clf
+    radius = bool(getattr(robust, "margin_needs_radius", False))
     for j in range(buf.n_obs):
-        m, idx = robust.margin(float(s[2]), s[3:6], buf.c[j])
+        if radius:
+            m, idx = robust.margin(float(s[2]), s[3:6], buf.c[j], radius=float(obstacles[j, 2]))
+        else:
+            m, idx = robust.margin(float(s[2]), s[3:6], buf.c[j])
         buf.bl[row0 + j] -= m
         buf.feas[j] += m
         buf.binding[j] = idx
@@ -163,7 +170,7 @@ def unified_arrays(
         buf.Hq, buf.f, buf.A, buf.bu, buf.bl, buf.h, buf.binding, buf.c, buf.feas, buf.aux,
     )  # fmt: skip
     if python_margin(robust):
-        apply_python_margins(robust, np.asarray(s, dtype=float), buf)
+        apply_python_margins(robust, np.asarray(s, dtype=float), buf, obs)
     return buf.arrays()
 
 
@@ -211,7 +218,7 @@ def filter_arrays(
         buf.bu, buf.bl, buf.h, buf.binding, buf.c, buf.feas, buf.du_nom, bool(certify),
     )  # fmt: skip
     if python_margin(robust):
-        apply_python_margins(robust, s, buf)
+        apply_python_margins(robust, s, buf, obs)
     return buf.arrays(), buf.du_nom
 
 

@@ -174,27 +174,30 @@ def _unpack_full(rp: np.ndarray):
 
 
 @njit(cache=True, inline="always")
-def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray):
-    """``margin_kernel(psi, nu, c, ...)`` of the "full" robust term on its arguments packed
-    by :func:`safety_filter.mismatch.pack_full_params` (views, no copies): (m, index)."""
+def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray,
+                       radius: float):  # fmt: skip
+    """``margin_kernel(psi, nu, c, ..., radius)`` of the "full" robust term on its arguments
+    packed by :func:`safety_filter.mismatch.pack_full_params` (views, no copies), for an
+    obstacle of this radius (m): (m, index)."""
     p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg = _unpack_full(rp)
-    return margin_kernel(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg)
+    return margin_kernel(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg,
+                         radius)  # fmt: skip
 
 
 @njit(cache=True, inline="always")
 def _full_row_margin(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flags, cfg, Arow,
-                     lower, du_nom, V, a_n, j_n):  # fmt: skip
+                     lower, du_nom, V, a_n, j_n, radius):  # fmt: skip
     """(m, index) of the "full" term (its arrays unpacked by :func:`_unpack_full`) for one
-    row L_gh Delta_u >= lower - m, given the sample bounds (V, a_n, j_n) of
-    :func:`~safety_filter.mismatch_kernels.sample_bounds` at nu. With a nominal change
-    du_nom (4,) (the shield; empty: none) the cheap bound
+    row L_gh Delta_u >= lower - m of an obstacle of this radius (m), given the sample bounds
+    (V, a_n, j_n) of :func:`~safety_filter.mismatch_kernels.sample_bounds` at nu. With a
+    nominal change du_nom (4,) (the shield; empty: none) the cheap bound
     :func:`~safety_filter.mismatch_kernels.crude_lower_bound` is tried first: when the
     nominal already meets the row with it, it is the margin (a valid, smaller one: the row
     is certified without the cell cover) and the index is -1. Each term is computed once
     and combined exactly as :func:`~safety_filter.mismatch_kernels.margin_extras` and
     :func:`~safety_filter.mismatch_kernels.margin_kernel` combine them."""
     co = c_vartheta_coefficients(nu, c, p, M_inv)
-    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n)
+    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n, radius)
     if du_nom.shape[0] == 4:
         crude = crude_bound(co, nu, cfg[3]) - extras_sum(flags, sdb, lin, dead)
         res = -(lower - crude)
@@ -270,7 +273,7 @@ def _barrier_rows(
                                             n_small1)  # fmt: skip
             mf, argf = _full_row_margin(eta[2], nu, c_out[j], p, Mi, cos_b, sin_b, ring, half,
                                         thr_f, flags, cfg, Arow, lower + ml, du_nom, V, a_n,
-                                        j_n)  # fmt: skip
+                                        j_n, obs[j, 2])  # fmt: skip
             bl[nb + row] += ml - mf
             feas_out[j] += mf - ml
             bind_out[j] = argf

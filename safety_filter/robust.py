@@ -11,7 +11,11 @@ and the barrier row (61d) adds -m to its right-hand side. A strategy is any obje
   when the fast path must call ``margin`` instead;
 - optionally ``kernel_full_params``: the packed arrays of the "full" bound
   (:class:`safety_filter.mismatch.FullMismatchBound`), which the compiled kernels evaluate
-  with the same ``margin_kernel`` instead of calling ``margin`` from Python.
+  with the same ``margin_kernel`` instead of calling ``margin`` from Python;
+- optionally ``margin_needs_radius = True``: the bound depends on the row's obstacle, and
+  ``margin`` takes its radius (m) as the keyword ``radius`` (the "full" bound's sampled-data
+  term, (S6) of ``docs/robust_barrier.md``); :func:`safety_filter.qp.apply_python_margins`
+  passes it.
 
 Built in: ``"paper"`` (:class:`PaperEstimates`, the P estimates (32)-(33) and maps (27)) and
 ``"none"`` (:class:`NoRobust`, phi_i = 0). Further strategies register a factory with

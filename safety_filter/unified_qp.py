@@ -138,7 +138,7 @@ class UnifiedQP(RebindsOnUnpickle):
         if self._python_margin and b.n_obs:
             unified_step(s, eta_d, z, self._cst, self.obstacles, self._estimates, self._full,
                          b.work, b.binding, mem, True)  # fmt: skip
-            apply_python_margins(self.robust, s, b)
+            apply_python_margins(self.robust, s, b, self.obstacles)
             code, flag, dt, viol = unified_finish(b.work, b.n_obs, mem)
         else:
             code, flag, dt, viol = unified_step(
@@ -173,7 +173,7 @@ class UnifiedQP(RebindsOnUnpickle):
             b.A, b.bu, b.bl, b.h, b.binding, b.c, b.feas, b.aux,
         )  # fmt: skip
         if self._python_margin and b.n_obs:
-            apply_python_margins(self.robust, s, b)
+            apply_python_margins(self.robust, s, b, self.obstacles)
         self.n_steps += 1
         du, rest, status, found, fb, dt, viol = solve_arrays(
             b.Hq, b.f, b.A, b.bu, b.bl, b.feas, N_CLF_ROWS, self.backend

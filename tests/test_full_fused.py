@@ -41,12 +41,14 @@ class _PythonFull:
 
     name = "full-python"
     kernel_estimates = None
+    margin_needs_radius = True
 
     def __init__(self, inner: FullMismatchBound) -> None:
         self.inner = inner
 
-    def margin(self, psi: float, nu: np.ndarray, c: np.ndarray) -> tuple[float, int]:
-        return self.inner.margin(psi, nu, c)
+    def margin(self, psi: float, nu: np.ndarray, c: np.ndarray,
+               radius: float) -> tuple[float, int]:  # fmt: skip
+        return self.inner.margin(psi, nu, c, radius)
 
 
 class _PythonDaqp(DaqpBackend):
@@ -112,8 +114,9 @@ def test_packed_margin_is_bit_identical_to_margin(cases):
             psi = float(rng.uniform(-math.pi, math.pi))
             nu = np.array([rng.uniform(-1, 3), rng.uniform(-0.5, 0.5), rng.uniform(-0.2, 0.2)])
             c = rng.normal(size=3) * np.array([6.0, 6.0, 0.5])
-            want = strat.margin(psi, nu, c)
-            got = packed_full_margin(psi, nu, c, strat.kernel_full_params)
+            radius = float(rng.choice([1.0, 5.0, 13.0, 30.0]))
+            want = strat.margin(psi, nu, c, radius)
+            got = packed_full_margin(psi, nu, c, strat.kernel_full_params, radius)
             assert got[0] == want[0] and got[1] == want[1]
 
 

@@ -17,6 +17,7 @@ from numba import njit
 from asv_gym.integrator import rk4_step
 from asv_gym.model import B_matrix, C_matrix, nu_dot
 from asv_gym.params import PRESETS, ThrusterParams, VesselParams
+from safety_filter.design_model import DesignModel
 from safety_filter.errors import ParameterError
 from safety_filter.mismatch import FullMismatchBound, polar_cells
 from safety_filter.mismatch_kernels import (
@@ -28,10 +29,12 @@ from safety_filter.mismatch_kernels import (
     linearisation_bound,
     sample_data_bound,
 )
-from safety_filter.params import RobustParams
+from safety_filter.params import CBFParams, RobustParams
+from safety_filter.qp import filter_arrays
 from safety_filter.robust import PaperEstimates, RobustTerm, make_robust
 
 K_GAIN = 20.0 / 3.0  # s, k of (58)
+R_OBS = 13.0  # m, the paper's obstacle radius (Table I)
 
 
 @njit(cache=True)
@@ -126,8 +129,8 @@ def test_condition_28_with_all_margins_enabled_is_lower_still() -> None:
                              deadband_margin=False)  # fmt: skip
     rng = np.random.default_rng(3)
     for psi, nu, c in _random_states(rng, 100):
-        t = full.terms(psi, nu, c)
-        assert t.value == pytest.approx(full.margin(psi, nu, c)[0], abs=1e-12)
+        t = full.terms(psi, nu, c, radius=R_OBS)
+        assert t.value == pytest.approx(full.margin(psi, nu, c, R_OBS)[0], abs=1e-12)
         assert t.value <= bare.margin(psi, nu, c)[0]
         assert t.sample > 0.0 and t.linearisation > 0.0 and t.deadband > 0.0
 
@@ -154,7 +157,7 @@ def test_paper_maps_27_violate_condition_28_for_milliampere() -> None:
         if m_paper > true:
             violations += 1
             worst = max(worst, m_paper - true)
-        assert fb.margin(psi, nu, c)[0] <= true
+        assert fb.margin(psi, nu, c, R_OBS)[0] <= true
     assert violations > 0.1 * n
     assert worst > 0.3  # m/s: sigma = 0.1 h turns this into metres of h
     # a documented state: braking to 0.5 m/s towards an obstacle dead ahead in the 1 m/s
@@ -165,7 +168,7 @@ def test_paper_maps_27_violate_condition_28_for_milliampere() -> None:
     c = np.array([-K_GAIN, 0.0, 0.0])  # J = (-1, 0, 0): d_dot = -u
     true = c @ fb.vartheta(psi, nu, V)
     assert paper.margin(psi, nu, c)[0] > true + 0.05
-    assert fb.margin(psi, nu, c)[0] <= true
+    assert fb.margin(psi, nu, c, R_OBS)[0] <= true
 
 
 def test_linearisation_remainder_bound_of_18() -> None:
@@ -230,34 +233,79 @@ def _hdot_along_sample(
     return out
 
 
-@pytest.mark.parametrize("preset", ["A", "B"])
-def test_sample_data_margin_bounds_the_one_step_change_of_h_dot(preset: str) -> None:
-    """Lemma 3: over one zero-order-hold sample, |h_dot(t) - h_dot(t_k)| <= (t - t_k) H with
-    H = sup |h_ddot|; the margin is T H / 2. Random states, tau in the thruster box,
-    |V_c| <= U_c_hat, obstacles at rho >= rho_min."""
+def _sample_data_ratios(preset: str, radius: float, rho_bound: float, n: int = 300) -> np.ndarray:
+    """max over one sample of |h_dot(t) - h_dot(t_k)| / ((t - t_k) H) for n random samples:
+    states, tau in the thruster box, |V_c| <= U_c_hat, an obstacle of this radius (m) at a
+    centre distance rho = radius + Exp(3 m); H from the bound with rho_min = rho_bound (m)."""
     vessel = PRESETS[preset]
     M, M_inv, D_l, d = vessel.arrays()
     fb = FullMismatchBound(vessel=vessel)
     T, n_sub = fb.dt, 20
     rng = np.random.default_rng(5)
-    worst = 0.0
-    for _ in range(300):
+    out = np.empty(n)
+    for i in range(n):
         nu = np.array([rng.uniform(-2.5, 2.5), rng.uniform(-1.5, 1.5), rng.uniform(-0.3, 0.3)])
         x = np.array([0.0, 0.0, rng.uniform(-math.pi, math.pi), *nu])
         ang = rng.uniform(0.0, 2.0 * math.pi)
-        rho = fb.rho_min + rng.exponential(3.0)
-        obs = np.array([rho * math.cos(ang), rho * math.sin(ang), 13.0])
+        rho = radius + rng.exponential(3.0)
+        obs = np.array([rho * math.cos(ang), rho * math.sin(ang), radius])
         mu = rng.choice([-293.0, 500.0], 2) * rng.uniform(0.5, 1.0, 2)
         tau = B_matrix(ThrusterParams().array(), rng.uniform(-math.pi, math.pi, 2)) @ mu
         bc, Uc = rng.uniform(0, 2 * math.pi), fb.U_c_hat * math.sqrt(rng.uniform())
         V = np.array([Uc * math.cos(bc), Uc * math.sin(bc), 0.0])
         hd = _hdot_along_sample(x, tau, V, obs, K_GAIN, n_sub, T, M, M_inv, D_l, d)
-        bound = sample_data_bound(nu, K_GAIN, fb.rho_min, fb.U_c_hat, T, fb._p, M_inv, fb._tb)
+        bound = sample_data_bound(nu, K_GAIN, rho_bound, fb.U_c_hat, T, fb._p, M_inv, fb._tb)
         H = 2.0 * bound / T
-        steps = np.abs(hd - hd[0]) / (T * np.arange(n_sub + 1) / n_sub + 1e-300)
-        assert np.all(np.abs(hd - hd[0]) <= H * T * np.arange(n_sub + 1) / n_sub + 1e-12)
-        worst = max(worst, float(steps[1:].max() / H))
-    assert worst > 0.01  # not vacuous by orders of magnitude
+        out[i] = float((np.abs(hd[1:] - hd[0]) / (H * T * np.arange(1, n_sub + 1) / n_sub)).max())
+    return out
+
+
+@pytest.mark.parametrize(("preset", "radius"), [("A", 13.0), ("B", 13.0), ("A", 1.0)])
+def test_sample_data_margin_bounds_the_one_step_change_of_h_dot(preset: str, radius: float) -> None:
+    """Lemma 3: over one zero-order-hold sample, |h_dot(t) - h_dot(t_k)| <= (t - t_k) H with
+    H = sup |h_ddot|; the margin is T H / 2. Random states, tau in the thruster box,
+    |V_c| <= U_c_hat, obstacles at rho >= rho_min = the obstacle's radius (S6)."""
+    rho = FullMismatchBound().sample_rho(radius)
+    assert rho == radius
+    ratios = _sample_data_ratios(preset, radius, rho)
+    assert ratios.max() <= 1.0 + 1e-9
+    assert ratios.max() > 0.01  # not vacuous by orders of magnitude
+
+
+def test_rho_min_from_the_obstacle_radii() -> None:
+    """(S6) bounds |d_ddot| by a_n + V^2 / rho with rho the distance to the obstacle's centre,
+    which is >= its radius while the ferry is outside it: rho_min is each row's obstacle
+    radius. The former fixed rho_min = 13 m does not bound a 1 m obstacle's samples."""
+    fb = FullMismatchBound()
+    assert [fb.sample_rho(r) for r in (1.0, 13.0, 30.0)] == [1.0, 13.0, 30.0]
+    floor = FullMismatchBound(rho_min=5.0)  # an optional floor: min(radius, rho_min)
+    assert [floor.sample_rho(r) for r in (1.0, 13.0)] == [1.0, 5.0]
+    assert floor.sample_rho() == 5.0
+    # the regression: rho_min = 13 m for a 1 m obstacle is exceeded (up to ~7 times)
+    stale = _sample_data_ratios("A", 1.0, 13.0)
+    assert (stale > 1.0).sum() > 10 and stale.max() > 5.0
+    # the margin follows the radius: smaller obstacles, larger sampled-data term
+    psi, nu, c = 0.3, np.array([1.5, 0.2, 0.1]), np.array([K_GAIN, 0.0, 0.0])
+    terms = [fb.terms(psi, nu, c, radius=r) for r in (1.0, 13.0, 30.0)]
+    assert terms[0].sample > terms[1].sample > terms[2].sample > 0.0
+    assert terms[0].current == terms[1].current == terms[2].current
+    assert [t.value for t in terms] == [fb.margin(psi, nu, c, r)[0] for r in (1.0, 13.0, 30.0)]
+    # the paper's 13 m obstacle: the same margin as the former fixed rho_min = 13 m
+    assert fb.margin(psi, nu, c, 13.0) == FullMismatchBound(rho_min=13.0).margin(psi, nu, c)
+    # the compiled filter rows take each obstacle's radius (the Python twin: test_full_fused)
+    s = np.zeros(13)
+    s[0:6] = [-20.0, 0.0, 0.0, *nu]
+    obs = np.array([[0.0, 0.0, 13.0], [-20.0, 15.0, 1.0]])
+    dm = DesignModel(VesselParams(), ThrusterParams())
+    arr, _ = filter_arrays(s, np.zeros(4), dm, CBFParams(), fb, np.ones(4), 0.01, obs, False)
+    for j, r in enumerate(obs[:, 2]):
+        m, _ = fb.margin(float(s[2]), s[3:6], arr.c[j], float(r))
+        stale_m, _ = FullMismatchBound(rho_min=13.0).margin(float(s[2]), s[3:6], arr.c[j])
+        assert (m == stale_m) == (r == 13.0)
+    with pytest.raises(ParameterError, match="radius"):
+        fb.margin(psi, nu, c)  # the sampled-data term needs the obstacle
+    with pytest.raises(ParameterError, match="radius"):
+        fb.margin(psi, nu, c, radius=0.0)
 
 
 def test_polar_cells_cover_the_disc() -> None:
@@ -359,7 +407,7 @@ def test_registry_and_protocol() -> None:
     assert isinstance(strat, RobustTerm) and isinstance(strat, FullMismatchBound)
     assert strat.name == "full" and strat.kernel_estimates is None
     assert strat.U_c_hat == 0.8 and strat.dt == 0.02
-    val, idx = strat.margin(0.0, np.zeros(3), np.array([K_GAIN, 0.0, 0.0]))
+    val, idx = strat.margin(0.0, np.zeros(3), np.array([K_GAIN, 0.0, 0.0]), R_OBS)
     assert math.isfinite(val) and isinstance(idx, int)
     # U_c_hat = 0: without current only the nonlinear damping (exact) and the margins remain
     z = FullMismatchBound(U_c_hat=0.0, sample_margin=False, linearisation_margin=False,
