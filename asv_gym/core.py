@@ -10,7 +10,7 @@ The compiled kernels of the env take records, not packed vectors:
   and the reward weights;
 - :class:`EnvBuffers`: the mutable arrays the step writes (state, reference rows, force,
   distances, observation and the scalar results ``aux``, indexed by :data:`THETA_P`,
-  :data:`REWARD`, :data:`D_MIN`, :data:`CROSS`).
+  :data:`REWARD`, :data:`D_MIN`, :data:`CROSS`, :data:`HULL_MIN`, :data:`COLLIDED`).
 
 :class:`EnvCore` holds the four; it crosses the Python-numba boundary as one argument (a
 numba structref: one pointer to unbox, where the same fields as separate arguments cost about
@@ -29,8 +29,10 @@ from numba.experimental import structref
 
 __all__ = [
     "AUX_SIZE",
+    "COLLIDED",
     "CROSS",
     "D_MIN",
+    "HULL_MIN",
     "REWARD",
     "THETA_P",
     "EnvBuffers",
@@ -41,9 +43,11 @@ __all__ = [
     "new_core",
 ]
 
-#: indices of EnvBuffers.aux: theta_p (m), reward, d_min (m), cross-track distance (m)
-THETA_P, REWARD, D_MIN, CROSS = 0, 1, 2, 3
-AUX_SIZE = 4
+#: indices of EnvBuffers.aux: theta_p (m), reward, d_min (m), cross-track distance (m),
+#: the hull's least clearance (m, asv_gym.hull) and the step's collision flag (0/1, by
+#: EnvConfig.collision_hull)
+THETA_P, REWARD, D_MIN, CROSS, HULL_MIN, COLLIDED = 0, 1, 2, 3, 4, 5
+AUX_SIZE = 6
 
 
 class Plant(NamedTuple):
@@ -75,6 +79,8 @@ class EnvConfig(NamedTuple):
     path_length: float  # m, theta at the last waypoint
     obstacles: np.ndarray  # (n, 3) x_N (m), y_E (m), radius (m)
     weights: np.ndarray  # (7,) RewardWeights.array()
+    footprint: np.ndarray  # (2,) asv_gym.hull.Footprint.array(): half length, half beam (m)
+    collision_hull: bool  # a collision is a hull clearance < 0 (else a point distance < 0)
 
 
 class EnvBuffers(NamedTuple):

@@ -22,8 +22,10 @@ from numba import njit
 from asv_gym.actions import action_to_command, check_action
 from asv_gym.core import (
     AUX_SIZE,
+    COLLIDED,
     CROSS,
     D_MIN,
+    HULL_MIN,
     REWARD,
     THETA_P,
     EnvBuffers,
@@ -34,6 +36,7 @@ from asv_gym.core import (
     new_core,
 )
 from asv_gym.errors import ActionError, ConfigError, EpisodeOverError
+from asv_gym.hull import Footprint, hull_clearance
 from asv_gym.model import tau_thrusters, wrap_angle
 from asv_gym.observation import obs_size, observation_space, observe, track_projection
 from asv_gym.obstacles import Circle, distances, obstacle_array
@@ -44,7 +47,7 @@ from asv_gym.scenario import Randomization, Scenario, StartState, benchmark_scen
 from asv_gym.state import STATE_SIZE, PlantState, step_plant
 from asv_gym.validate import real_array, real_number
 
-__all__ = ["RESET_OPTIONS", "TERMINATION_REASONS", "ASVFerryEnv"]
+__all__ = ["COLLISION_MODES", "RESET_OPTIONS", "TERMINATION_REASONS", "ASVFerryEnv"]
 
 logger = logging.getLogger(__name__)
 
@@ -58,6 +61,10 @@ TERMINATION_REASONS: dict[int, str | None] = {
     5: "time_limit",
 }
 
+#: Values of the ``collision`` argument: the hull footprint (:mod:`asv_gym.hull`) or the
+#: reference point of eq. (57) touches an obstacle.
+COLLISION_MODES = ("hull", "point")
+
 #: Keys accepted in ``reset(options=...)``.
 RESET_OPTIONS = frozenset(
     {"scenario", "U_c", "beta_c", "beta_c_deg", "obstacles", "waypoints", "start"}
@@ -69,7 +76,8 @@ _MAX_STEPS = 1e15
 
 @njit(cache=True)
 def evaluate(core: EnvCore) -> int:
-    """Observation, distances (57), reward and termination code of the state (in place).
+    """Observation, distances (57), hull clearance, reward and termination code of the state
+    (in place).
 
     Returns 4 (and writes nothing) when the state is not finite.
     """
@@ -96,10 +104,13 @@ def evaluate(core: EnvCore) -> int:
         dist[j] = dj
         d_min = min(d_min, dj)
     aux[D_MIN] = d_min
+    hull = hull_clearance(obstacles, s, cfg.footprint)
+    aux[HULL_MIN] = hull
+    collision = hull < 0.0 if cfg.collision_hull else d_min < 0.0
+    aux[COLLIDED] = 1.0 if collision else 0.0
     observe(s, eta_d, obstacles, dist, thr, cfg.path_length, buf.obs)
     e_p = math.hypot(s[0] - eta_d[0, 0], s[1] - eta_d[0, 1])
     e_psi = wrap_angle(s[2] - eta_d[0, 2])
-    collision = d_min < 0.0
     aux[REWARD] = reward(cfg.weights, e_p, e_psi, v_t, cfg.U_r, s[6], s[7], thr[MU_MIN],
                          thr[MU_MAX], collision)  # fmt: skip
     if collision and cfg.terminate_on_collision:
@@ -255,12 +266,25 @@ class ASVFerryEnv(gym.Env):
     :mod:`asv_gym.reward`, weights :class:`~asv_gym.reward.RewardWeights`::
 
         r = w_p exp(-(|p - p_d| / l_p)^2) + w_psi exp(-(e_psi / l_psi)^2)
-            + w_prog clip(v_t / U_r, -1, 1) - w_u mean_i (mu_i / mu_lim_i)^2 - w_col [d_min < 0]
+            + w_prog clip(v_t / U_r, -1, 1) - w_u mean_i (mu_i / mu_lim_i)^2 - w_col [collision]
 
     with v_t the ground speed along the path tangent at the nearest path point. Defaults
     (1, 0.5, 0.5, 0.1, 0; l_p = 5 m, l_psi = 0.5 rad) bound r to [-0.6, 2.0]; in general
     [-(w_prog + w_u + w_col), w_p + w_psi + w_prog]. ``info["cost"]`` is 1.0 in a step with
-    any d_j < 0 (collision), else 0.0 (safety-gymnasium convention).
+    a collision, else 0.0 (safety-gymnasium convention).
+
+    ## Collisions
+
+    ``collision="hull"`` (default): a collision is some obstacle overlapping the hull's
+    footprint, the ``length`` x ``beam`` rectangle of the vessel centred on the reference
+    point (:mod:`asv_gym.hull`), i.e. ``info["hull_clearance"] < 0``. ``collision="point"``:
+    the paper's rule, some d_j < 0 of eq. (57) for the reference point
+    (``info["d_min"] < 0``); the benchmark and the paper reproduction count collisions this
+    way. Both quantities are in ``info`` either way: ``"distances"`` (d_j, m) and ``"d_min"``
+    (their minimum, m) of the reference point, ``"hull_clearance"`` (m, the least distance
+    from the footprint to an obstacle's circle, negative when they overlap; inf without
+    obstacles). ``"collision"`` and ``"cost"`` follow the chosen rule; the observation holds
+    the point distances.
 
     ## Starting State
 
@@ -276,7 +300,7 @@ class ASVFerryEnv(gym.Env):
     | Code | Reason | Kind |
     |---|---|---|
     | 0 | None | running |
-    | 1 | ``"collision"``: some d_j < 0 (only with ``terminate_on_collision``) | terminated |
+    | 1 | ``"collision"`` (see Collisions; only with ``terminate_on_collision``) | terminated |
     | 2 | ``"left_operating_area"``: distance to path > ``max_cross_track`` | terminated |
     | 3 | ``"end_of_path"``: the reference theta reached the path length | terminated |
     | 4 | ``"non_finite_state"``: the plant state became NaN/inf | terminated |
@@ -297,7 +321,8 @@ class ASVFerryEnv(gym.Env):
     - ``thrusters``: :class:`~asv_gym.params.ThrusterParams` (default: Table I, 10 N deadband).
     - ``dt``: sample time (s), > 0, default 0.01.
     - ``randomization``: :class:`~asv_gym.scenario.Randomization` or None.
-    - ``terminate_on_collision``: end the episode when some d_j < 0 (default False).
+    - ``terminate_on_collision``: end the episode at a collision (default False).
+    - ``collision``: ``"hull"`` (default) or ``"point"``, the collision rule (see Collisions).
     - ``n_obstacles_obs``: obstacle slots K in the observation (default 2).
     - ``reward_weights``: :class:`~asv_gym.reward.RewardWeights`.
     - ``current_speed`` (m/s), ``current_direction_deg`` (deg): override the scenario's current.
@@ -318,7 +343,8 @@ class ASVFerryEnv(gym.Env):
     ``s`` (13,) state vector (layout in :mod:`asv_gym.state`; read-only by convention),
     ``eta_d`` (3, 3) rows eta_d, eta_d_dot, eta_d_ddot, ``tau`` (3,) last force (N, N, N m),
     ``t`` (s), ``dt`` (s), ``step_count``, ``vessel``, ``thruster_params``, ``scenario``,
-    ``obstacles`` ((n, 3) x, y, r in m), :meth:`plant_state`, ``episode_over``.
+    ``obstacles`` ((n, 3) x, y, r in m), ``footprint`` (:class:`~asv_gym.hull.Footprint`),
+    ``collision``, :meth:`plant_state`, ``episode_over``.
 
     ``core`` (:class:`asv_gym.core.EnvCore`) holds the records the compiled step reads, over
     the same arrays: one step is :func:`advance` on it; a caller that runs steps in its own
@@ -347,6 +373,7 @@ class ASVFerryEnv(gym.Env):
         current_direction_deg: float | None = None,
         render_mode: str | None = None,
         duration: float | None = None,
+        collision: str = "hull",
     ) -> None:
         if scenario is None:
             scenario = benchmark_scenario()
@@ -383,6 +410,8 @@ class ASVFerryEnv(gym.Env):
             raise ConfigError(
                 f"terminate_on_collision must be a bool, got {terminate_on_collision!r}"
             )
+        if not isinstance(collision, str) or collision not in COLLISION_MODES:
+            raise ConfigError(f"collision must be 'hull' or 'point', got {collision!r}")
         if (
             isinstance(n_obstacles_obs, (bool, np.bool_))
             or not isinstance(n_obstacles_obs, (int, np.integer))
@@ -403,6 +432,8 @@ class ASVFerryEnv(gym.Env):
         self.dt: float = dt
         self.randomization = randomization
         self.terminate_on_collision = bool(terminate_on_collision)
+        self.collision: str = collision
+        self.footprint: Footprint = Footprint.of(vessel)
         self.n_obstacles_obs = int(n_obstacles_obs)
         self.reward_weights = reward_weights
         self.render_mode = render_mode
@@ -508,7 +539,8 @@ class ASVFerryEnv(gym.Env):
         sc = self.scenario
         cfg = EnvConfig(self._V_c, float(self.dt), float(sc.speed.U_r),
                         float(sc.max_cross_track), bool(self.terminate_on_collision),
-                        float(sc.path.length), self.obstacles, self._w)  # fmt: skip
+                        float(sc.path.length), self.obstacles, self._w, self.footprint.array(),
+                        self.collision == "hull")  # fmt: skip
         buf = EnvBuffers(self.s, self.eta_d, self.tau, self._aux, self._dist, self._obs)
         ref = Reference(self._breaks, self._coef, self._spd)
         self.core: EnvCore = new_core(self._plant, ref, cfg, buf)
@@ -582,7 +614,7 @@ class ASVFerryEnv(gym.Env):
 
     def _info(self, code: int, truncated: bool) -> dict[str, Any]:
         d_min = float(self._aux[D_MIN])
-        collision = d_min < 0.0
+        collision = bool(self._aux[COLLIDED])
         if code == 0 and truncated:
             code = 5
         return {
@@ -590,6 +622,7 @@ class ASVFerryEnv(gym.Env):
             "cost": 1.0 if collision else 0.0,
             "distances": self._dist.copy(),
             "d_min": d_min,
+            "hull_clearance": float(self._aux[HULL_MIN]),
             "collision": collision,
             "termination": TERMINATION_REASONS[code],
             "termination_code": code,

@@ -59,8 +59,8 @@ class VesselParams:
     N_rr: float = -874.428  # kg m^2    N_|r|r  (d_9)
     X_uuu: float = 0.0  # kg s/m^2  cubic surge term (optional)
     Y_vvv: float = 0.0  # kg s/m^2  cubic sway term (optional)
-    length: float = 5.0  # m, overall length (rendering, operating checks)
-    beam: float = 2.8  # m, beam (rendering)
+    length: float = 5.0  # m, overall length (hull footprint of asv_gym.hull, rendering)
+    beam: float = 2.8  # m, beam (hull footprint of asv_gym.hull, rendering)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):

@@ -50,7 +50,7 @@ import numpy as np
 from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from numba import njit
 
-from asv_gym.core import D_MIN, REWARD, EnvCore
+from asv_gym.core import COLLIDED, D_MIN, REWARD, EnvCore
 from asv_gym.env import ASVFerryEnv, advance
 from safety_filter.core import INTERVENED, FilterCore
 from safety_filter.qp_arrays import buffer_views
@@ -109,7 +109,7 @@ def _account(
     """One substep's sums (as ActionRepeat and SafetyInfo add them, in the same order)."""
     r = 0.0 if code == 4 else aux[REWARD]
     d_min = aux[D_MIN]
-    collision = d_min < 0.0
+    collision = aux[COLLIDED] > 0.0
     cost = 1.0 if collision else 0.0
     # SafetyInfo.substep
     tally[T_STEPS] += 1.0

@@ -13,6 +13,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import asv_gym
 from asv_gym.env import RESET_OPTIONS, TERMINATION_REASONS, ASVFerryEnv
+from asv_gym.errors import ConfigError
 from asv_gym.model import tau_thrusters, wrap_angle
 from asv_gym.observation import OBS_RANGE, POS_SCALE, SPEED_SCALE, feature_names, obs_size
 from asv_gym.obstacles import Circle
@@ -23,8 +24,8 @@ from asv_gym.state import PlantState
 from asv_gym.wrappers import ActionRepeat
 
 INFO_KEYS = {
-    "t", "cost", "distances", "d_min", "collision", "termination", "termination_code",
-    "state", "eta_d",
+    "t", "cost", "distances", "d_min", "hull_clearance", "collision", "termination",
+    "termination_code", "state", "eta_d",
 }  # fmt: skip
 FORWARD = np.array([0.6, 0.6, 0.0, 0.0], dtype=np.float32)
 
@@ -230,18 +231,62 @@ def test_leaving_the_operating_area_terminates():
 
 @pytest.mark.parametrize("terminate", [False, True])
 def test_collision_cost_and_optional_termination(terminate):
-    # 4 m ahead on the path (heading -60 deg), radius 1.5 m: the start is clear (d = 2.5 m)
-    centre = (4.0 * math.cos(math.radians(-60.0)), 4.0 * math.sin(math.radians(-60.0)))
+    # 5 m ahead on the path (heading -60 deg), radius 1.5 m: the start is clear (d = 3.5 m,
+    # the bow 2.5 m ahead of the reference point: hull clearance 1 m)
+    centre = (5.0 * math.cos(math.radians(-60.0)), 5.0 * math.sin(math.radians(-60.0)))
     sc = benchmark_scenario(obstacles=(Circle(*centre, 1.5),))
     env = ASVFerryEnv(scenario=sc, terminate_on_collision=terminate)
     _, info = env.reset()
-    assert not info["collision"] and info["d_min"] == pytest.approx(2.5)
+    assert not info["collision"] and info["d_min"] == pytest.approx(3.5)
+    assert info["hull_clearance"] == pytest.approx(1.0)
     env.s[0:2] = (centre[0] + 0.5, centre[1])  # into the obstacle: d = -1 m
     *_, term, _trunc, info = env.step(FORWARD)
     assert info["cost"] == 1.0 and info["collision"]  # d < 0, eq. (57)
     assert term == terminate
     assert info["termination"] == ("collision" if terminate else None)
     assert info["termination_code"] == (1 if terminate else 0)
+
+
+def _bow_obstacle_env(gap: float, bearing: float = 0.0, **kwargs) -> ASVFerryEnv:
+    """The env reset with one 13 m obstacle whose circle is ``gap`` m from the reference
+    point (d of (57)) in the direction ``bearing`` (rad) off the start heading."""
+    env = ASVFerryEnv(**kwargs)
+    env.reset()
+    p, psi = env.s[0:2].copy(), float(env.s[2]) + bearing
+    c = p + (13.0 + gap) * np.array([math.cos(psi), math.sin(psi)])
+    env.reset(options={"obstacles": [(float(c[0]), float(c[1]), 13.0)]})
+    return env
+
+
+@pytest.mark.parametrize("terminate", [False, True])
+def test_hull_collision_while_the_reference_point_is_outside(terminate):
+    """The bow is 2.5 m ahead of the reference point: an obstacle 1.5 m ahead of the point
+    (d = 1.5 m > 0, eq. (57)) overlaps the hull by 1 m. ``collision="hull"`` (default)
+    reports it (cost, flag, termination); ``"point"`` (the paper's rule) does not."""
+    env = _bow_obstacle_env(1.5, terminate_on_collision=terminate)
+    assert env.collision == "hull"
+    *_, term, _trunc, info = env.step(np.zeros(4, dtype=np.float32))
+    assert info["d_min"] == pytest.approx(1.5, abs=1e-4) and info["distances"][0] > 0.0
+    assert info["hull_clearance"] == pytest.approx(-1.0, abs=1e-4)
+    assert info["collision"] and info["cost"] == 1.0
+    assert term == terminate and info["termination"] == ("collision" if terminate else None)
+    env = _bow_obstacle_env(1.5, terminate_on_collision=terminate, collision="point")
+    *_, term, _trunc, info = env.step(np.zeros(4, dtype=np.float32))
+    assert info["hull_clearance"] == pytest.approx(-1.0, abs=1e-4)
+    assert not info["collision"] and info["cost"] == 0.0 and not term
+    # abeam the hull is 1.4 m wide each side: 2 m from the point is clear of the hull
+    env = _bow_obstacle_env(2.0, bearing=math.pi / 2)
+    _, _, term, _, info = env.step(np.zeros(4, dtype=np.float32))
+    assert info["hull_clearance"] == pytest.approx(0.6, abs=1e-4) and not info["collision"]
+
+
+def test_hull_clearance_without_obstacles_and_bad_collision_argument():
+    env = ASVFerryEnv(scenario=benchmark_scenario(obstacles=()))
+    _, info = env.reset()
+    assert info["hull_clearance"] == math.inf and not info["collision"]
+    for bad in ("disc", "Hull", 1, None):
+        with pytest.raises(ConfigError, match="collision"):
+            ASVFerryEnv(collision=bad)
 
 
 def test_termination_reasons_are_documented():
@@ -251,7 +296,8 @@ def test_termination_reasons_are_documented():
     }  # fmt: skip
     doc = ASVFerryEnv.__doc__
     for section in ("Description", "Action Space", "Observation Space", "Rewards",
-                    "Starting State", "Episode End", "Arguments", "Version History"):  # fmt: skip
+                    "Starting State", "Collisions", "Episode End", "Arguments",
+                    "Version History"):  # fmt: skip
         assert f"## {section}" in doc
     for reason in filter(None, TERMINATION_REASONS.values()):
         assert reason in doc
