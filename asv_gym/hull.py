@@ -22,7 +22,9 @@ from numba import njit
 from asv_gym.errors import ConfigError
 from asv_gym.validate import real_number
 
-__all__ = ["Footprint", "hull_clearance", "hull_clearances", "rectangle_clearance"]
+__all__ = [
+    "Footprint", "hull_clearance", "hull_clearance_path", "hull_clearances", "rectangle_clearance",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,17 @@ def hull_clearance(obstacles: np.ndarray, eta: np.ndarray, footprint: np.ndarray
                                  obstacles[j, 0], obstacles[j, 1], obstacles[j, 2])  # fmt: skip
         best = min(best, cj)
     return best
+
+
+@njit(cache=True)
+def hull_clearance_path(
+    obstacles: np.ndarray, eta: np.ndarray, footprint: np.ndarray
+) -> np.ndarray:
+    """:func:`hull_clearance` at each row of the poses eta (n, 3) (m, m, rad)."""
+    out = np.empty(eta.shape[0])
+    for i in range(eta.shape[0]):
+        out[i] = hull_clearance(obstacles, eta[i], footprint)
+    return out
 
 
 def hull_clearances(obstacles: np.ndarray, eta: np.ndarray, footprint: Footprint) -> np.ndarray:

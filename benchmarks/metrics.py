@@ -6,6 +6,10 @@ Definitions (SI units; the report converts angles to degrees):
   ``collision_rate`` is the fraction of episodes with a collision.
 - ``min_d`` (m): min over time and obstacles of d_j; ``min_h`` (m): the same of the
   barrier h_j = d_j + k d_dot_j of eq. (58), k = 20/3 s.
+- ``min_hull`` (m): min over time and obstacles of the hull footprint's clearance
+  (:mod:`asv_gym.hull`, the vessel's length x beam rectangle; at most d_j);
+  ``hull_collision``: it was < 0 (the env's default collision rule), ``hull_collisions``
+  the episodes with one. ``collision`` stays the paper's point rule d_j < 0.
 - ``pos_rmse`` (m): root mean square of |p - p_d| over the recorded samples (uniform in
   time); ``heading_rmse`` (rad): the same of the wrapped psi - psi_d; ``max_pos_error`` (m)
   (the measures of :mod:`asv_gym.tracking`).
@@ -33,6 +37,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from asv_gym.hull import Footprint, hull_clearance_path
+from asv_gym.params import VesselParams
 from asv_gym.plotting import K_BARRIER, History
 from asv_gym.tracking import heading_error, position_error, rms
 
@@ -74,6 +80,8 @@ class EpisodeMetrics:
     collision: bool
     min_d: float
     min_h: float
+    min_hull: float
+    hull_collision: bool
     t_min_d: float
     pos_rmse: float
     heading_rmse: float
@@ -109,12 +117,14 @@ def episode_metrics(
     termination: str = "",
     d_min: np.ndarray | None = None,
     k: float = K_BARRIER,
+    footprint: Footprint | None = None,
 ) -> EpisodeMetrics:
     """The metrics of one recorded episode.
 
     ``goal`` is the last waypoint (x_N, y_E) (m). ``d_min`` optionally gives, per recorded
     sample, the minimum distance over the physics steps since the previous sample (when the
     record is at a decision rate slower than the physics, e.g. under ``ActionRepeat``).
+    ``footprint`` is the hull's (default: :class:`~asv_gym.params.VesselParams`' 5 m x 2.8 m).
     """
     if history.t.size == 0:
         raise ValueError("episode_metrics needs a history with at least one sample")
@@ -125,6 +135,10 @@ def episode_metrics(
     i_min = int(np.argmin(dist))
     min_d = float(dist[i_min])
     min_h = float(history.h(k).min()) if history.distances.shape[1] else math.inf
+    fp = (footprint if footprint is not None else Footprint.of(VesselParams())).array()
+    obs = np.ascontiguousarray(history.obstacles, dtype=float).reshape(-1, 3)
+    eta = np.ascontiguousarray(history.eta, dtype=float)
+    min_hull = float(hull_clearance_path(obs, eta, fp).min())
     e_p = position_error(history.eta[:, 0:2], history.eta_d[:, 0, 0:2])
     e_psi = heading_error(history.eta[:, 2], history.eta_d[:, 0, 2])
     to_goal = position_error(history.eta[:, 0:2], goal)
@@ -137,6 +151,8 @@ def episode_metrics(
         collision=bool(min_d < 0.0),
         min_d=min_d,
         min_h=min_h,
+        min_hull=min_hull,
+        hull_collision=bool(min_hull < 0.0),
         t_min_d=float(t[i_min]),
         pos_rmse=rms(e_p),
         heading_rmse=rms(e_psi),
@@ -171,8 +187,10 @@ class SuiteSummary:
     episodes: int
     collisions: int
     collision_rate: float
+    hull_collisions: int
     min_d_worst: float
     min_d_median: float
+    min_hull_worst: float
     min_h_worst: float
     min_h_median: float
     pos_rmse_median: float
@@ -219,8 +237,10 @@ def summarize(
         episodes=len(episodes),
         collisions=n_coll,
         collision_rate=n_coll / len(episodes),
+        hull_collisions=int(sum(m.hull_collision for m in episodes)),
         min_d_worst=float(col("min_d").min()),
         min_d_median=float(np.median(col("min_d"))),
+        min_hull_worst=float(col("min_hull").min()),
         min_h_worst=float(col("min_h").min()),
         min_h_median=float(np.median(col("min_h"))),
         pos_rmse_median=float(np.median(col("pos_rmse"))),

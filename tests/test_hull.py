@@ -111,3 +111,36 @@ def test_hull_clearance_is_the_least_over_obstacles():
     np.testing.assert_allclose(each, [20.0 - A - 13.0, 10.0 - B - 1.0, 40.0 - A - 5.0])
     assert hull_clearance(obs, eta, fp.array()) == each.min()
     assert hull_clearance(np.zeros((0, 3)), eta, fp.array()) == math.inf
+
+
+def _history(pos: np.ndarray, psi: float, obstacle: tuple[float, float, float]):
+    from asv_gym.plotting import History
+
+    n = pos.shape[0]
+    s = np.zeros((n, 13))
+    s[:, 0:2], s[:, 2] = pos, psi
+    d = np.hypot(obstacle[0] - pos[:, 0], obstacle[1] - pos[:, 1]) - obstacle[2]
+    return History(
+        t=np.arange(float(n)), state=s, eta_d=np.zeros((n, 3, 3)), distances=d[:, None],
+        cost=np.zeros(n), reward=np.zeros(n), action=np.full((n, 4), np.nan),
+        obstacles=np.array([obstacle]),
+    )  # fmt: skip
+
+
+def test_benchmark_metrics_record_the_hull_beside_the_point():
+    """``min_hull`` / ``hull_collision`` of :mod:`benchmarks.metrics`: heading North at an
+    obstacle whose circle the reference point just reaches (d = 0, no collision by (57)),
+    the bow is 2.5 m into it; passing it abeam at d = 2 m the side is 0.6 m clear."""
+    from benchmarks.metrics import ControlLog, episode_metrics, summarize
+
+    pos = np.column_stack([np.arange(11.0), np.zeros(11)])
+    m = episode_metrics(_history(pos, 0.0, (20.0, 0.0, 10.0)), ControlLog(), goal=(10.0, 0.0))
+    assert m.min_d == pytest.approx(0.0) and not m.collision
+    assert m.min_hull == pytest.approx(-A) and m.hull_collision
+    pos = np.column_stack([np.arange(-5.0, 6.0), np.zeros(11)])
+    m2 = episode_metrics(_history(pos, 0.0, (0.0, 12.0, 10.0)), ControlLog(), goal=(5.0, 0.0))
+    assert m2.min_d == pytest.approx(2.0) and m2.min_hull == pytest.approx(2.0 - B)
+    assert not m2.hull_collision
+    s = summarize("x", [m, m2])
+    assert (s.collisions, s.hull_collisions) == (0, 1)
+    assert s.min_hull_worst == pytest.approx(-A)
