@@ -197,9 +197,17 @@ def test_controller_names_and_selection() -> None:
         "shield(full+lag)+clf-qp", "dp-allocation", "shield(full+lag)+dp-allocation",
         "ppo", "shield(full)+ppo",
         "shield(full+lag)+ppo", "shield(paper)+ppo", "shield(full)+random",
-        "shield(full+lag)+random", "shield(paper)+random",
+        "shield(full+lag)+random", "shield(paper)+random", "shield(invariant)+clf-qp",
     }  # fmt: skip
     assert set(CONTROLLERS) == expected
+    # the invariant shield's row is opt-in: not in the default run nor in a broad pattern
+    assert "shield(invariant)+clf-qp" not in [s.name for s in select_controllers(None)]
+    assert "shield(invariant)+clf-qp" not in [s.name for s in select_controllers(["shield(*)+*"])]
+    assert [s.name for s in select_controllers(["shield(invariant)+*"])] == [
+        "shield(invariant)+clf-qp"
+    ]
+    inv = build_rig(CONTROLLERS["shield(invariant)+clf-qp"], paper_case(5.0).scenario, seed=0)
+    assert type(inv.env).__name__ == "InvariantShield" and inv.shielded
     got = [s.name for s in select_controllers(["clf-cbf-qp/*", "dp-allocation"])]
     assert got == [
         "clf-cbf-qp/paper", "clf-cbf-qp/full", "clf-cbf-qp/full+aw", "clf-cbf-qp/full+lag",
@@ -221,6 +229,16 @@ def test_controller_names_and_selection() -> None:
     ]  # fmt: skip
     with pytest.raises(ValueError, match=r"unknown controller 'lqr'.*clf-cbf-qp/paper"):
         select_controllers(["lqr"])
+
+
+def test_invariant_row_reports_like_a_shield() -> None:
+    """The opt-in row runs through the benchmark's runner: InvariantShield reports the fields
+    the runner books (solve_time, counters) and its steps are counted."""
+    rig = build_rig(CONTROLLERS["shield(invariant)+clf-qp"], paper_case(3.0).scenario, seed=0)
+    m, st, _ = run_episode(rig)
+    assert m.physics_steps == 300 and m.shield_steps == 300
+    assert 0 <= m.interventions <= 300 and m.fallbacks == 0  # far from the obstacle
+    assert len(st) > 0 and (st > 0.0).all()  # the nominal's QP and the shield's time
 
 
 def test_random_policy_is_seeded_and_holds() -> None:
