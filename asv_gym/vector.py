@@ -42,6 +42,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numba.typed import List
 
+from asv_gym.core import HULL_MIN
 from asv_gym.env import ASVFerryEnv
 from asv_gym.errors import ActionError, ConfigError, EpisodeOverError
 from asv_gym.vector_info import (
@@ -446,6 +447,8 @@ class ASVFerryVectorEnv(VectorEnv):
             "cost": tal[:, T_COST].copy(),
             "distances": dist,
             "d_min": tal[:, T_DMIN].copy(),
+            # the last substep's, as ActionRepeat passes the env's info on
+            "hull_clearance": np.array([b._aux[HULL_MIN] for b in self.base_envs]),
             "collision": tal[:, T_COLLISION] > 0.0,
             "termination": REASONS[code],
             "termination_code": code,
