@@ -613,6 +613,21 @@ class ASVFerryEnv(gym.Env):
         """Distance from the ferry to the nearest point of the path (m)."""
         return float(self._aux[CROSS])
 
+    # ------------------------------------------------------------------ time-varying current
+    @property
+    def V_c(self) -> np.ndarray:
+        """The current the next step applies, NED (2,) (m/s) (a copy)."""
+        return self._V_c.copy()
+
+    def set_current(self, V_c: object) -> None:
+        """Apply the current V_c (NED (2,), m/s) from the next step on: a time-varying current
+        outside Assumption 1 (each sample holds it constant in (13)). ``scenario`` keeps the
+        episode's own current and the next reset restores it."""
+        a = real_array(V_c)
+        if a is None or a.shape != (2,) or not np.isfinite(a).all():
+            raise ConfigError(f"V_c must be 2 finite real numbers (m/s, NED), got {V_c!r}")
+        self._V_c[:] = a
+
     # ------------------------------------------------------------------ rendering
     def _get_renderer(self) -> Any:
         if self._renderer is None:

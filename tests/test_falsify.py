@@ -219,3 +219,31 @@ def test_the_objective_skips_the_first_seconds_unless_they_collide() -> None:
     gone = Outcome(min_d=3.0, t_min_d=0.0, min_h=1.0, d0=3.0, h0=1.0, steps=1,
                    termination="non_finite_state")  # fmt: skip
     assert gone.to_dict()["min_d_late"] is None and Outcome.from_dict(gone.to_dict()) == gone
+
+
+def test_tiny_run_against_the_invariant_shield_measures_its_hull_and_safe_set(tmp_path) -> None:
+    """``--barrier invariant`` attacks ``InvariantShield(gym.make("ASVFerry-v0"))``: starts
+    in its safe set S (margin of S >= 0, docs/invariance.md (S)), the distance is the hull
+    disc's clearance (the point distance (57) less R_hull for one obstacle), the run's
+    margin that of S_{V_c} at the decision states, which the invariance theorem keeps >= 0."""
+    pytest.importorskip("cma")
+    from safety_filter.invariant.params import InvariantParams
+
+    r_hull = InvariantParams().hull_radius(5.0, 2.8)
+    out = tmp_path / "falsify_invariant.json"
+    argv = ["--barrier", "invariant", "--budget", "2", "--mc", "1", "--horizon", "2",
+            "--mc-horizon", "1", "--workers", "1", "--restarts", "1", "--families", "seek",
+            "--out", str(out), "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    data = json.loads(out.read_text())
+    assert (data["barrier"], data["distance"], data["margin"]) == ("invariant", "hull", "S_V")
+    assert data["summary"]["adversarial"]["episodes"] == 2
+    assert data["cases"]
+    for c in data["cases"]:
+        assert c["distance"] == "hull" and c["h0"] >= 0.0  # started in S
+        assert c["min_point_d"] == pytest.approx(c["min_d"] + r_hull, abs=1e-9)
+        assert c["min_h"] >= 0.0  # S_{V_c} never left
+        assert c["min_d"] >= 0.0
+    case, recorded = load_cases(out)[0]
+    o = run_case(case)
+    assert (o.min_d, o.t_min_d, o.min_h) == (recorded.min_d, recorded.t_min_d, recorded.min_h)

@@ -2,8 +2,8 @@
 
 A :class:`Case` holds everything an episode depends on (barrier name, start state,
 current, obstacles, policy family and its physical parameters, horizon, decision period,
-seed), in SI units and radians; :class:`Outcome` holds what it measured. Both convert to
-and from plain JSON dicts; floats round-trip exactly (``json`` writes ``repr``), so a
+seed, degradation), in SI units and radians; :class:`Outcome` holds what it measured. Both
+convert to and from plain JSON dicts; floats round-trip exactly (``json`` writes ``repr``), so a
 replayed case reproduces its figures bit for bit.
 """
 
@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from dataclasses import MISSING, asdict, dataclass, fields
 from typing import Any
 
+from benchmarks.falsify.degrade import check_degradation
 from benchmarks.falsify.errors import FalsifyError
 from benchmarks.falsify.policies import family
 
@@ -48,6 +49,7 @@ class Case:
     decision_period: float = 0.1  # s, the nominal policy's decision interval
     seed: int = 0
     kind: str = "given"  # "adversarial", "monte_carlo" or "given"
+    degrade: str = "none"  # benchmarks.falsify.degrade.DEGRADATIONS
 
     def __post_init__(self) -> None:
         if not isinstance(self.barrier, str) or not self.barrier:
@@ -75,6 +77,7 @@ class Case:
             )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise FalsifyError(f"case seed must be an integer, got {self.seed!r}")
+        check_degradation(self.degrade)
 
     @property
     def V_c(self) -> tuple[float, float]:
@@ -99,18 +102,25 @@ class Case:
 
 @dataclass(frozen=True)
 class Outcome:
-    """What one episode measured (distances (57) of the reference point, h of the shield)."""
+    """What one episode measured: the distance named by ``distance`` ("point": d (57) of
+    the reference point; "hull": the hull disc's clearance) and the margin named by
+    ``margin`` ("h": the shield's smallest h per sample; "S_V": the invariant shield's
+    margin of S_{V_c} at its decision states, h0 the margin of S at the start), see
+    :data:`benchmarks.falsify.episode.MEASURES`."""
 
     min_d: float  # m, min over the episode of the distance to the nearest obstacle
     t_min_d: float  # s, when min_d occurred
-    min_h: float  # m, min over the filtered samples of the shield's smallest h
+    min_h: float  # m, min over the run of the margin
     d0: float  # m, distance at the start
-    h0: float  # m, the shield's smallest h at the start
+    h0: float  # m, the margin at the start
     steps: int  # physics samples run
     termination: str | None  # the env's reason if it ended the episode early
     #: m, min d after the first :data:`~benchmarks.falsify.episode.T_SKIP` s (or half the
     #: horizon, if shorter)
     min_d_late: float = math.inf
+    distance: str = "point"
+    margin: str = "h"
+    min_point_d: float = math.nan  # m, min over the episode of d (57) of the reference point
 
     @property
     def collided(self) -> bool:
@@ -127,12 +137,19 @@ class Outcome:
         d["collided"] = self.collided
         if not math.isfinite(self.min_d_late):
             d["min_d_late"] = None  # plain JSON has no infinity
+        if not math.isfinite(self.min_point_d):
+            d["min_point_d"] = None
+        for k in ("min_h", "h0"):  # a margin of S is -inf where the backup misses T
+            if not math.isfinite(d[k]):
+                d[k] = None
         return d
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Outcome:
-        if isinstance(d, Mapping) and d.get("min_d_late", 0.0) is None:
-            d = {**d, "min_d_late": math.inf}
+        if isinstance(d, Mapping):
+            nones = {"min_d_late": math.inf, "min_point_d": math.nan, "min_h": -math.inf,
+                     "h0": -math.inf}  # fmt: skip
+            d = {**d, **{k: v for k, v in nones.items() if k in d and d[k] is None}}
         try:
             return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d or
                           f.default is MISSING})  # fmt: skip

@@ -3,16 +3,20 @@
 Usage::
 
     python -m benchmarks.falsify --barrier full+lag --budget 300
+    python -m benchmarks.falsify --barrier invariant --budget 40 --mc 40 --horizon 60
+    python -m benchmarks.falsify --barrier full+lag --degrade setB --budget 60
     python -m benchmarks.falsify --barrier paper --budget 200 --mc 400 --seed 1 --workers 2
     python -m benchmarks.falsify --replay results/falsify_full+lag.json
     python -m benchmarks.falsify --replay results/falsify_full+lag.json --case 0
     python -m benchmarks.falsify --replay results/falsify_full+lag.json --barrier NEW
 
 A run prints the summary table and writes the worst cases to ``--out`` (default
-``results/falsify_<barrier>.json``) atomically after every CMA-ES generation. ``--replay``
-re-runs the cases of a file and compares min d with the recorded one (exit 1 on a
-mismatch); with ``--barrier`` it runs them against that barrier instead (no comparison).
-Bad arguments exit with status 2.
+``results/falsify_<barrier>.json``, ``results/falsify_<barrier>_<degrade>.json`` under a
+degradation) atomically after every CMA-ES generation. ``--degrade`` runs the episodes under
+a real-world degradation (:mod:`benchmarks.falsify.degrade`). ``--replay`` re-runs the cases
+of a file and compares min d with the recorded one (exit 1 on a mismatch); with
+``--barrier`` or ``--degrade`` it runs them against that barrier or degradation instead (no
+comparison). Bad arguments exit with status 2.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from pathlib import Path
 
 from asv_gym.atomic import check_writable_dir
 from benchmarks.cli_args import OneLineParser, at_least
+from benchmarks.falsify.degrade import DEGRADATIONS
 from benchmarks.falsify.episode import MAX_HORIZON, make_shield, run_case
 from benchmarks.falsify.errors import FalsifyError
 from benchmarks.falsify.policies import DEFAULT_FAMILIES
@@ -63,7 +68,9 @@ def _parser() -> argparse.ArgumentParser:
         description="Adversarial falsifier of a shield: CMA-ES and Monte Carlo over start "
         "states in the barrier's safe set, currents and nominal policies; min distance d.",
     )
-    p.add_argument("--barrier", help="barrier name, e.g. paper, full, full+lag")
+    p.add_argument("--barrier", help="barrier name, e.g. paper, full, full+lag, invariant")
+    p.add_argument("--degrade", choices=DEGRADATIONS, default=None,
+                   help="run under a real-world degradation (default: none)")  # fmt: skip
     p.add_argument("--budget", type=at_least(0), default=100,
                    help="adversarial (CMA-ES) episodes (default 100)")  # fmt: skip
     p.add_argument("--mc", type=at_least(0), default=None,
@@ -113,17 +120,19 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         parser.error("--barrier is required (or give --replay FILE)")
     if args.mc is None:
         args.mc = args.budget
+    degrade = args.degrade or "none"
     try:
         args.config = SearchConfig(
             barrier=args.barrier, budget=args.budget, mc=args.mc, seed=args.seed,
             workers=args.workers, horizon=args.horizon, mc_horizon=args.mc_horizon,
             families=tuple(f.strip() for f in args.families.split(",") if f.strip()),
-            restarts=args.restarts, keep=args.keep,
+            restarts=args.restarts, keep=args.keep, degrade=degrade,
         )  # fmt: skip
     except FalsifyError as exc:
         parser.error(str(exc))
     if args.out is None:
-        args.out = Path("results") / f"falsify_{args.barrier}.json"
+        tail = "" if degrade == "none" else f"_{degrade}"
+        args.out = Path("results") / f"falsify_{args.barrier}{tail}.json"
     try:
         check_writable_dir(args.out)
     except OSError as exc:
@@ -136,16 +145,19 @@ def replay(args: argparse.Namespace) -> int:
     status = 0
     first = args.case or 0
     for i, (case, recorded) in enumerate(args.cases, start=first):
-        if args.barrier is not None:
-            case = type(case).from_dict({**case.to_dict(), "barrier": args.barrier})
+        changed = {k: v for k, v in (("barrier", args.barrier), ("degrade", args.degrade))
+                   if v is not None}  # fmt: skip
+        if changed:
+            case = type(case).from_dict({**case.to_dict(), **changed})
         t0 = time.perf_counter()
         out = run_case(case)
         line = (
-            f"case {i}: {case.barrier} {case.family} ({case.kind}) min d {out.min_d:.6f} m at "
-            f"{out.t_min_d:.2f} s, min h {out.min_h:.4f} m, h0 {out.h0:.3g} m, d0 "
-            f"{out.d0:.3f} m, {time.perf_counter() - t0:.1f} s"
+            f"case {i}: {case.barrier} ({case.degrade}) {case.family} ({case.kind}) min d "
+            f"({out.distance}) {out.min_d:.6f} m at {out.t_min_d:.2f} s, min point d "
+            f"{out.min_point_d:.3f} m, min {out.margin} {out.min_h:.4f} m, h0 {out.h0:.3g} m, "
+            f"d0 {out.d0:.3f} m, {time.perf_counter() - t0:.1f} s"
         )
-        if recorded is not None and args.barrier is None:
+        if recorded is not None and not changed:
             same = out.min_d == recorded.min_d and out.t_min_d == recorded.t_min_d
             line += f"; recorded {recorded.min_d:.6f} m: {'reproduced' if same else 'DIFFERS'}"
             status = status or (0 if same else 1)

@@ -7,6 +7,18 @@ decision period, steps the shield every physics sample and records min d (57) fr
 ``info["d_min"]``, min h from ``info["shield"]["h"]``, the time of min d, and the search's
 objective :attr:`~benchmarks.falsify.case.Outcome.objective`.
 
+The invariant shield (barrier :data:`INVARIANT`, :class:`safety_filter.invariant.wrapper.
+InvariantShield`) is measured by its own safe set (:data:`MEASURES`): the distance is the
+clearance of its hull disc (a collision is the hull touching an obstacle; the point distance
+(57) is kept as ``min_point_d``), the start set is S (``margin(z) >= 0``, the margin at the
+start is h0) and the run's margin is that of S_{V_c} for the true current at every decision
+state (``InvariantFilter.margin(z, V_c)``, what its invariance theorem keeps >= 0,
+docs/invariance.md), as min h.
+
+A degradation (:mod:`benchmarks.falsify.degrade`) changes the plant, the state the shield
+reads or the current during the episode; the start is put in the safe set of the exact
+setting, and all distances and margins are of the true state.
+
 :func:`evaluate` is the search's objective: a pure, module-level function of a unit-cube
 vector and a seed (:class:`Task`), so any process-pool or cluster backend can call it. It
 decodes the vector (:func:`benchmarks.falsify.space.decode_scenario`), finds the barrier's
@@ -17,7 +29,10 @@ and runs the episode.
 from __future__ import annotations
 
 import inspect
+import logging
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -27,14 +42,25 @@ import numpy as np
 import asv_gym  # noqa: F401  (registers ASVFerry-v0)
 from asv_gym.scenario import Scenario, StartState, benchmark_scenario
 from benchmarks.falsify.case import Case, Outcome
+from benchmarks.falsify.degrade import (
+    ModelInvariantShield,
+    ModelShield,
+    check_degradation,
+    degraded_env,
+    model_vessel,
+    plant_vessel,
+)
 from benchmarks.falsify.errors import FalsifyError
 from benchmarks.falsify.policies import family
 from benchmarks.falsify.space import SCENARIO_DIM, ScenarioDraw, StartBox, decode_scenario
 from safety_filter import Shield
+from safety_filter.invariant.wrapper import InvariantShield
 from safety_filter.named import barrier_config
 
 __all__ = [
+    "INVARIANT",
     "MAX_HORIZON",
+    "MEASURES",
     "UNSHIELDED",
     "Evaluation",
     "Task",
@@ -56,28 +82,51 @@ T_SKIP = 5.0
 _FAR = 1e6  # m, cross-track limit: the falsifier's ferry never "leaves the operating area"
 #: barrier name of the bare env (no shield; its "barrier" is h = d, the distance (57))
 UNSHIELDED = "unshielded"
+#: barrier name of the invariant shield, ``InvariantShield(gym.make("ASVFerry-v0"))``
+INVARIANT = "invariant"
+
+#: (distance, margin) the outcome of a barrier's episode measures, by barrier kind: the
+#: distance min d is "point" (d (57) of the reference point) or "hull" (clearance of the
+#: invariant shield's hull disc, R_hull = 2.87 m); the margin min h is "h" (the shield's
+#: smallest barrier value per sample, h0 at the first sample) or "S_V" (the invariant
+#: shield's margin of S_{V_c} at every decision state, h0 the margin of S at the start).
+MEASURES: dict[str, tuple[str, str]] = {"h": ("point", "h"), INVARIANT: ("hull", "S_V")}
 
 
-def make_shield(barrier: str) -> gym.Env:
-    """``Shield(gym.make("ASVFerry-v0"), ...)`` for a barrier name such as ``"full+lag"``.
+def measures(barrier: str) -> tuple[str, str]:
+    """(distance, margin) of :data:`MEASURES` for a barrier name."""
+    return MEASURES[INVARIANT if barrier == INVARIANT else "h"]
 
-    Uses ``Shield(env, barrier=name)`` when the shield takes a barrier name, else
-    :func:`safety_filter.named.barrier_config`; :data:`UNSHIELDED` is the bare env. Raises
-    the shield's ParameterError for an unknown name.
+
+def make_shield(barrier: str, degrade: str = "none") -> gym.Env:
+    """The shield of a barrier name over ``gym.make("ASVFerry-v0")`` under ``degrade``.
+
+    ``"full+lag"`` etc.: ``Shield(env, barrier=name)`` when the shield takes a barrier
+    name, else :func:`safety_filter.named.barrier_config`; :data:`INVARIANT`:
+    ``InvariantShield(env)``; :data:`UNSHIELDED`: the bare env. Under a plant mismatch
+    ("setB", "thrust0.9") the shield models Set A (:mod:`benchmarks.falsify.degrade`).
+    Raises the shield's ParameterError for an unknown name, FalsifyError for an unknown
+    degradation.
     """
-    env = gym.make("ASVFerry-v0")
+    env = degraded_env(check_degradation(degrade))
     if barrier == UNSHIELDED:
         return env
+    model = model_vessel()
+    mismatch = plant_vessel(degrade) != model
+    if barrier == INVARIANT:
+        return ModelInvariantShield(env, model) if mismatch else InvariantShield(env)
+    kind = (lambda e, **kw: ModelShield(e, model, **kw)) if mismatch else Shield
     if "barrier" in inspect.signature(Shield).parameters:
-        return Shield(env, barrier=barrier)
+        return kind(env, barrier=barrier)
     robust, cbf = barrier_config(barrier)
-    return Shield(env, robust=robust, cbf=cbf)
+    return kind(env, robust=robust, cbf=cbf)
 
 
-@lru_cache(maxsize=8)
-def _shield(barrier: str) -> gym.Env:
-    """One shielded env per barrier and process (every reset rebuilds its episode state)."""
-    return make_shield(barrier)
+@lru_cache(maxsize=16)
+def _shield(barrier: str, degrade: str = "none") -> gym.Env:
+    """One shielded env per barrier, degradation and process (every reset rebuilds its
+    episode state)."""
+    return make_shield(barrier, degrade)
 
 
 @lru_cache(maxsize=8)
@@ -105,48 +154,85 @@ def _margin(info: dict, d_before: float) -> float:
     return float(np.min(report["h"])) if report is not None else d_before
 
 
+#: the invariant shield's logger: it warns at a reset outside S
+_INVARIANT_LOG = logging.getLogger("safety_filter.invariant.wrapper")
+
+
+@contextmanager
+def _quiet(log: logging.Logger) -> Iterator[None]:
+    """Warnings of ``log`` suppressed inside the block (errors still pass)."""
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
 def start_margin(case: Case) -> float:
-    """The shield's smallest h (m) at the case's start state (one filtered sample)."""
+    """The margin of the barrier's start set (m) at the case's start state, in the exact
+    setting (no degradation): the shield's smallest h at one filtered sample, or for
+    :data:`INVARIANT` the margin of S."""
     env = _shield(case.barrier)
+    if isinstance(env, InvariantShield):
+        with _quiet(_INVARIANT_LOG):  # the boundary search probes starts outside S
+            _, info = env.reset(seed=case.seed, options=_options(case))
+        return float(info["shield"]["start_margin"])
     _, info = env.reset(seed=case.seed, options=_options(case))
     return _margin(env.step(np.zeros(4))[4], float(info["d_min"]))
 
 
 def run_case(case: Case) -> Outcome:
     """Run one episode of ``case`` (deterministic: a replay reproduces it exactly)."""
-    env = _shield(case.barrier)
+    env = _shield(case.barrier, case.degrade)
     base = env.unwrapped
     _, info = env.reset(seed=case.seed, options=_options(case))
+    inv = env.filter if isinstance(env, InvariantShield) else None
     policy = family(case.family).policy(case.params, case.horizon)
     obstacle = np.array(case.obstacles[0])
     every = max(1, round(case.decision_period / base.dt))
+    hold = inv.params.hold if inv is not None else 1
     n = max(1, math.ceil(case.horizon / base.dt - 1e-9))
-    d_min, t_min, h_min, h0 = float(info["d_min"]), 0.0, math.inf, math.nan
-    d0 = d_min
+    z = info["state"]  # the true state (a degradation may perturb what the shield reads)
+    point = float(info["d_min"])
+
+    def dist() -> float:  # the collision distance of the true state z (m)
+        return point if inv is None else inv.clearance(z)
+
+    d_min, t_min, h_min, h0 = dist(), 0.0, math.inf, math.nan
+    d0, p_min = d_min, point
     d_late = math.inf
     t_skip = min(T_SKIP, 0.5 * case.horizon)
     a = np.zeros(4)
     termination = None
+    if inv is not None:
+        h0 = inv.margin(z)
     k = 0
     for k in range(n):
         if k % every == 0:
             a = np.asarray(policy(base.t, base.plant_state(), obstacle), dtype=np.float64)
-        d_before = float(info["d_min"])
+        if inv is not None and k % hold == 0:  # a decision state: S_{V_c} for the true V_c
+            h_min = min(h_min, inv.margin(z, base.V_c))
         _, _, terminated, truncated, info = env.step(a)
-        h = _margin(info, d_before)
-        if k == 0:
-            h0 = h
-        h_min = min(h_min, h)
-        d = info["d_min"]
+        if inv is None:
+            h = _margin(info, point)
+            if k == 0:
+                h0 = h
+            h_min = min(h_min, h)
+        z, point = info["state"], float(info["d_min"])
+        p_min = min(p_min, point)
+        d = dist()
         if d < d_min:
-            d_min, t_min = float(d), float(info["t"])
+            d_min, t_min = d, float(info["t"])
         if d < d_late and info["t"] >= t_skip:
-            d_late = float(d)
+            d_late = d
         if terminated or truncated:
             termination = info["termination"] if terminated else None
             break
+    distance, margin = measures(case.barrier)
     return Outcome(min_d=d_min, t_min_d=t_min, min_h=h_min, d0=d0, h0=h0, steps=k + 1,
-                   termination=termination, min_d_late=d_late)  # fmt: skip
+                   termination=termination, min_d_late=d_late, distance=distance,
+                   margin=margin, min_point_d=p_min)  # fmt: skip
 
 
 def _draw_case(draw: ScenarioDraw, rho: float, task: Task, params: tuple[float, ...]) -> Case:
@@ -157,6 +243,7 @@ def _draw_case(draw: ScenarioDraw, rho: float, task: Task, params: tuple[float, 
         nu=draw.nu, mu=draw.mu, alpha=draw.alpha, U_c=draw.U_c, beta_c=draw.beta_c,
         obstacles=((0.0, 0.0, draw.radius),), horizon=task.horizon,
         decision_period=task.decision_period, seed=task.seed, kind=task.kind,
+        degrade=task.degrade,
     )  # fmt: skip
 
 
@@ -173,7 +260,7 @@ def boundary_distance(h_at: object, radius: float) -> tuple[float | None, int]:
     n = 1
     if h_lo >= 0.0:
         return lo, n
-    step = max(1.0, -h_lo)
+    step = max(1.0, min(-h_lo, BOUNDARY_SEARCH))  # h may be -inf (a margin of S)
     hi = lo + step
     h_hi = h_at(hi)
     n += 1
@@ -218,6 +305,7 @@ class Task:
     kind: str  # "adversarial" or "monte_carlo"
     decision_period: float = 0.1  # s
     box: StartBox = field(default_factory=StartBox)
+    degrade: str = "none"  # benchmarks.falsify.degrade.DEGRADATIONS
 
 
 @dataclass(frozen=True)
@@ -252,4 +340,6 @@ def evaluate(task: Task) -> Evaluation:
         return Evaluation(task, "no_boundary", None, None, probes)
     case = _draw_case(draw, rho + draw.margin, task, params)
     out = run_case(case)
-    return Evaluation(task, "ok" if out.h0 >= 0.0 else "outside", case, out, probes)
+    # degraded: the start set is the exact setting's (the shield may read a noisy start)
+    h_start = out.h0 if task.degrade == "none" else start_margin(case)
+    return Evaluation(task, "ok" if h_start >= 0.0 else "outside", case, out, probes)

@@ -11,6 +11,7 @@ from typing import Any
 
 from asv_gym.atomic import atomic_write_text
 from benchmarks.falsify.case import Case, Outcome
+from benchmarks.falsify.episode import measures
 from benchmarks.falsify.errors import FalsifyError
 from benchmarks.falsify.search import KINDS, SearchResult
 
@@ -24,6 +25,16 @@ __all__ = [
 ]
 
 FORMAT = "asv-falsify/1"
+
+#: what the results file's "distance" and "margin" name (benchmarks.falsify.episode.MEASURES)
+MEANINGS = {
+    "point": "d (57): distance of the reference point to the nearest obstacle (m)",
+    "hull": "clearance of the hull disc (R_hull = 2.87 m about the reference point) to the "
+    "nearest obstacle (m); min_point_d is d (57)",
+    "h": "the shield's smallest barrier value h per filtered sample (m); h0 at the first",
+    "S_V": "InvariantFilter.margin(z, V_c) of S_{V_c} at every decision state for the true "
+    "current (m); h0: the margin of S at the start (the start set, margin >= 0)",
+}
 
 TABLE_HEADER = (
     "| barrier | adversarial episodes | Monte Carlo episodes | collisions | worst min d "
@@ -47,6 +58,7 @@ def results_dict(res: SearchResult) -> dict[str, Any]:
             "episodes": t.episodes, "rejected_starts": t.rejected,
             "collisions": t.collisions, "worst_min_d": _num(t.min_d),
             "worst_objective": _num(t.min_objective), "worst_min_h": _num(t.min_h),
+            "worst_min_point_d": _num(t.min_point_d),
         }  # fmt: skip
         for ev in t.worst():
             if ev.case is None or ev.outcome is None:  # only "ok" evaluations are kept
@@ -56,8 +68,11 @@ def results_dict(res: SearchResult) -> dict[str, Any]:
     worst.sort(key=lambda c: c["objective"])
     config = asdict(cfg)
     config["families"] = list(cfg.families)
-    return {"format": FORMAT, "barrier": cfg.barrier, "config": config,
-            "summary": summary, "cases": worst}  # fmt: skip
+    distance, margin = measures(cfg.barrier)
+    return {"format": FORMAT, "barrier": cfg.barrier, "degrade": cfg.degrade,
+            "distance": distance, "distance_means": MEANINGS[distance], "margin": margin,
+            "margin_means": MEANINGS[margin], "config": config, "summary": summary,
+            "cases": worst}  # fmt: skip
 
 
 def write_results(path: str | Path, res: SearchResult) -> Path:
@@ -94,10 +109,12 @@ def summary_row(res: SearchResult) -> str:
     Monte Carlo)."""
     a, m = res.tallies["adversarial"], res.tallies["monte_carlo"]
     cfg = res.config
+    name = cfg.barrier if cfg.degrade == "none" else f"{cfg.barrier} ({cfg.degrade})"
+    unit = " (hull)" if measures(cfg.barrier)[0] == "hull" else ""
     return (
-        f"| {cfg.barrier} | {a.episodes} x {cfg.horizon:g} s | {m.episodes} x "
+        f"| {name} | {a.episodes} x {cfg.horizon:g} s | {m.episodes} x "
         f"{cfg.mc_horizon:g} s | {a.collisions} / {m.collisions} | {_fmt_d(a.min_d)} / "
-        f"{_fmt_d(m.min_d)} | {cfg.budget} + {cfg.mc} ep / {res.wall:.0f} s |"
+        f"{_fmt_d(m.min_d)}{unit} | {cfg.budget} + {cfg.mc} ep / {res.wall:.0f} s |"
     )
 
 
@@ -106,10 +123,18 @@ def summary_text(results: Sequence[SearchResult]) -> str:
     lines = [TABLE_HEADER, *(summary_row(r) for r in results)]
     for r in results:
         a, m = r.tallies["adversarial"], r.tallies["monte_carlo"]
+        distance, margin = measures(r.config.barrier)
         lines.append(
-            f"{r.config.barrier}: rejected starts {a.rejected} / {m.rejected}, worst min d "
-            f"after the first seconds {_fmt_d(a.min_objective)} / {_fmt_d(m.min_objective)}, "
-            f"worst min h {_fmt_d(a.min_h)} / {_fmt_d(m.min_h)} (adversarial / Monte Carlo), "
-            f"{r.cma_runs} CMA-ES runs, {r.config.workers} workers"
+            f"{r.config.barrier} (degradation {r.config.degrade}): rejected starts "
+            f"{a.rejected} / {m.rejected}, worst min d after the first seconds "
+            f"{_fmt_d(a.min_objective)} / {_fmt_d(m.min_objective)}, worst min {margin} "
+            f"{_fmt_d(a.min_h)} / {_fmt_d(m.min_h)} (adversarial / Monte Carlo), "
+            f"{r.cma_runs} CMA-ES runs, {r.config.workers} workers; d is the {distance} "
+            f"distance: {MEANINGS[distance]}; {margin}: {MEANINGS[margin]}"
         )
+        if distance != "point":
+            lines.append(
+                f"{r.config.barrier}: worst min point distance d (57) "
+                f"{_fmt_d(a.min_point_d)} / {_fmt_d(m.min_point_d)}"
+            )
     return "\n".join(lines)

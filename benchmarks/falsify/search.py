@@ -28,6 +28,7 @@ from multiprocessing import get_context
 
 import numpy as np
 
+from benchmarks.falsify.degrade import check_degradation, start_box
 from benchmarks.falsify.episode import Evaluation, Task, evaluate
 from benchmarks.falsify.errors import FalsifyError
 from benchmarks.falsify.policies import DEFAULT_FAMILIES, family
@@ -57,9 +58,12 @@ class SearchConfig:
     restarts: int = 2  # CMA-ES runs per family
     keep: int = 10  # worst cases kept per kind
     decision_period: float = 0.1  # s
-    box: StartBox = field(default_factory=StartBox)
+    box: StartBox | None = None  # None: the degradation's (degrade.start_box)
+    degrade: str = "none"  # benchmarks.falsify.degrade.DEGRADATIONS
 
     def __post_init__(self) -> None:
+        if self.box is None:
+            object.__setattr__(self, "box", start_box(check_degradation(self.degrade)))
         for name in ("budget", "mc", "workers", "restarts", "keep", "seed"):
             v = getattr(self, name)
             lo = 1 if name in ("workers", "restarts") else 0
@@ -87,6 +91,7 @@ class Tally:
     min_d: float = math.inf  # m
     min_objective: float = math.inf  # m, of Outcome.objective (min d after the first seconds)
     min_h: float = math.inf  # m
+    min_point_d: float = math.inf  # m, of d (57) of the reference point
     _worst: list[tuple[float, int, Evaluation]] = field(default_factory=list)
 
     def add(self, ev: Evaluation) -> None:
@@ -99,6 +104,8 @@ class Tally:
         self.min_d = min(self.min_d, o.min_d)
         self.min_objective = min(self.min_objective, o.objective)
         self.min_h = min(self.min_h, o.min_h)
+        if math.isfinite(o.min_point_d):
+            self.min_point_d = min(self.min_point_d, o.min_point_d)
         item = (-o.objective, self.episodes, ev)  # a max-heap of the smallest objectives
         if len(self._worst) < self.keep:
             heapq.heappush(self._worst, item)
@@ -202,7 +209,7 @@ def run_search(
 
     def tasks(kind: str, fam: str, zs: Iterable[np.ndarray], horizon: float) -> list[Task]:
         return [Task(cfg.barrier, fam, tuple(float(x) for x in z), cfg.seed, horizon, kind,
-                     cfg.decision_period, cfg.box) for z in zs]  # fmt: skip
+                     cfg.decision_period, cfg.box, cfg.degrade) for z in zs]  # fmt: skip
 
     try:
         nf = len(cfg.families)

@@ -13,7 +13,7 @@ index  quantity                                                                r
 3-5    body velocities u, v (m/s), yaw rate r (rad/s)                          :class:`StartBox`
 6-7    actual thruster forces mu1, mu2                                         [-293, 500] N
 8-9    actual azimuths alpha1, alpha2                                          [-pi, pi) rad
-10     current speed, sqrt-mapped so the current is uniform over the disc      [0, U_c_hat]
+10     current speed, sqrt-mapped so the current is uniform over the disc      :class:`StartBox`
 11     current direction beta_c                                                [-pi, pi) rad
 12     obstacle radius                                                         [1, 30] m
 =====  ======================================================================  ============
@@ -57,6 +57,7 @@ class StartBox:
     r: tuple[float, float] = (-1.0, 1.0)  # rad/s, yaw rate
     mu: tuple[float, float] = (_THR.mu_min, _THR.mu_max)  # N, actual thruster force (Table I)
     U_c_max: float = field(default=RobustParams().U_c_hat)  # m/s, current disc radius
+    U_c_min: float = 0.0  # m/s, inner radius (the current is uniform over the annulus)
     radius: tuple[float, float] = (1.0, 30.0)  # m, obstacle radius
 
     def __post_init__(self) -> None:
@@ -69,8 +70,11 @@ class StartBox:
                 f"start box margin must be >= 0 m and radius > 0 m, got {self.margin}, "
                 f"{self.radius}"
             )
-        if not (math.isfinite(self.U_c_max) and self.U_c_max >= 0.0):
-            raise FalsifyError(f"start box U_c_max must be >= 0 m/s, got {self.U_c_max!r}")
+        if not (math.isfinite(self.U_c_max) and 0.0 <= self.U_c_min <= self.U_c_max):
+            raise FalsifyError(
+                f"start box needs 0 <= U_c_min <= U_c_max (m/s), got {self.U_c_min!r}, "
+                f"{self.U_c_max!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,14 @@ def _angle(x: float) -> float:
     return float(2.0 * math.pi * x - math.pi)
 
 
+def _speed(x: float, box: StartBox) -> float:
+    """Current speed (m/s) uniform over the annulus U_c_min <= |V_c| <= U_c_max."""
+    if box.U_c_min == 0.0:
+        return float(box.U_c_max * math.sqrt(x))
+    lo2 = box.U_c_min**2
+    return float(math.sqrt(lo2 + (box.U_c_max**2 - lo2) * x))
+
+
 def decode_scenario(z: np.ndarray, box: StartBox) -> ScenarioDraw:
     """The scenario of unit-cube coordinates ``z[:SCENARIO_DIM]`` (clipped to [0, 1])."""
     z = np.asarray(z, dtype=float)
@@ -111,7 +123,7 @@ def decode_scenario(z: np.ndarray, box: StartBox) -> ScenarioDraw:
         nu=(_lin(c[3], *box.u), _lin(c[4], *box.v), _lin(c[5], *box.r)),
         mu=(_lin(c[6], *box.mu), _lin(c[7], *box.mu)),
         alpha=(_angle(c[8]), _angle(c[9])),
-        U_c=float(box.U_c_max * math.sqrt(c[10])),  # uniform over the disc
+        U_c=_speed(c[10], box),
         beta_c=_angle(c[11]),
         radius=_lin(c[12], *box.radius),
     )
