@@ -17,7 +17,8 @@ docs/invariance.md), as min h.
 
 A degradation (:mod:`benchmarks.falsify.degrade`) changes the plant, the state the shield
 reads or the current during the episode; the start is put in the safe set of the exact
-setting, and all distances and margins are of the true state.
+setting. Distances and the invariant shield's margins are of the true state; the robust
+shield's h is its own report (of the state it read).
 
 :func:`evaluate` is the search's objective: a pure, module-level function of a unit-cube
 vector and a seed (:class:`Task`), so any process-pool or cluster backend can call it. It
