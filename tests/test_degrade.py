@@ -171,10 +171,32 @@ def test_tiny_degraded_run_records_and_replays_its_degradation(tmp_path, capsys)
     data = json.loads(out.read_text())
     assert data["degrade"] == "noise" and data["config"]["degrade"] == "noise"
     assert data["cases"] and all(c["degrade"] == "noise" for c in data["cases"])
-    case, rec = load_cases(out)[0]
+    case, _ = load_cases(out)[0]
     assert case.degrade == "noise"
     assert main(["--replay", str(out), "--case", "0"]) == 0  # the noise replays exactly
     assert "reproduced" in capsys.readouterr().out
     with pytest.raises(SystemExit) as exc:
         main(["--barrier", "full", "--degrade", "storm"])
     assert exc.value.code == 2
+
+
+def test_the_users_current_bound_reaches_the_shield_and_the_case() -> None:
+    """--u-c-hat sets the shield's bound U_c_hat (the margin a user can give for "over"):
+    the robust term's (61d) and the invariant shield's cover of the current disc."""
+    from benchmarks.falsify.case import Case
+
+    robust = make_shield("full+lag", "over", 1.3)
+    assert robust.filter.robust.U_c_hat == 1.3
+    inv = make_shield("invariant", "none", 1.3)
+    inv.reset(options=START)
+    assert np.hypot(*inv.filter.covers.T).max() == pytest.approx(1.3)
+    case = Case(barrier="full", family="seek", params=(1.0, 1.0, 0.5, 0.5), eta=(-20, 0, 0),
+                nu=(0, 0, 0), mu=(0, 0), alpha=(0, 0), U_c=1.3, beta_c=0.0,
+                obstacles=((0, 0, 13.0),), horizon=1.0, degrade="over", U_c_hat=1.3)  # fmt: skip
+    assert Case.from_dict(case.to_dict()) == case
+    with pytest.raises(FalsifyError, match="U_c_hat"):
+        Case.from_dict({**case.to_dict(), "U_c_hat": -1.0})
+    for bad in ("0", "x"):
+        with pytest.raises(SystemExit) as exc:
+            main(["--barrier", "full", "--u-c-hat", bad])
+        assert exc.value.code == 2

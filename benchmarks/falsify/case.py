@@ -50,6 +50,7 @@ class Case:
     seed: int = 0
     kind: str = "given"  # "adversarial", "monte_carlo" or "given"
     degrade: str = "none"  # benchmarks.falsify.degrade.DEGRADATIONS
+    U_c_hat: float | None = None  # m/s, the shield's current bound (None: its default)
 
     def __post_init__(self) -> None:
         if not isinstance(self.barrier, str) or not self.barrier:
@@ -78,6 +79,11 @@ class Case:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise FalsifyError(f"case seed must be an integer, got {self.seed!r}")
         check_degradation(self.degrade)
+        if self.U_c_hat is not None:
+            (v,) = _floats("U_c_hat", [self.U_c_hat], 1)
+            if v <= 0.0:
+                raise FalsifyError(f"case U_c_hat must be > 0 m/s or None, got {v}")
+            object.__setattr__(self, "U_c_hat", v)
 
     @property
     def V_c(self) -> tuple[float, float]:

@@ -31,7 +31,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from asv_gym.atomic import check_writable_dir
-from benchmarks.cli_args import OneLineParser, at_least
+from benchmarks.cli_args import OneLineParser, at_least, positive
 from benchmarks.falsify.degrade import DEGRADATIONS
 from benchmarks.falsify.episode import MAX_HORIZON, make_shield, run_case
 from benchmarks.falsify.errors import FalsifyError
@@ -71,6 +71,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--barrier", help="barrier name, e.g. paper, full, full+lag, invariant")
     p.add_argument("--degrade", choices=DEGRADATIONS, default=None,
                    help="run under a real-world degradation (default: none)")  # fmt: skip
+    p.add_argument("--u-c-hat", type=positive("m/s"), default=None,
+                   help="the shield's bound on the current speed, m/s (default: the "
+                   "shield's own, 1.1)")  # fmt: skip
     p.add_argument("--budget", type=at_least(0), default=100,
                    help="adversarial (CMA-ES) episodes (default 100)")  # fmt: skip
     p.add_argument("--mc", type=at_least(0), default=None,
@@ -103,7 +106,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.barrier is not None:
         try:
-            make_shield(args.barrier)
+            make_shield(args.barrier, U_c_hat=args.u_c_hat)
         except SafetyFilterError as exc:
             parser.error(f"--barrier: {exc}")
     if args.replay is not None:
@@ -126,12 +129,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
             barrier=args.barrier, budget=args.budget, mc=args.mc, seed=args.seed,
             workers=args.workers, horizon=args.horizon, mc_horizon=args.mc_horizon,
             families=tuple(f.strip() for f in args.families.split(",") if f.strip()),
-            restarts=args.restarts, keep=args.keep, degrade=degrade,
+            restarts=args.restarts, keep=args.keep, degrade=degrade, U_c_hat=args.u_c_hat,
         )  # fmt: skip
     except FalsifyError as exc:
         parser.error(str(exc))
     if args.out is None:
         tail = "" if degrade == "none" else f"_{degrade}"
+        tail += "" if args.u_c_hat is None else f"_U{args.u_c_hat:g}"
         args.out = Path("results") / f"falsify_{args.barrier}{tail}.json"
     try:
         check_writable_dir(args.out)
@@ -145,8 +149,8 @@ def replay(args: argparse.Namespace) -> int:
     status = 0
     first = args.case or 0
     for i, (case, recorded) in enumerate(args.cases, start=first):
-        changed = {k: v for k, v in (("barrier", args.barrier), ("degrade", args.degrade))
-                   if v is not None}  # fmt: skip
+        changed = {k: v for k, v in (("barrier", args.barrier), ("degrade", args.degrade),
+                                     ("U_c_hat", args.u_c_hat)) if v is not None}  # fmt: skip
         if changed:
             case = type(case).from_dict({**case.to_dict(), **changed})
         t0 = time.perf_counter()

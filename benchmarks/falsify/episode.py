@@ -55,8 +55,10 @@ from benchmarks.falsify.errors import FalsifyError
 from benchmarks.falsify.policies import family
 from benchmarks.falsify.space import SCENARIO_DIM, ScenarioDraw, StartBox, decode_scenario
 from safety_filter import Shield
+from safety_filter.invariant.params import InvariantParams
 from safety_filter.invariant.wrapper import InvariantShield
 from safety_filter.named import barrier_config
+from safety_filter.params import RobustParams
 
 __all__ = [
     "INVARIANT",
@@ -99,13 +101,15 @@ def measures(barrier: str) -> tuple[str, str]:
     return MEASURES[INVARIANT if barrier == INVARIANT else "h"]
 
 
-def make_shield(barrier: str, degrade: str = "none") -> gym.Env:
+def make_shield(barrier: str, degrade: str = "none", U_c_hat: float | None = None) -> gym.Env:
     """The shield of a barrier name over ``gym.make("ASVFerry-v0")`` under ``degrade``.
 
     ``"full+lag"`` etc.: ``Shield(env, barrier=name)`` when the shield takes a barrier
     name, else :func:`safety_filter.named.barrier_config`; :data:`INVARIANT`:
     ``InvariantShield(env)``; :data:`UNSHIELDED`: the bare env. Under a plant mismatch
     ("setB", "thrust0.9") the shield models Set A (:mod:`benchmarks.falsify.degrade`).
+    ``U_c_hat`` (m/s), if given, is the shield's bound on the current speed (the user's
+    margin: ``RobustParams.U_c_hat`` of the robust term, ``InvariantParams.U_c_hat``).
     Raises the shield's ParameterError for an unknown name, FalsifyError for an unknown
     degradation.
     """
@@ -115,19 +119,22 @@ def make_shield(barrier: str, degrade: str = "none") -> gym.Env:
     model = model_vessel()
     mismatch = plant_vessel(degrade) != model
     if barrier == INVARIANT:
-        return ModelInvariantShield(env, model) if mismatch else InvariantShield(env)
+        p = InvariantParams() if U_c_hat is None else InvariantParams(U_c_hat=U_c_hat)
+        return ModelInvariantShield(env, model, p) if mismatch else InvariantShield(env, p)
     kind = (lambda e, **kw: ModelShield(e, model, **kw)) if mismatch else Shield
-    if "barrier" in inspect.signature(Shield).parameters:
+    if U_c_hat is None and "barrier" in inspect.signature(Shield).parameters:
         return kind(env, barrier=barrier)
     robust, cbf = barrier_config(barrier)
+    if U_c_hat is not None:
+        robust = RobustParams(name=robust, U_c_hat=U_c_hat)
     return kind(env, robust=robust, cbf=cbf)
 
 
 @lru_cache(maxsize=16)
-def _shield(barrier: str, degrade: str = "none") -> gym.Env:
-    """One shielded env per barrier, degradation and process (every reset rebuilds its
-    episode state)."""
-    return make_shield(barrier, degrade)
+def _shield(barrier: str, degrade: str = "none", U_c_hat: float | None = None) -> gym.Env:
+    """One shielded env per barrier, degradation, current bound and process (every reset
+    rebuilds its episode state)."""
+    return make_shield(barrier, degrade, U_c_hat)
 
 
 @lru_cache(maxsize=8)
@@ -174,7 +181,7 @@ def start_margin(case: Case) -> float:
     """The margin of the barrier's start set (m) at the case's start state, in the exact
     setting (no degradation): the shield's smallest h at one filtered sample, or for
     :data:`INVARIANT` the margin of S."""
-    env = _shield(case.barrier)
+    env = _shield(case.barrier, "none", case.U_c_hat)
     if isinstance(env, InvariantShield):
         with _quiet(_INVARIANT_LOG):  # the boundary search probes starts outside S
             _, info = env.reset(seed=case.seed, options=_options(case))
@@ -185,7 +192,7 @@ def start_margin(case: Case) -> float:
 
 def run_case(case: Case) -> Outcome:
     """Run one episode of ``case`` (deterministic: a replay reproduces it exactly)."""
-    env = _shield(case.barrier, case.degrade)
+    env = _shield(case.barrier, case.degrade, case.U_c_hat)
     base = env.unwrapped
     _, info = env.reset(seed=case.seed, options=_options(case))
     inv = env.filter if isinstance(env, InvariantShield) else None
@@ -244,7 +251,7 @@ def _draw_case(draw: ScenarioDraw, rho: float, task: Task, params: tuple[float, 
         nu=draw.nu, mu=draw.mu, alpha=draw.alpha, U_c=draw.U_c, beta_c=draw.beta_c,
         obstacles=((0.0, 0.0, draw.radius),), horizon=task.horizon,
         decision_period=task.decision_period, seed=task.seed, kind=task.kind,
-        degrade=task.degrade,
+        degrade=task.degrade, U_c_hat=task.U_c_hat,
     )  # fmt: skip
 
 
@@ -307,6 +314,7 @@ class Task:
     decision_period: float = 0.1  # s
     box: StartBox = field(default_factory=StartBox)
     degrade: str = "none"  # benchmarks.falsify.degrade.DEGRADATIONS
+    U_c_hat: float | None = None  # m/s, the shield's current bound (None: its default)
 
 
 @dataclass(frozen=True)

@@ -70,6 +70,7 @@ def results_dict(res: SearchResult) -> dict[str, Any]:
     config["families"] = list(cfg.families)
     distance, margin = measures(cfg.barrier)
     return {"format": FORMAT, "barrier": cfg.barrier, "degrade": cfg.degrade,
+            "U_c_hat": cfg.U_c_hat,
             "distance": distance, "distance_means": MEANINGS[distance], "margin": margin,
             "margin_means": MEANINGS[margin], "config": config, "summary": summary,
             "cases": worst}  # fmt: skip
@@ -110,6 +111,8 @@ def summary_row(res: SearchResult) -> str:
     a, m = res.tallies["adversarial"], res.tallies["monte_carlo"]
     cfg = res.config
     name = cfg.barrier if cfg.degrade == "none" else f"{cfg.barrier} ({cfg.degrade})"
+    if cfg.U_c_hat is not None:
+        name += f", U_c_hat {cfg.U_c_hat:g} m/s"
     unit = " (hull)" if measures(cfg.barrier)[0] == "hull" else ""
     return (
         f"| {name} | {a.episodes} x {cfg.horizon:g} s | {m.episodes} x "

@@ -60,6 +60,7 @@ class SearchConfig:
     decision_period: float = 0.1  # s
     box: StartBox | None = None  # None: the degradation's (degrade.start_box)
     degrade: str = "none"  # benchmarks.falsify.degrade.DEGRADATIONS
+    U_c_hat: float | None = None  # m/s, the shield's current bound (None: its default)
 
     def __post_init__(self) -> None:
         if self.box is None:
@@ -209,7 +210,8 @@ def run_search(
 
     def tasks(kind: str, fam: str, zs: Iterable[np.ndarray], horizon: float) -> list[Task]:
         return [Task(cfg.barrier, fam, tuple(float(x) for x in z), cfg.seed, horizon, kind,
-                     cfg.decision_period, cfg.box, cfg.degrade) for z in zs]  # fmt: skip
+                     cfg.decision_period, cfg.box, cfg.degrade, cfg.U_c_hat)
+                for z in zs]  # fmt: skip
 
     try:
         nf = len(cfg.families)
