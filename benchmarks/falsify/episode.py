@@ -35,7 +35,7 @@ import math
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import lru_cache, partial
 
 import gymnasium as gym
 import numpy as np
@@ -121,7 +121,7 @@ def make_shield(barrier: str, degrade: str = "none", U_c_hat: float | None = Non
     if barrier == INVARIANT:
         p = InvariantParams() if U_c_hat is None else InvariantParams(U_c_hat=U_c_hat)
         return ModelInvariantShield(env, model, p) if mismatch else InvariantShield(env, p)
-    kind = (lambda e, **kw: ModelShield(e, model, **kw)) if mismatch else Shield
+    kind = partial(ModelShield, model=model) if mismatch else Shield
     if U_c_hat is None and "barrier" in inspect.signature(Shield).parameters:
         return kind(env, barrier=barrier)
     robust, cbf = barrier_config(barrier)
