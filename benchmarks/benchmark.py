@@ -6,9 +6,12 @@ Usage::
     python benchmarks/benchmark.py --quick                # 2 scenarios of 240 s
     python benchmarks/benchmark.py --suite-size 40 --seed 3 --workers 2 --out results/big
     python benchmarks/benchmark.py --controllers 'clf-cbf-qp/*' 'shield(full)+clf-qp'
+    python benchmarks/benchmark.py --heldout --controllers 'clf-cbf-qp/full+lag'
 
 Runs each selected controller (:mod:`benchmarks.controllers`) on the fixed paper scenario
-and on ``--suite-size`` randomised scenarios (:mod:`benchmarks.suite`), episodes in parallel
+and on ``--suite-size`` randomised scenarios (:mod:`benchmarks.suite`), or with
+``--heldout`` on the 32 scenarios of the held-out suite (``benchmarks.suite.HELDOUT``: seeds
+never used in training or model selection; 1-3 obstacles on and off the path), episodes in parallel
 over ``--workers`` processes (:mod:`benchmarks.runner`); computes the metrics of
 :mod:`benchmarks.metrics`; prints two tables and writes to ``--out`` (default ``results/``):
 ``benchmark.csv`` (one row per controller: suite summary and paper episode), ``episodes.csv``
@@ -28,6 +31,7 @@ bad arguments or an output directory that cannot be written.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import os
 import sys
@@ -57,10 +61,13 @@ from benchmarks.runner import EpisodeResult, Job, run_jobs
 from benchmarks.suite import (
     CURRENT_SPEED_MAX,
     EPISODE_DURATION,
+    HELDOUT,
     OBSTACLE_OFFSET,
     OBSTACLE_S,
     Case,
+    heldout_cases,
     make_cases,
+    paper_case,
 )
 
 __all__ = [
@@ -161,6 +168,12 @@ def _parser() -> argparse.ArgumentParser:
         help=f"smoke run: {QUICK_SUITE_SIZE} scenarios of {QUICK_DURATION:g} s "
         "(explicit --suite-size / --duration win)",
     )
+    p.add_argument(
+        "--heldout",
+        action="store_true",
+        help=f"the held-out suite ({HELDOUT.size} scenarios, seed {HELDOUT.seed}) instead of "
+        "the randomised one (not with --suite-size or --seed)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     return p  # fmt: skip
@@ -170,6 +183,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Parse and validate the command line (argparse errors exit with status 2)."""
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.heldout and (args.suite_size is not None or args.seed != 0):
+        parser.error("--heldout is a fixed suite: give neither --suite-size nor --seed")
+    if args.heldout:
+        args.suite_size = HELDOUT.size
     if args.suite_size is None:
         args.suite_size = QUICK_SUITE_SIZE if args.quick else DEFAULT_SUITE_SIZE
     if args.duration is None:
@@ -242,7 +259,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not specs:
         logger.error("no controller left to run (skipped: %s)", ", ".join(skipped))
         return 2
-    cases = make_cases(args.suite_size, args.seed, args.duration)
+    if args.heldout:
+        cases = [paper_case(args.duration), *heldout_cases(args.duration)]
+    else:
+        cases = make_cases(args.suite_size, args.seed, args.duration)
     jobs = _jobs(specs, cases, args.seed, args.agent)
     logger.info(
         "%d controllers x (paper + %d suite scenarios) = %d episodes of %g s on %d workers",
@@ -253,7 +273,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for r in failed:
         logger.error("episode %s on %s failed:\n%s", r.controller, r.case, r.error)
 
-    print_tables(paper, summary, args.suite_size)
+    print_tables(paper, summary, args.suite_size,
+                 suite="Held-out suite" if args.heldout else "Randomised suite")  # fmt: skip
     described = {c.name: c.describe() for c in cases}
     ep = [(r.controller, described[r.case], r.metrics) for r in results if r.metrics is not None]
     out = result_set(args.out)
@@ -287,10 +308,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         "skipped": skipped,
         "failed": [{"controller": r.controller, "case": r.case, "error": r.error} for r in failed],
         "suite": {
+            "heldout": args.heldout,
             "U_c_m_s": [0.0, CURRENT_SPEED_MAX],
             "beta_c_deg": [0.0, 360.0],
-            "obstacle_s_m": list(OBSTACLE_S),
-            "obstacle_offset_m": list(OBSTACLE_OFFSET),
+            **(
+                {"heldout_suite": dataclasses.asdict(HELDOUT)}
+                if args.heldout
+                else {"obstacle_s_m": list(OBSTACLE_S), "obstacle_offset_m": list(OBSTACLE_OFFSET)}
+            ),
         },
         "finish_radius_m": FINISH_RADIUS,
     }

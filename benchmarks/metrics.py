@@ -14,6 +14,16 @@ Definitions (SI units; the report converts angles to degrees):
 - ``thrust_impulse`` (N s): the integral of |mu_1| + |mu_2| dt over the episode, mu_i the
   actual thruster forces (each sample's force held until the next sample). It is the thrust
   effort, a proxy for energy (propeller power is not modelled).
+- ``t_stuck`` (s): time stuck, the time before ``t_finish`` (the whole episode when it
+  never finishes) with the speed over ground |(u, v)| below :data:`STUCK_SPEED` while the
+  reference is ahead: its along-path lead e_s = (p_d - p) . (cos psi_d, sin psi_d), the
+  offset of the reference point p_d from the ferry p along the path tangent at p_d (psi_d
+  of (36)), exceeds :data:`AHEAD_TOLERANCE`. On a straight leg e_s is theta_d minus the path
+  parameter of the ferry's projection onto the path. Each sample's state is held until the
+  next sample (as for the impulse). ``t_stuck_max`` (s): the longest unbroken stretch of it;
+  a ferry deadlocked in front of an obstacle for good has t_stuck_max up to the episode's
+  end. Station keeping at the goal (after ``t_finish``) and waiting for a reference behind
+  the ferry (e_s <= tolerance) are not stuck.
 - ``intervention_rate``: shield interventions / shield-filtered physics steps (NaN without
   a shield); ``fallbacks`` / ``infeasible``: physics steps where a max-effort fallback was
   applied / a barrier row could not be met inside the actuator box (controller QP and
@@ -37,16 +47,23 @@ from asv_gym.plotting import K_BARRIER, History
 from asv_gym.tracking import heading_error, position_error, rms
 
 __all__ = [
+    "AHEAD_TOLERANCE",
     "FINISH_RADIUS",
+    "STUCK_SPEED",
     "ControlLog",
     "EpisodeMetrics",
     "SuiteSummary",
     "episode_metrics",
+    "stuck_mask",
     "summarize",
 ]
 
 #: Distance to the last waypoint (m) that counts as having finished the path.
 FINISH_RADIUS = 10.0
+#: Speed over ground (m/s) below which a ferry whose reference is ahead counts as stuck.
+STUCK_SPEED = 0.1
+#: Along-path lead of the reference over the ferry (m) beyond which the reference is ahead.
+AHEAD_TOLERANCE = 2.0
 
 
 @dataclass(frozen=True)
@@ -80,6 +97,8 @@ class EpisodeMetrics:
     max_pos_error: float
     t_finish: float
     thrust_impulse: float
+    t_stuck: float
+    t_stuck_max: float
     intervention_rate: float
     shield_steps: int
     interventions: int
@@ -99,6 +118,29 @@ class EpisodeMetrics:
 
 def _percentile(x: np.ndarray, q: float) -> float:
     return float(np.percentile(x, q)) if x.size else math.nan
+
+
+def stuck_mask(history: History) -> np.ndarray:
+    """Per sample: speed over ground < :data:`STUCK_SPEED` and the reference's along-path lead
+    e_s > :data:`AHEAD_TOLERANCE` (see the module docstring), (N,) bool."""
+    sog = np.hypot(history.nu[:, 0], history.nu[:, 1])  # nu is over ground, body frame
+    psi_d = history.eta_d[:, 0, 2]
+    lead = history.eta_d[:, 0, 0:2] - history.eta[:, 0:2]
+    e_s = lead[:, 0] * np.cos(psi_d) + lead[:, 1] * np.sin(psi_d)
+    return (sog < STUCK_SPEED) & (e_s > AHEAD_TOLERANCE)
+
+
+def _stuck_times(t: np.ndarray, stuck: np.ndarray) -> tuple[float, float]:
+    """(total, longest unbroken) time (s) of the samples flagged ``stuck``, each held until
+    the next sample."""
+    held = np.diff(t) * stuck[:-1]
+    if not held.size:
+        return 0.0, 0.0
+    total = float(held.sum())
+    # the longest run: the running sum minus its value at the last sample not stuck
+    c = np.cumsum(held)
+    run = c - np.maximum.accumulate(np.where(stuck[:-1], 0.0, c))
+    return total, float(run.max())
 
 
 def episode_metrics(
@@ -132,6 +174,10 @@ def episode_metrics(
     dt = np.diff(t)
     impulse = float((np.abs(history.mu[:-1]).sum(axis=1) * dt).sum())
     rate = log.interventions / log.shield_steps if log.shield_steps else math.nan
+    stuck = stuck_mask(history)
+    if done.size:
+        stuck[done[0] :] = False  # station keeping at the goal is not stuck
+    t_stuck, t_stuck_max = _stuck_times(t, stuck)
     st = np.asarray(log.solve_times, dtype=float)
     return EpisodeMetrics(
         collision=bool(min_d < 0.0),
@@ -143,6 +189,8 @@ def episode_metrics(
         max_pos_error=float(e_p.max()),
         t_finish=float(t[done[0]]) if done.size else math.nan,
         thrust_impulse=impulse,
+        t_stuck=t_stuck,
+        t_stuck_max=t_stuck_max,
         intervention_rate=rate,
         shield_steps=int(log.shield_steps),
         interventions=int(log.interventions),
@@ -163,7 +211,8 @@ class SuiteSummary:
     """One controller over several episodes (see the module docstring for the metrics).
 
     Worst and median are over episodes; ``finished`` is the fraction of episodes that
-    finished and ``t_finish_median`` the median over those; the intervention rate, the QP
+    finished and ``t_finish_median`` the median over those; ``stuck_episodes`` counts the
+    episodes with t_stuck > 0; the intervention rate, the QP
     time percentiles and the step rate pool all physics steps of all episodes.
     """
 
@@ -181,6 +230,9 @@ class SuiteSummary:
     finished: float
     t_finish_median: float
     thrust_impulse_median: float
+    t_stuck_median: float
+    t_stuck_worst: float
+    stuck_episodes: int
     intervention_rate: float
     fallbacks: int
     infeasible: int
@@ -229,6 +281,9 @@ def summarize(
         finished=fin.size / len(episodes),
         t_finish_median=float(np.median(fin)) if fin.size else math.nan,
         thrust_impulse_median=float(np.median(col("thrust_impulse"))),
+        t_stuck_median=float(np.median(col("t_stuck"))),
+        t_stuck_worst=float(col("t_stuck").max()),
+        stuck_episodes=int((col("t_stuck") > 0.0).sum()),
         intervention_rate=(
             float(col("interventions").sum()) / shield_steps if shield_steps else math.nan
         ),

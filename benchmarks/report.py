@@ -1,7 +1,8 @@
 """The benchmark's outputs: the printed tables, CSV and JSON text, and the PNG plots.
 
 Units in the outputs: metres, seconds, degrees for angles, kN s for the thrust impulse,
-microseconds for QP solve times; NaN is printed "n/a" and written as an empty CSV cell or
+seconds for the time stuck (``stuck s``, :mod:`benchmarks.metrics`), microseconds for QP
+solve times; NaN is printed "n/a" and written as an empty CSV cell or
 JSON ``null``. The tables are plain text (one row per line, also in a log file); the files
 are written by the caller, atomically (:mod:`benchmarks.results`, :mod:`asv_gym.atomic`).
 """
@@ -85,8 +86,8 @@ class TextTable:
 def paper_table(paper: Mapping[str, EpisodeMetrics]) -> TextTable:
     """One row per controller on the fixed paper scenario."""
     cols = ("controller", "coll.", "min d m", "min h m", "pos RMSE m", "hdg RMSE deg",
-            "t finish s", "impulse kN s", "interv. %", "fallbacks", "QP med/p99 us",
-            "steps/s", "end")  # fmt: skip
+            "t finish s", "impulse kN s", "stuck s", "interv. %", "fallbacks",
+            "QP med/p99 us", "steps/s", "end")  # fmt: skip
     rows = tuple(
         (
             name,
@@ -97,6 +98,7 @@ def paper_table(paper: Mapping[str, EpisodeMetrics]) -> TextTable:
             _fmt(math.degrees(m.heading_rmse), 1),
             _fmt(m.t_finish, 1),
             _fmt(m.thrust_impulse, 1, 1e-3),
+            _fmt(m.t_stuck, 1),
             _fmt(m.intervention_rate, 1, 100.0),
             str(m.fallbacks),
             f"{_fmt(m.qp_time_median, 1, 1e6)}/{_fmt(m.qp_time_p99, 1, 1e6)}",
@@ -111,11 +113,14 @@ def paper_table(paper: Mapping[str, EpisodeMetrics]) -> TextTable:
     )  # fmt: skip
 
 
-def suite_table(summary: Mapping[str, SuiteSummary], n: int) -> TextTable:
-    """One row per controller over the randomised suite (worst / median over episodes)."""
+def suite_table(
+    summary: Mapping[str, SuiteSummary], n: int, suite: str = "Randomised suite"
+) -> TextTable:
+    """One row per controller over the suite (worst / median over episodes); ``suite``
+    names it in the title."""
     cols = ("controller", "coll. rate", "min d m", "min h m", "pos RMSE m",
-            "hdg RMSE deg", "finished", "t finish s", "impulse kN s", "interv. %",
-            "fallbacks", "QP med/p99 us", "steps/s")  # fmt: skip
+            "hdg RMSE deg", "finished", "t finish s", "impulse kN s", "stuck s",
+            "interv. %", "fallbacks", "QP med/p99 us", "steps/s")  # fmt: skip
     rows = tuple(
         (
             name,
@@ -127,6 +132,7 @@ def suite_table(summary: Mapping[str, SuiteSummary], n: int) -> TextTable:
             f"{s.finished:.0%}",
             _fmt(s.t_finish_median, 1),
             _fmt(s.thrust_impulse_median, 1, 1e-3),
+            f"{_fmt(s.t_stuck_worst, 1)} / {_fmt(s.t_stuck_median, 1)}",
             _fmt(s.intervention_rate, 1, 100.0),
             str(s.fallbacks),
             f"{_fmt(s.qp_time_median, 1, 1e6)}/{_fmt(s.qp_time_p99, 1, 1e6)}",
@@ -134,7 +140,7 @@ def suite_table(summary: Mapping[str, SuiteSummary], n: int) -> TextTable:
         )
         for name, s in summary.items()
     )
-    return TextTable(f"Randomised suite ({n} scenarios): worst / median over episodes", cols, rows)
+    return TextTable(f"{suite} ({n} scenarios): worst / median over episodes", cols, rows)
 
 
 def print_tables(
@@ -142,13 +148,14 @@ def print_tables(
     summary: Mapping[str, SuiteSummary],
     n_suite: int,
     file: TextIO | None = None,
+    suite: str = "Randomised suite",
 ) -> None:
     """Print both tables (to ``file``, default standard output)."""
     out = sys.stdout if file is None else file
     if paper:
         print(paper_table(paper).render(), file=out)
     if summary:
-        print(suite_table(summary, n_suite).render(), file=out)
+        print(suite_table(summary, n_suite, suite).render(), file=out)
 
 
 # ------------------------------------------------------------------------------- files

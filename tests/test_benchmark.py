@@ -24,9 +24,12 @@ from benchmarks.controllers import (
     select_controllers,
 )
 from benchmarks.metrics import (
+    AHEAD_TOLERANCE,
     FINISH_RADIUS,
+    STUCK_SPEED,
     ControlLog,
     episode_metrics,
+    stuck_mask,
     summarize,
 )
 from benchmarks.runner import Job, run_episode, run_job
@@ -125,6 +128,61 @@ def test_collision_finish_and_substep_minimum() -> None:
     sub[7] = -0.25
     m2 = episode_metrics(far, ControlLog(), goal=(0.0, 25.0), d_min=sub)
     assert m2.collision and m2.min_d == -0.25 and m2.t_min_d == 7.0
+
+
+def _stuck_case(
+    speed: float, lead: float, psi_d: float = 0.0, n: int = 21, goal: tuple = (1e4, 0.0)
+) -> tuple:
+    """A ferry at rest at the origin (or moving at ``speed`` over ground, body frame) with
+    its reference point ``lead`` metres ahead along the path tangent psi_d."""
+    t = np.arange(float(n))
+    tangent = np.array([math.cos(psi_d), math.sin(psi_d)])
+    pos = np.zeros((n, 2))
+    h = _history(t, pos, pos + lead * tangent, psi=psi_d, psi_d=psi_d, nu=(0.0, speed, 0.0))
+    return h, episode_metrics(h, ControlLog(), goal=goal)
+
+
+def test_time_stuck_counts_a_stop_with_the_reference_ahead() -> None:
+    # at rest, reference 30 m ahead along a path heading 120 deg: stuck all 20 s
+    h, m = _stuck_case(0.0, 30.0, psi_d=math.radians(120.0))
+    assert stuck_mask(h).all()
+    assert m.t_stuck == pytest.approx(20.0) and m.t_stuck_max == pytest.approx(20.0)
+    # sway over ground just below the threshold is still stuck; at it, moving
+    assert _stuck_case(0.99 * STUCK_SPEED, 30.0)[1].t_stuck == pytest.approx(20.0)
+    assert _stuck_case(STUCK_SPEED, 30.0)[1].t_stuck == 0.0
+    assert _stuck_case(1.0, 30.0)[1].t_stuck == 0.0  # moving: not stuck
+
+
+def test_time_stuck_needs_the_reference_ahead_along_the_path() -> None:
+    # the reference behind the ferry (waiting for it) or within the tolerance: not stuck
+    assert _stuck_case(0.0, -30.0)[1].t_stuck == 0.0
+    assert _stuck_case(0.0, 0.9 * AHEAD_TOLERANCE)[1].t_stuck == 0.0
+    assert _stuck_case(0.0, 1.1 * AHEAD_TOLERANCE)[1].t_stuck == pytest.approx(20.0)
+    # a reference 30 m abeam (lateral offset, no along-path lead): not stuck
+    t = np.arange(11.0)
+    h = _history(t, np.zeros((11, 2)), np.tile([0.0, 30.0], (11, 1)))  # psi_d = 0: North
+    assert not stuck_mask(h).any()
+    # station keeping at the goal after finishing is not stuck
+    assert _stuck_case(0.0, 5.0, goal=(0.0, 0.0))[1].t_stuck == 0.0
+
+
+def test_time_stuck_total_and_longest_stretch() -> None:
+    # stuck on [2, 5) s and [8, 15) s: 3 + 7 s in all, 7 s the longest
+    t = np.arange(21.0)
+    moving = np.ones(21, dtype=bool)
+    moving[2:5] = moving[8:15] = False
+    s = np.zeros((21, 13))
+    s[:, 3] = np.where(moving, 1.0, 0.0)
+    eta_d = np.zeros((21, 3, 3))
+    eta_d[:, 0, 0] = 50.0  # 50 m ahead, path North
+    h = History(t=t, state=s, eta_d=eta_d, distances=np.full((21, 1), 10.0),
+                cost=np.zeros(21), reward=np.zeros(21), action=np.full((21, 4), np.nan),
+                obstacles=np.array([[1e3, 0.0, 1.0]]))  # fmt: skip
+    m = episode_metrics(h, ControlLog(), goal=(1e4, 0.0))
+    assert m.t_stuck == pytest.approx(10.0) and m.t_stuck_max == pytest.approx(7.0)
+    runs = [m, _stuck_case(1.0, 30.0)[1], _stuck_case(0.0, 30.0)[1]]
+    summ = summarize("x", runs)
+    assert (summ.t_stuck_worst, summ.t_stuck_median, summ.stuck_episodes) == (20.0, 10.0, 2)
 
 
 def test_summary_over_episodes() -> None:
