@@ -302,7 +302,8 @@ def test_cost_config_trains_with_the_penalty_outside_the_monitor(tmp_path: Path)
     ("overrides", "match"),
     [
         (["algo=sac"], r"algo must be one of \['ppo', 'ppo_lagrangian'\], got 'sac'"),
-        (["cost_penalty=-2"], r"cost_penalty must be a finite number >= 0, got -2"),
+        (["env_wrapper.cost_penalty=-2"], r"cost_penalty must be a finite number >= 0, got -2"),
+        (["cost_penalty=1"], r"unknown hyperparameter 'cost_penalty'"),
         (["lagrangian.cost_limit=1"], r"lagrangian is set but algo is 'ppo'"),
         (["policy_kwargs.cost_net_arch=[8]"],
          r"unknown policy_kwargs key\(s\) \['cost_net_arch'\]"),
@@ -336,7 +337,10 @@ def test_shipped_configs_validate() -> None:
         base = config_from_args(build_parser().parse_args([]))
         assert cfg.algo == algo and cfg.cost_penalty == penalty and cfg.env.robust is None
         # same env (but the shield), budget and PPO arguments as the shielded ppo.yml
-        assert cfg.env.replace(robust="full+lag") == base.env.replace(intervention_penalty=0.0)
+        assert cfg.env.cost_penalty == penalty  # the one place of the setting
+        assert cfg.env.replace(robust="full+lag", cost_penalty=0.0) == base.env.replace(
+            intervention_penalty=0.0
+        )
         assert cfg.n_timesteps == base.n_timesteps and cfg.n_envs == base.n_envs
         assert {k: v for k, v in cfg.ppo.items() if k != "policy_kwargs"} == {
             k: v for k, v in base.ppo.items() if k != "policy_kwargs"

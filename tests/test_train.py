@@ -484,3 +484,53 @@ def test_training_obstacle_count() -> None:
     for bad in (0, 1.5, True):
         with pytest.raises(ConfigError, match="obstacles"):
             EnvSettings(obstacles=bad)
+
+
+# ------------------------------------------------------------------ the held-out suite
+def _documented_seeds() -> tuple[set[int], set[int]]:
+    """(training seeds, benchmark suite seeds) that the docs' commands, the trainer's default
+    and the shipped agent's record use."""
+    import re
+
+    text = "\n".join(
+        p.read_text(encoding="utf-8")
+        for p in (ROOT / "README.md", ROOT / "train" / "README.md", *ROOT.glob("docs/*.md"))
+    )
+    train_seeds = {int(build_parser().parse_args([]).seed), int(load_metadata(SHIPPED)["seed"])}
+    bench_seeds = {0}  # benchmark.py's default --seed
+    for line in text.splitlines():
+        if "benchmark" in line and "--seed" in line:
+            bench_seeds |= {int(s) for s in re.findall(r"--seed (\d+)", line)}
+        elif "python -m train" in line:
+            train_seeds |= {int(s) for s in re.findall(r"--seed (\d+)", line)}
+            for group in re.findall(r"--seeds((?: \d+)+)", line):
+                train_seeds |= {int(s) for s in group.split()}
+    return train_seeds, bench_seeds
+
+
+def test_heldout_seeds_are_in_no_training_config() -> None:
+    from benchmarks.suite import HELDOUT, HELDOUT_SEED
+
+    train_seeds, bench_seeds = _documented_seeds()
+    assert {0, 1, 2} <= train_seeds and {0, 1} <= bench_seeds  # the parse found the docs' seeds
+    assert HELDOUT.seed == HELDOUT_SEED
+    assert HELDOUT_SEED not in bench_seeds  # not the suites the agent was selected on
+    for yml in sorted((ROOT / "train" / "hyperparams").glob("*.yml")):
+        for seed in sorted(train_seeds):
+            cfg = args("--hyperparams-file", str(yml), "--seed", str(seed))
+            env_seeds = cfg.env_seeds()  # training envs and the evaluation env
+            assert len(env_seeds) == cfg.n_envs + 1 and env_seeds[0] == seed
+            assert HELDOUT_SEED not in env_seeds, (yml.name, seed)
+
+
+def test_trainer_refuses_the_heldout_seed() -> None:
+    from benchmarks.suite import HELDOUT_SEED
+    from train.config import EVAL_SEED_OFFSET
+
+    n_envs = args().n_envs
+    for seed in (HELDOUT_SEED, HELDOUT_SEED - (n_envs - 1), HELDOUT_SEED - EVAL_SEED_OFFSET):
+        with pytest.raises(
+            ConfigError, match=rf"seed {seed} would seed an env with {HELDOUT_SEED}"
+        ):
+            args("--seed", str(seed))
+    args("--seed", str(HELDOUT_SEED - n_envs))  # the envs just below it: allowed

@@ -457,7 +457,7 @@ def train(cfg: TrainConfig, command: str | None = None, verbose: int = 1,
         cbs: list[Any] = [safety, EpisodeLog(paths.log_dir / EPISODES_FILE)]
         if paths.eval_dir is not None and paths.best_dir is not None:
             # the paper's benchmark scenario, shielded like training (no randomisation)
-            eval_env = make_vec(cfg, 1, cfg.seed + 10_000, training=False, vec_env="dummy")
+            eval_env = make_vec(cfg, 1, cfg.env_seeds()[-1], training=False, vec_env="dummy")
             cbs.append(EvalCallback(
                 eval_env, n_eval_episodes=cfg.n_eval_episodes,
                 eval_freq=max(cfg.eval_freq // cfg.n_envs, 1), log_path=str(paths.eval_dir),

@@ -6,11 +6,16 @@ The file (``train/hyperparams/ppo.yml`` by default) maps an env id to a block wi
 use dotted keys and YAML values: ``learning_rate=1e-4``, ``env_wrapper.action_repeat=5``,
 ``policy_kwargs.net_arch=[32,32]``.
 
-Three more top-level keys choose the safe-RL method: ``algo`` (:data:`ALGOS`: ``ppo``, or
-``ppo_lagrangian`` for :class:`train.lagrangian.PPOLagrangian`), ``lagrangian`` (its
+Two more top-level keys choose the safe-RL method: ``algo`` (:data:`ALGOS`: ``ppo``, or
+``ppo_lagrangian`` for :class:`train.lagrangian.PPOLagrangian`) and ``lagrangian`` (its
 multiplier's settings, :class:`train.multiplier.LagrangeSettings`; only with
-``ppo_lagrangian``) and ``cost_penalty`` (the weight of the collision cost subtracted from
-the training reward, :class:`train.cost.CostPenalty`; 0: off).
+``ppo_lagrangian``); the collision cost in the reward is ``env_wrapper.cost_penalty``
+(:class:`train.envs.EnvSettings`, :class:`train.cost.CostPenalty`; 0: off).
+
+The env seeds of a run are ``seed`` ... ``seed + n_envs - 1`` (the training envs) and
+``seed +`` :data:`EVAL_SEED_OFFSET` (the evaluation env); none may be the held-out suite's
+generator seed (:data:`benchmarks.suite.HELDOUT_SEED`, the final test that no training run
+may see).
 
 A :class:`TrainConfig` is checked when it is made, before any env is built: the type and range
 of every PPO argument (:func:`check_ppo`), and ``policy`` / ``policy_kwargs`` against SB3's
@@ -37,6 +42,7 @@ __all__ = [
     "ACTIVATIONS",
     "ALGOS",
     "DEFAULT_HYPERPARAMS",
+    "EVAL_SEED_OFFSET",
     "MAX_ENVS",
     "MAX_POLICY_LAYERS",
     "MAX_POLICY_WEIGHTS",
@@ -63,8 +69,11 @@ PPO_KEYS = frozenset(
      "use_sde", "sde_sample_freq", "target_kl", "policy_kwargs"}
 )  # fmt: skip
 _TOP_KEYS = PPO_KEYS | {
-    "n_envs", "n_timesteps", "policy", "env_wrapper", "algo", "lagrangian", "cost_penalty",
+    "n_envs", "n_timesteps", "policy", "env_wrapper", "algo", "lagrangian",
 }  # fmt: skip
+
+#: The evaluation env of a run is seeded seed + EVAL_SEED_OFFSET (train.cli).
+EVAL_SEED_OFFSET = 10_000
 
 #: The training algorithms by name (``algo``): SB3's PPO, and PPO-Lagrangian on it.
 ALGOS = ("ppo", "ppo_lagrangian")
@@ -461,10 +470,18 @@ class TrainConfig:
     resume: str | None = None
     algo: str = "ppo"
     lagrangian: Any = None  # train.multiplier.LagrangeSettings with algo "ppo_lagrangian"
-    cost_penalty: float = 0.0
 
     def __post_init__(self) -> None:
         self.validate()
+
+    @property
+    def cost_penalty(self) -> float:
+        """The collision cost's weight in the training reward (``env.cost_penalty``)."""
+        return float(self.env.cost_penalty)
+
+    def env_seeds(self) -> list[int]:
+        """The seeds of the run's envs: training envs, then the evaluation env."""
+        return [*range(self.seed, self.seed + self.n_envs), self.seed + EVAL_SEED_OFFSET]
 
     @classmethod
     def from_hyperparams(cls, hp: Mapping[str, Any], env_id: str = "ASVFerry-v0",
@@ -510,7 +527,6 @@ class TrainConfig:
             ppo={k: v for k, v in hp.items() if k in PPO_KEYS},
             algo=algo,
             lagrangian=lagrangian,
-            cost_penalty=hp.get("cost_penalty", 0.0),
             **run,
         )
 
@@ -545,9 +561,16 @@ class TrainConfig:
                 )
         elif self.lagrangian is not None:
             raise ConfigError(f"lagrangian is set but algo is {_show(self.algo)}")
-        _non_negative("cost_penalty", self.cost_penalty)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"seed must be an int >= 0, got {_show(self.seed)}")
+        from benchmarks.suite import HELDOUT_SEED
+
+        if HELDOUT_SEED in self.env_seeds():
+            raise ConfigError(
+                f"seed {self.seed} would seed an env with {HELDOUT_SEED}, the held-out "
+                f"suite's seed (env seeds seed .. seed + n_envs - 1 and seed + "
+                f"{EVAL_SEED_OFFSET}); expected another seed"
+            )
         if self.vec_env not in ("dummy", "subproc"):
             raise ConfigError(f"vec_env must be 'dummy' or 'subproc', got {_show(self.vec_env)}")
         for name in ("eval_freq", "checkpoint_freq", "n_eval_episodes"):

@@ -145,6 +145,11 @@ class EnvSettings:
       obstacle, each placed by the randomisation); None keeps the scenario's.
     - ``randomization``: the YAML mapping of :func:`parse_randomization`, or None.
     - ``intervention_penalty``: lambda of :class:`train.wrappers.SafetyInfo` (>= 0).
+    - ``cost_penalty``: (training only) the weight of the collision cost subtracted from the
+      training reward, per physics step with some d_j < 0 (:class:`train.cost.CostPenalty`,
+      >= 0; 0: off). The trainer applies it outside SB3's ``Monitor``
+      (:func:`train.cli.make_vec`), so the logged return is without it; :func:`make_env`
+      itself does not.
     - ``reward_scale``: factor on the agent-step reward; None means 1 / action_repeat.
     - ``tracking_bonus``, ``tracking_scale``: weight and scale (m) of
       :class:`train.wrappers.TrackingBonus` (0: off).
@@ -169,6 +174,7 @@ class EnvSettings:
     obstacles: int | None = None
     randomization: dict[str, Any] | None = field(default=None)
     intervention_penalty: float = 0.0
+    cost_penalty: float = 0.0
     reward_scale: float | None = None
     tracking_bonus: float = 0.0
     tracking_scale: float = 50.0
@@ -219,6 +225,11 @@ class EnvSettings:
             raise ConfigError(f"intervention_penalty must be >= 0, got {p!r}")
         if self.robust is None and p > 0.0:
             raise ConfigError("intervention_penalty needs the shield (it is 0 without one)")
+        c = self.cost_penalty
+        if isinstance(c, (bool, np.ndarray)) or not isinstance(c, (int, float, np.floating)):
+            raise ConfigError(f"cost_penalty must be a finite number >= 0, got {show(c)}")
+        if not math.isfinite(float(c)) or float(c) < 0.0:
+            raise ConfigError(f"cost_penalty must be a finite number >= 0, got {show(c)}")
         if not isinstance(self.fused, (bool, np.bool_)):
             raise ConfigError(f"fused must be true or false, got {show(self.fused)}")
         if not isinstance(self.shield_report, (bool, np.bool_)):

@@ -1,13 +1,12 @@
 # Plain PPO with the collision cost in the reward (fixed weight), unshielded: the baseline a
 # user would pick instead of the shield. The ppo.yml settings (same env, budget and seeds), no
-# shield, and cost_penalty: the reward loses cost_penalty per physics step (0.01 s) with some
-# obstacle distance d_j < 0 (train.cost.CostPenalty; an agent step's reward is at most ~3).
+# shield, and env_wrapper.cost_penalty: the reward loses cost_penalty per physics step (0.01 s)
+# with some obstacle distance d_j < 0 (train.cost.CostPenalty; an agent step's reward is at most ~3).
 #   python -m train --hyperparams-file train/hyperparams/ppo_cost.yml --log-dir runs/ppo_cost
 ASVFerry-v0:
   n_envs: 4
   n_timesteps: 2200000   # 20 min on 2 cores (the shipped agent: 1,219 s)
   policy: MlpPolicy
-  cost_penalty: 1.0      # reward per physics step in collision (not tuned)
   n_steps: 1024          # per env: 4 x 1024 = 4096 agent steps (410 s of ferry time) a rollout
   batch_size: 256
   n_epochs: 10
@@ -24,6 +23,7 @@ ASVFerry-v0:
     log_std_init: -1.0
   env_wrapper:
     robust: null           # no shield: the method itself has to avoid the obstacles
+    cost_penalty: 1.0      # reward per physics step in collision (not tuned)
     action_repeat: 10      # one decision per 0.1 s; the shield still filters every 0.01 s
     actions: residual      # body force (X, Y, N) added to a PID tracking law's, per decision
     obstacles: 3           # obstacles per training episode, each placed by the randomisation
