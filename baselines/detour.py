@@ -11,11 +11,15 @@ the nominal's goal that must go around.
 :class:`baselines.dp_allocation.DPAllocation`) and changes only the reference eta_d it
 passes on, never the command (the shield stays the only safety layer):
 
-- **blocked**: the straight segment from the ferry p to its reference point p_d passes
+- **blocked**: the straight segment from the ferry p to the preview point
+  p_d + :attr:`DetourParams.preview` (cos psi_d, sin psi_d) (the reference point moved on
+  along the path tangent, so that a detour starts before the shield has to brake) passes
   within r_j + :attr:`DetourParams.margin` of an obstacle centre c_j (whose centre is within
   :attr:`DetourParams.lookahead` of the ferry); of several, the first along the segment.
   Once blocked by obstacle j the detour holds until the segment clears r_j + margin +
-  :attr:`DetourParams.release` (hysteresis, no chattering at the boundary).
+  :attr:`DetourParams.release` (hysteresis, no chattering at the boundary). The margin
+  should be at least the distance the shield's robust barrier keeps at speed (about 9 m for
+  "full+lag" at 1 m/s), or the shield fights the detour.
 - **side**: chosen once when the detour starts and kept: the side of the line through c_j
   along the segment on which the ferry already is (the shorter way round); a ferry exactly
   behind the centre turns to port. The side the current pushes to would be better still, but
@@ -48,20 +52,22 @@ __all__ = ["DetourParams", "DetourPolicy", "detour_reference"]
 class DetourParams:
     """Settings of :class:`DetourPolicy` (lengths in m, angles in rad)."""
 
-    margin: float = 5.0  # m, clearance of the detour circle beyond r_obs
+    margin: float = 15.0  # m, clearance of the detour circle beyond r_obs
+    preview: float = 30.0  # m, the blocking test looks this far beyond p_d along the path
     release: float = 3.0  # m, extra clearance of the segment that ends a detour
     lead: float = math.radians(20.0)  # rad, detour point beyond the tangent point
     carrot: float = 8.0  # m, largest distance of the passed-on reference point from the ferry
     lookahead: float = 80.0  # m, obstacles with centres farther from the ferry are ignored
 
     def __post_init__(self) -> None:
-        for name in ("margin", "release", "lead", "carrot", "lookahead"):
+        for name in ("margin", "preview", "release", "lead", "carrot", "lookahead"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ParameterError(f"detour {name} must be a finite number, got {v!r}")
-        if self.margin < 0.0 or self.release < 0.0:
+        if min(self.margin, self.preview, self.release) < 0.0:
             raise ParameterError(
-                f"detour margin and release must be >= 0 m, got {self.margin!r}, {self.release!r}"
+                f"detour margin, preview and release must be >= 0 m, got {self.margin!r}, "
+                f"{self.preview!r}, {self.release!r}"
             )
         if not 0.0 <= self.lead < math.pi / 2:
             raise ParameterError(f"detour lead must be in [0, pi/2) rad, got {self.lead!r}")
@@ -93,7 +99,8 @@ def detour_reference(
     (13,) with reference ``eta_d`` (3, 3) and obstacle rows (n, 3) (x, y, r_obs m); ``active``
     and ``side`` are the previous call's (see the module docstring)."""
     p = s[0:2]
-    p_d = eta_d[0, 0:2]
+    psi_d = eta_d[0, 2]
+    p_d = eta_d[0, 0:2] + params.preview * np.array([math.cos(psi_d), math.sin(psi_d)])
     hit, first = -1, math.inf
     for j in range(obstacles.shape[0]):
         c, r = obstacles[j, 0:2], obstacles[j, 2]
