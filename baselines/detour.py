@@ -18,8 +18,8 @@ passes on, never the command (the shield stays the only safety layer):
   :attr:`DetourParams.lookahead` of the ferry); of several, the first along the segment.
   Once blocked by obstacle j the detour holds until the segment clears r_j + margin +
   :attr:`DetourParams.release` (hysteresis, no chattering at the boundary). The margin
-  should be at least the distance the shield's robust barrier keeps at speed (about 9 m for
-  "full+lag" at 1 m/s), or the shield fights the detour.
+  must exceed the stand-off the shield's robust barrier keeps (the "full+lag" shield held
+  a DP law pushing at an obstacle at d = 9-10 m), or the shield fights the detour.
 - **side**: chosen once when the detour starts and kept: the side of the line through c_j
   along the segment on which the ferry already is (the shorter way round); a ferry exactly
   behind the centre turns to port. The side the current pushes to would be better still, but

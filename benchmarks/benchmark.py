@@ -172,7 +172,7 @@ def _parser() -> argparse.ArgumentParser:
         "--heldout",
         action="store_true",
         help=f"the held-out suite ({HELDOUT.size} scenarios, seed {HELDOUT.seed}) instead of "
-        "the randomised one (not with --suite-size or --seed)",
+        "the randomised one (not with --seed; --suite-size N: its first N)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -183,9 +183,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Parse and validate the command line (argparse errors exit with status 2)."""
     parser = _parser()
     args = parser.parse_args(argv)
-    if args.heldout and (args.suite_size is not None or args.seed != 0):
-        parser.error("--heldout is a fixed suite: give neither --suite-size nor --seed")
-    if args.heldout:
+    if args.heldout and args.seed != 0:
+        parser.error("--heldout is drawn with its own fixed seed: give no --seed")
+    if args.heldout and args.suite_size is not None and args.suite_size > HELDOUT.size:
+        parser.error(f"--heldout has {HELDOUT.size} scenarios, got --suite-size {args.suite_size}")
+    if args.heldout and args.suite_size is None:
         args.suite_size = HELDOUT.size
     if args.suite_size is None:
         args.suite_size = QUICK_SUITE_SIZE if args.quick else DEFAULT_SUITE_SIZE
@@ -260,7 +262,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         logger.error("no controller left to run (skipped: %s)", ", ".join(skipped))
         return 2
     if args.heldout:
-        cases = [paper_case(args.duration), *heldout_cases(args.duration)]
+        cases = [paper_case(args.duration), *heldout_cases(args.duration)[: args.suite_size]]
     else:
         cases = make_cases(args.suite_size, args.seed, args.duration)
     jobs = _jobs(specs, cases, args.seed, args.agent)

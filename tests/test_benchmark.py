@@ -35,8 +35,10 @@ from benchmarks.metrics import (
 from benchmarks.runner import Job, run_episode, run_job
 from benchmarks.suite import (
     CURRENT_SPEED_MAX,
+    HELDOUT,
     OBSTACLE_OFFSET,
     OBSTACLE_S,
+    heldout_cases,
     make_cases,
     paper_case,
     suite_cases,
@@ -247,6 +249,47 @@ def test_suite_is_seeded_prefix_stable_and_in_range() -> None:
     assert all(x.scenario.duration == 30.0 for x in cases)
 
 
+def test_heldout_suite_is_fixed_varied_and_apart_from_the_random_suite() -> None:
+    cases = heldout_cases()
+    assert len(cases) == HELDOUT.size >= 32
+    assert [c.name for c in cases[:2]] == ["heldout-000", "heldout-001"]
+    assert [c.describe() for c in cases] == [c.describe() for c in heldout_cases()]
+    assert all(c.scenario.duration == 480.0 for c in cases)
+    U = np.array([c.scenario.U_c for c in cases])
+    beta = np.array([c.describe()["beta_c_deg"] for c in cases])
+    assert U.min() >= 0.0 and U.max() <= CURRENT_SPEED_MAX
+    assert U.min() < 0.2 * CURRENT_SPEED_MAX and U.max() > 0.8 * CURRENT_SPEED_MAX
+    assert np.all((beta >= 0.0) & (beta < 360.0))
+    assert len(np.unique((beta // 90).astype(int))) == 4  # every quadrant of directions
+    counts = [len(c.scenario.obstacles) for c in cases]
+    assert set(counts) == set(HELDOUT.obstacle_counts) == {1, 2, 3}  # several in some
+    on = off = 0
+    lo, hi = HELDOUT.obstacle_s
+    for c in cases:
+        places = c.obstacle_places()
+        thetas = [t for t, _ in places]
+        assert all(lo <= t <= hi for t in thetas)
+        assert np.all(np.diff(thetas) >= HELDOUT.obstacle_gap - 1e-6)  # centres apart
+        for (_, offset), o in zip(places, c.scenario.obstacles, strict=True):
+            assert HELDOUT.obstacle_offset[0] <= offset <= HELDOUT.obstacle_offset[1]
+            on += abs(offset) < o.radius  # blocks the path
+            off += abs(offset) >= o.radius  # beside it
+        d = c.describe()
+        assert d["obstacles"] == len(places) and 0 <= d["obstacles_on_path"] <= len(places)
+    assert on >= 10 and off >= 10
+    # not the random suite of any benchmark seed used for model selection
+    for seed in (0, 1):
+        random = {c.describe()["obstacle_x_m"] for c in suite_cases(HELDOUT.size, seed)}
+        assert random.isdisjoint({c.describe()["obstacle_x_m"] for c in cases})
+
+
+def test_heldout_flag() -> None:
+    a = benchmark.parse_args(["--heldout"])
+    assert a.heldout and a.suite_size == HELDOUT.size
+    assert benchmark.parse_args(["--heldout", "--suite-size", "3"]).suite_size == 3  # a prefix
+    assert not benchmark.parse_args([]).heldout
+
+
 # ----------------------------------------------------------------------------- controllers
 def test_controller_names_and_selection() -> None:
     expected = {
@@ -333,6 +376,8 @@ def test_one_episode_counts_shield_steps_and_solves() -> None:
         (["--controllers", "lqr"], "unknown controller 'lqr'"),
         (["--controllers", ","], "at least one name"),
         (["--bogus"], "unrecognized arguments"),
+        (["--heldout", "--seed", "3"], "give no --seed"),
+        (["--heldout", "--suite-size", "33"], "has 32 scenarios, got --suite-size 33"),
     ],
 )
 def test_bad_flags_are_rejected(
@@ -402,6 +447,24 @@ def test_end_to_end_tiny_run(
                if e["controller"] == "clf-cbf-qp/paper" and e["case"] == "suite-000")  # fmt: skip
     assert par["pos_rmse"] == pytest.approx(serial.pos_rmse, rel=1e-12)
     assert par["min_h"] == pytest.approx(serial.min_h, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_heldout_tiny_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--heldout", "--suite-size", "4", "--duration", "3", "--workers", "1",
+            "--no-progress", "--no-plots", "--out", str(tmp_path),
+            "--controllers", "clf-cbf-qp/full+lag", "shield(full+lag)+dp-allocation"]  # fmt: skip
+    assert benchmark.main(argv) == 0
+    assert "Held-out suite (4 scenarios)" in capsys.readouterr().out
+    with (tmp_path / "episodes.csv").open() as fh:
+        eps = list(csv.DictReader(fh))
+    cases = {r["case"]: r for r in eps}
+    assert list(cases) == ["paper", "heldout-000", "heldout-001", "heldout-002", "heldout-003"]
+    want = {c.name: len(c.scenario.obstacles) for c in heldout_cases()[:4]}
+    assert all(int(cases[k]["obstacles"]) == n for k, n in want.items())
+    assert all(r["t_stuck"] != "" for r in eps)
+    data = json.loads((tmp_path / "benchmark.json").read_text())
+    assert data["suite"]["heldout"] and data["suite"]["heldout_suite"]["seed"] == HELDOUT.seed
 
 
 def test_only_unavailable_rows_exit_2(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
