@@ -14,8 +14,10 @@ passes on, never the command (the shield stays the only safety layer):
 - **blocked**: the straight segment from the ferry p to the preview point
   p_d + :attr:`DetourParams.preview` (cos psi_d, sin psi_d) (the reference point moved on
   along the path tangent, so that a detour starts before the shield has to brake) passes
-  within r_j + :attr:`DetourParams.margin` of an obstacle centre c_j (whose centre is within
-  :attr:`DetourParams.lookahead` of the ferry); of several, the first along the segment.
+  within r_j + :attr:`DetourParams.margin` of an obstacle centre c_j that lies ahead along
+  the segment ((c_j - p) . (p_d - p) > 0: an obstacle abeam or behind has been passed) and
+  within :attr:`DetourParams.lookahead` of the ferry; of several, the first along the
+  segment.
   Once blocked by obstacle j the detour holds until the segment clears r_j + margin +
   :attr:`DetourParams.release` (hysteresis, no chattering at the boundary). The margin
   must exceed the stand-off the shield's robust barrier keeps (the "full+lag" shield held
@@ -106,6 +108,8 @@ def detour_reference(
         c, r = obstacles[j, 0:2], obstacles[j, 2]
         if math.hypot(*(c - p)) > params.lookahead + r:
             continue
+        if float((c - p) @ (p_d - p)) <= 0.0:
+            continue  # abeam or behind: passed, or not in the way
         gap, along = _clearance(p, p_d, c)
         limit = r + params.margin + (params.release if j == active else 0.0)
         if gap < limit and along < first:

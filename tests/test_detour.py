@@ -81,6 +81,11 @@ def test_preview_and_hysteresis() -> None:
     assert detour_reference(s, eta_d, OBSTACLE, NO_PREVIEW)[1] == -1
     held = detour_reference(s, eta_d, OBSTACLE, NO_PREVIEW, active=0, side=-1.0)
     assert held[1] == 0 and held[2] == -1.0  # the side is kept
+    # once the centre is abeam or behind, a running detour ends even within the release gap
+    s, eta_d = _state(5.0, 28.0), _ref(40.0, 28.0)
+    assert detour_reference(s, eta_d, OBSTACLE, NO_PREVIEW, active=0, side=-1.0)[1] == -1
+    s, eta_d = _state(-5.0, 28.0), _ref(40.0, 28.0)  # 5 m short of abeam: still held
+    assert detour_reference(s, eta_d, OBSTACLE, NO_PREVIEW, active=0, side=-1.0)[1] == 0
     far = detour_reference(_state(-300.0, 0.0), _ref(30.0, 0.0), OBSTACLE, NO_PREVIEW)
     assert far[1] == -1  # beyond the lookahead
 
