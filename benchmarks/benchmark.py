@@ -8,12 +8,15 @@ Usage::
     python benchmarks/benchmark.py --controllers 'clf-cbf-qp/*' 'shield(full)+clf-qp'
     python benchmarks/benchmark.py --backend ray --address auto   # on a Ray cluster
     python benchmarks/benchmark.py --resume                       # after an interrupt
+    python benchmarks/benchmark.py --heldout --controllers 'clf-cbf-qp/full+lag'
 
 Runs each selected controller (:mod:`benchmarks.controllers`) on the fixed paper scenario
-and on ``--suite-size`` randomised scenarios (:mod:`benchmarks.suite`), episodes in parallel
-over ``--workers`` processes or Ray tasks (``--backend ray``, on a new local instance or the
-cluster of ``--address``: :mod:`benchmarks.backend`; the same table either way); computes the
-metrics of
+and on ``--suite-size`` randomised scenarios (:mod:`benchmarks.suite`), or with
+``--heldout`` on the 32 scenarios of the held-out suite (``benchmarks.suite.HELDOUT``: seeds
+never used in training or model selection; 1-3 obstacles on and off the path), episodes in
+parallel over ``--workers`` processes or Ray tasks (``--backend ray``, on a new local
+instance or the cluster of ``--address``: :mod:`benchmarks.backend`; the same table either
+way); computes the metrics of
 :mod:`benchmarks.metrics`; prints two tables and writes to ``--out`` (default ``results/``):
 ``benchmark.csv`` (one row per controller: suite summary and paper episode), ``episodes.csv``
 (one row per episode), the plots ``tracks_paper.png``, ``barrier_paper.png``,
@@ -36,6 +39,7 @@ joined.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import os
 import sys
@@ -73,10 +77,13 @@ from benchmarks.runner import EpisodeResult, Job, run_jobs
 from benchmarks.suite import (
     CURRENT_SPEED_MAX,
     EPISODE_DURATION,
+    HELDOUT,
     OBSTACLE_OFFSET,
     OBSTACLE_S,
     Case,
+    heldout_cases,
     make_cases,
+    paper_case,
 )
 
 __all__ = [
@@ -181,6 +188,12 @@ def _parser() -> argparse.ArgumentParser:
         help=f"smoke run: {QUICK_SUITE_SIZE} scenarios of {QUICK_DURATION:g} s "
         "(explicit --suite-size / --duration win)",
     )
+    p.add_argument(
+        "--heldout",
+        action="store_true",
+        help=f"the held-out suite ({HELDOUT.size} scenarios, seed {HELDOUT.seed}) instead of "
+        "the randomised one (not with --seed; --suite-size N: its first N)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     return p  # fmt: skip
@@ -190,6 +203,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """Parse and validate the command line (argparse errors exit with status 2)."""
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.heldout and args.seed != 0:
+        parser.error("--heldout is drawn with its own fixed seed: give no --seed")
+    if args.heldout and args.suite_size is not None and args.suite_size > HELDOUT.size:
+        parser.error(f"--heldout has {HELDOUT.size} scenarios, got --suite-size {args.suite_size}")
+    if args.heldout and args.suite_size is None:
+        args.suite_size = HELDOUT.size
     if args.suite_size is None:
         args.suite_size = QUICK_SUITE_SIZE if args.quick else DEFAULT_SUITE_SIZE
     if args.duration is None:
@@ -263,7 +282,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not specs:
         logger.error("no controller left to run (skipped: %s)", ", ".join(skipped))
         return 2
-    cases = make_cases(args.suite_size, args.seed, args.duration)
+    if args.heldout:
+        cases = [paper_case(args.duration), *heldout_cases(args.duration)[: args.suite_size]]
+    else:
+        cases = make_cases(args.suite_size, args.seed, args.duration)
     jobs = _jobs(specs, cases, args.seed, args.agent)
     where = f"{args.workers} workers" if args.address is None else f"Ray at {args.address}"
     logger.info(
@@ -276,7 +298,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for r in failed:
         logger.error("episode %s on %s failed:\n%s", r.controller, r.case, r.error)
 
-    print_tables(paper, summary, args.suite_size)
+    print_tables(paper, summary, args.suite_size,
+                 suite="Held-out suite" if args.heldout else "Randomised suite")  # fmt: skip
     described = {c.name: c.describe() for c in cases}
     ep = [(r.controller, described[r.case], r.metrics) for r in results if r.metrics is not None]
     out = result_set(args.out)
@@ -312,10 +335,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         "skipped": skipped,
         "failed": [{"controller": r.controller, "case": r.case, "error": r.error} for r in failed],
         "suite": {
+            "heldout": args.heldout,
             "U_c_m_s": [0.0, CURRENT_SPEED_MAX],
             "beta_c_deg": [0.0, 360.0],
-            "obstacle_s_m": list(OBSTACLE_S),
-            "obstacle_offset_m": list(OBSTACLE_OFFSET),
+            **(
+                {"heldout_suite": dataclasses.asdict(HELDOUT)}
+                if args.heldout
+                else {"obstacle_s_m": list(OBSTACLE_S), "obstacle_offset_m": list(OBSTACLE_OFFSET)}
+            ),
         },
         "finish_radius_m": FINISH_RADIUS,
     }

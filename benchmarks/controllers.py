@@ -152,8 +152,7 @@ def select_controllers(patterns: Iterable[str] | None) -> list[ControllerSpec]:
         hits = [
             n
             for n, s in CONTROLLERS.items()
-            if n == pat
-            or (fnmatch.fnmatchcase(n, pat) and (not s.opt_in or INVARIANT in pat))
+            if n == pat or (fnmatch.fnmatchcase(n, pat) and (not s.opt_in or INVARIANT in pat))
         ]
         if not hits:
             raise ValueError(

@@ -24,16 +24,21 @@ from benchmarks.controllers import (
     select_controllers,
 )
 from benchmarks.metrics import (
+    AHEAD_TOLERANCE,
     FINISH_RADIUS,
+    STUCK_SPEED,
     ControlLog,
     episode_metrics,
+    stuck_mask,
     summarize,
 )
 from benchmarks.runner import Job, run_episode, run_job
 from benchmarks.suite import (
     CURRENT_SPEED_MAX,
+    HELDOUT,
     OBSTACLE_OFFSET,
     OBSTACLE_S,
+    heldout_cases,
     make_cases,
     paper_case,
     suite_cases,
@@ -127,6 +132,61 @@ def test_collision_finish_and_substep_minimum() -> None:
     assert m2.collision and m2.min_d == -0.25 and m2.t_min_d == 7.0
 
 
+def _stuck_case(
+    speed: float, lead: float, psi_d: float = 0.0, n: int = 21, goal: tuple = (1e4, 0.0)
+) -> tuple:
+    """A ferry at rest at the origin (or moving at ``speed`` over ground, body frame) with
+    its reference point ``lead`` metres ahead along the path tangent psi_d."""
+    t = np.arange(float(n))
+    tangent = np.array([math.cos(psi_d), math.sin(psi_d)])
+    pos = np.zeros((n, 2))
+    h = _history(t, pos, pos + lead * tangent, psi=psi_d, psi_d=psi_d, nu=(0.0, speed, 0.0))
+    return h, episode_metrics(h, ControlLog(), goal=goal)
+
+
+def test_time_stuck_counts_a_stop_with_the_reference_ahead() -> None:
+    # at rest, reference 30 m ahead along a path heading 120 deg: stuck all 20 s
+    h, m = _stuck_case(0.0, 30.0, psi_d=math.radians(120.0))
+    assert stuck_mask(h).all()
+    assert m.t_stuck == pytest.approx(20.0) and m.t_stuck_max == pytest.approx(20.0)
+    # sway over ground just below the threshold is still stuck; at it, moving
+    assert _stuck_case(0.99 * STUCK_SPEED, 30.0)[1].t_stuck == pytest.approx(20.0)
+    assert _stuck_case(STUCK_SPEED, 30.0)[1].t_stuck == 0.0
+    assert _stuck_case(1.0, 30.0)[1].t_stuck == 0.0  # moving: not stuck
+
+
+def test_time_stuck_needs_the_reference_ahead_along_the_path() -> None:
+    # the reference behind the ferry (waiting for it) or within the tolerance: not stuck
+    assert _stuck_case(0.0, -30.0)[1].t_stuck == 0.0
+    assert _stuck_case(0.0, 0.9 * AHEAD_TOLERANCE)[1].t_stuck == 0.0
+    assert _stuck_case(0.0, 1.1 * AHEAD_TOLERANCE)[1].t_stuck == pytest.approx(20.0)
+    # a reference 30 m abeam (lateral offset, no along-path lead): not stuck
+    t = np.arange(11.0)
+    h = _history(t, np.zeros((11, 2)), np.tile([0.0, 30.0], (11, 1)))  # psi_d = 0: North
+    assert not stuck_mask(h).any()
+    # station keeping at the goal after finishing is not stuck
+    assert _stuck_case(0.0, 5.0, goal=(0.0, 0.0))[1].t_stuck == 0.0
+
+
+def test_time_stuck_total_and_longest_stretch() -> None:
+    # stuck on [2, 5) s and [8, 15) s: 3 + 7 s in all, 7 s the longest
+    t = np.arange(21.0)
+    moving = np.ones(21, dtype=bool)
+    moving[2:5] = moving[8:15] = False
+    s = np.zeros((21, 13))
+    s[:, 3] = np.where(moving, 1.0, 0.0)
+    eta_d = np.zeros((21, 3, 3))
+    eta_d[:, 0, 0] = 50.0  # 50 m ahead, path North
+    h = History(t=t, state=s, eta_d=eta_d, distances=np.full((21, 1), 10.0),
+                cost=np.zeros(21), reward=np.zeros(21), action=np.full((21, 4), np.nan),
+                obstacles=np.array([[1e3, 0.0, 1.0]]))  # fmt: skip
+    m = episode_metrics(h, ControlLog(), goal=(1e4, 0.0))
+    assert m.t_stuck == pytest.approx(10.0) and m.t_stuck_max == pytest.approx(7.0)
+    runs = [m, _stuck_case(1.0, 30.0)[1], _stuck_case(0.0, 30.0)[1]]
+    summ = summarize("x", runs)
+    assert (summ.t_stuck_worst, summ.t_stuck_median, summ.stuck_episodes) == (20.0, 10.0, 2)
+
+
 def test_summary_over_episodes() -> None:
     t = np.arange(0.0, 11.0)
     runs = []
@@ -187,6 +247,47 @@ def test_suite_is_seeded_prefix_stable_and_in_range() -> None:
     cases = make_cases(2, 0, duration=30.0)
     assert [x.name for x in cases] == ["paper", "suite-000", "suite-001"]
     assert all(x.scenario.duration == 30.0 for x in cases)
+
+
+def test_heldout_suite_is_fixed_varied_and_apart_from_the_random_suite() -> None:
+    cases = heldout_cases()
+    assert len(cases) == HELDOUT.size >= 32
+    assert [c.name for c in cases[:2]] == ["heldout-000", "heldout-001"]
+    assert [c.describe() for c in cases] == [c.describe() for c in heldout_cases()]
+    assert all(c.scenario.duration == 480.0 for c in cases)
+    U = np.array([c.scenario.U_c for c in cases])
+    beta = np.array([c.describe()["beta_c_deg"] for c in cases])
+    assert U.min() >= 0.0 and U.max() <= CURRENT_SPEED_MAX
+    assert U.min() < 0.2 * CURRENT_SPEED_MAX and U.max() > 0.8 * CURRENT_SPEED_MAX
+    assert np.all((beta >= 0.0) & (beta < 360.0))
+    assert len(np.unique((beta // 90).astype(int))) == 4  # every quadrant of directions
+    counts = [len(c.scenario.obstacles) for c in cases]
+    assert set(counts) == set(HELDOUT.obstacle_counts) == {1, 2, 3}  # several in some
+    on = off = 0
+    lo, hi = HELDOUT.obstacle_s
+    for c in cases:
+        places = c.obstacle_places()
+        thetas = [t for t, _ in places]
+        assert all(lo <= t <= hi for t in thetas)
+        assert np.all(np.diff(thetas) >= HELDOUT.obstacle_gap - 1e-6)  # centres apart
+        for (_, offset), o in zip(places, c.scenario.obstacles, strict=True):
+            assert HELDOUT.obstacle_offset[0] <= offset <= HELDOUT.obstacle_offset[1]
+            on += abs(offset) < o.radius  # blocks the path
+            off += abs(offset) >= o.radius  # beside it
+        d = c.describe()
+        assert d["obstacles"] == len(places) and 0 <= d["obstacles_on_path"] <= len(places)
+    assert on >= 10 and off >= 10
+    # not the random suite of any benchmark seed used for model selection
+    for seed in (0, 1):
+        random = {c.describe()["obstacle_x_m"] for c in suite_cases(HELDOUT.size, seed)}
+        assert random.isdisjoint({c.describe()["obstacle_x_m"] for c in cases})
+
+
+def test_heldout_flag() -> None:
+    a = benchmark.parse_args(["--heldout"])
+    assert a.heldout and a.suite_size == HELDOUT.size
+    assert benchmark.parse_args(["--heldout", "--suite-size", "3"]).suite_size == 3  # a prefix
+    assert not benchmark.parse_args([]).heldout
 
 
 # ----------------------------------------------------------------------------- controllers
@@ -293,6 +394,8 @@ def test_one_episode_counts_shield_steps_and_solves() -> None:
         (["--controllers", "lqr"], "unknown controller 'lqr'"),
         (["--controllers", ","], "at least one name"),
         (["--bogus"], "unrecognized arguments"),
+        (["--heldout", "--seed", "3"], "give no --seed"),
+        (["--heldout", "--suite-size", "33"], "has 32 scenarios, got --suite-size 33"),
     ],
 )
 def test_bad_flags_are_rejected(
@@ -362,6 +465,24 @@ def test_end_to_end_tiny_run(
                if e["controller"] == "clf-cbf-qp/paper" and e["case"] == "suite-000")  # fmt: skip
     assert par["pos_rmse"] == pytest.approx(serial.pos_rmse, rel=1e-12)
     assert par["min_h"] == pytest.approx(serial.min_h, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_heldout_tiny_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--heldout", "--suite-size", "4", "--duration", "3", "--workers", "1",
+            "--no-progress", "--no-plots", "--out", str(tmp_path),
+            "--controllers", "clf-cbf-qp/full+lag", "shield(full+lag)+dp-allocation"]  # fmt: skip
+    assert benchmark.main(argv) == 0
+    assert "Held-out suite (4 scenarios)" in capsys.readouterr().out
+    with (tmp_path / "episodes.csv").open() as fh:
+        eps = list(csv.DictReader(fh))
+    cases = {r["case"]: r for r in eps}
+    assert list(cases) == ["paper", "heldout-000", "heldout-001", "heldout-002", "heldout-003"]
+    want = {c.name: len(c.scenario.obstacles) for c in heldout_cases()[:4]}
+    assert all(int(cases[k]["obstacles"]) == n for k, n in want.items())
+    assert all(r["t_stuck"] != "" for r in eps)
+    data = json.loads((tmp_path / "benchmark.json").read_text())
+    assert data["suite"]["heldout"] and data["suite"]["heldout_suite"]["seed"] == HELDOUT.seed
 
 
 def test_only_unavailable_rows_exit_2(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
