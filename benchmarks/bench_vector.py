@@ -23,16 +23,12 @@ it on Linux), CPU time so that other processes' load on the machine does not cou
 from __future__ import annotations
 
 import os
-import sys
 import time
 from collections.abc import Callable
 
 import numpy as np
 from numba import njit
 from numba.typed import List
-
-if __package__ in (None, ""):  # run as a script: the repository root on the path
-    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import asv_gym  # noqa: F401  (registers ASVFerry-v0)
 from asv_gym.env import advance

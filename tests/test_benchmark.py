@@ -418,7 +418,8 @@ def test_out_must_be_a_directory(tmp_path: Path, capsys: pytest.CaptureFixture[s
 def test_defaults_and_quick() -> None:
     a = benchmark.parse_args([])
     assert a.suite_size == benchmark.DEFAULT_SUITE_SIZE and a.workers >= 1
-    assert a.out == Path("results") and len(a.specs) == len(CONTROLLERS)
+    assert a.out == Path("results")
+    assert len(a.specs) == len([s for s in CONTROLLERS.values() if not s.opt_in])
     q = benchmark.parse_args(["--quick"])
     assert (q.suite_size, q.duration) == (benchmark.QUICK_SUITE_SIZE, benchmark.QUICK_DURATION)
     q2 = benchmark.parse_args(["--quick", "--suite-size", "5", "--controllers", "clf-qp,ppo"])

@@ -161,9 +161,14 @@ def test_a_tune_grid_of_seeds_and_settings_trains_what_the_local_runner_trains(
 
     head = ["--config", "ppo", "--seeds", "3", "--eval-seconds", "1", "--no-plot",
             "--grid", "gamma=0.9", "gamma=0.99"]  # fmt: skip
+    import signal
+
+    sigint = signal.getsignal(signal.SIGINT)
     for kind in ("process", "ray"):
         root = tmp_path / kind
         assert seeds_main([*head, "--root", str(root), "--backend", kind, *TINY_TRAIN]) == 0
+    # Tune's own SIGINT handler does not outlive the run: Ctrl-C still interrupts
+    assert signal.getsignal(signal.SIGINT) is sigint
     runs = sorted(p.relative_to(tmp_path / "ray") for p in (tmp_path / "ray").glob("*/seed_*"))
     assert [str(p) for p in runs] == ["gamma=0.9/seed_3", "gamma=0.99/seed_3"]
     for run in runs:

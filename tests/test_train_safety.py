@@ -73,7 +73,11 @@ class _AfterFirstUpdate(BaseCallback):
             self.steps_at = self.model.num_timesteps
             if self.action == "sigint":
                 os.kill(os.getpid(), signal.SIGINT)
-                time.sleep(5.0)  # the signal interrupts this sleep
+                # Python runs the handler in the main thread at its next check; a signal
+                # that lands on another thread (a library's worker thread, e.g. after a Ray
+                # session in the same process) does not cut a sleep short, so poll
+                for _ in range(100):
+                    time.sleep(0.05)
                 raise AssertionError("SIGINT was not delivered")
             raise RuntimeError("boom")
 

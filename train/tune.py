@@ -12,6 +12,8 @@ node must have this project installed and reach ``root`` (a shared file system o
 from __future__ import annotations
 
 import logging
+import signal
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -79,9 +81,14 @@ def tune_plans(
             failure_config=tune.FailureConfig(max_failures=0),
         ),
     )  # fmt: skip
+    # Tune installs its own SIGINT handler for the run and restores the previous one only
+    # when a SIGINT arrives; put it back, so Ctrl-C interrupts this process afterwards
+    sigint = signal.getsignal(signal.SIGINT)
     try:
         grid = tuner.fit()
     finally:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, sigint)
         if owned:
             ray.shutdown()
     failed = [(r.config, r.error) for r in grid if r.error is not None]
