@@ -41,7 +41,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-import os
 import sys
 import time
 from collections.abc import Sequence
@@ -55,6 +54,7 @@ from benchmarks.cli_args import (
     add_backend_options,
     at_least,
     backend_from_args,
+    cores,
     engine_errors,
     positive,
 )
@@ -119,13 +119,6 @@ def result_set(out: Path) -> ResultSet:
     return ResultSet(out, MANIFEST, SET_FILES)
 
 
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
-
-
 def _parser() -> argparse.ArgumentParser:
     p = OneLineParser(
         prog=PROG,
@@ -149,7 +142,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--workers",
         type=at_least(1),
-        default=_cores(),
+        default=cores(),
         help="worker processes, or CPUs of a local Ray instance (default: the number of "
         "cores, %(default)s)",
     )

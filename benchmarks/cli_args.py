@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -22,6 +23,7 @@ __all__ = [
     "at_least",
     "backend_from_args",
     "check_output",
+    "cores",
     "engine_errors",
     "nonnegative",
     "positive",
@@ -136,3 +138,11 @@ def engine_errors(prog: str) -> Iterator[None]:
     except (BackendError, JournalError) as exc:
         sys.stderr.write(f"{prog}: error: {exc}\n")
         raise SystemExit(2) from None
+
+
+def cores() -> int:
+    """The cores this process may run on (the default worker count of the CLIs)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import os
 import sys
 import time
 from collections.abc import Sequence
@@ -36,6 +35,7 @@ from benchmarks.cli_args import (
     add_backend_options,
     at_least,
     backend_from_args,
+    cores,
     engine_errors,
     positive,
 )
@@ -51,13 +51,6 @@ from safety_filter.errors import SafetyFilterError
 __all__ = ["main", "parse_args"]
 
 logger = logging.getLogger("benchmarks.falsify")
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
 
 
 def _seconds(text: str) -> float:
@@ -87,7 +80,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--mc", type=at_least(0), default=None,
                    help="Monte Carlo episodes (default: the budget)")  # fmt: skip
     p.add_argument("--seed", type=at_least(0), default=0)
-    p.add_argument("--workers", type=at_least(1), default=_cores(),
+    p.add_argument("--workers", type=at_least(1), default=cores(),
                    help="worker processes (default: the usable cores)")  # fmt: skip
     p.add_argument("--horizon", type=_seconds, default=120.0,
                    help="adversarial episode length, s (default 120)")  # fmt: skip
