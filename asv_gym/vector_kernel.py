@@ -16,8 +16,7 @@ from __future__ import annotations
 from numba import njit
 
 from safety_filter.qp_arrays import buffer_views
-from safety_filter.repeat import _plain_kernel as plain_decision
-from safety_filter.repeat import _shield_kernel as shield_decision
+from safety_filter.repeat import plain_decision, shield_decision
 
 __all__ = [
     "RES_CODE",

@@ -4,7 +4,7 @@ Under :class:`asv_gym.wrappers.ActionRepeat`, the training stack
 ``ActionRepeat(SafetyInfo([Shield](TimeLimit(OrderEnforcing(ASVFerryEnv)))), k)`` spends most
 of an agent step's shield overhead in Python: k calls through every wrapper, each building
 info dicts that ActionRepeat discards. :class:`FusedChain` runs those substeps in one numba
-loop (:func:`_shield_kernel`, :func:`_plain_kernel`) that calls the same compiled kernels the
+loop (:func:`shield_decision`, :func:`plain_decision`) that calls the same compiled kernels the
 step-by-step path calls, :func:`safety_filter.solve.shield_step` (the shield) and
 :func:`asv_gym.env.advance` (the env's physics step), and does in the loop the per-substep
 bookkeeping of the Python layers:
@@ -63,7 +63,14 @@ from safety_filter.solve import (
     shield_step,
 )
 
-__all__ = ["TALLY_SIZE", "FusedChain", "RunResult", "new_tally"]
+__all__ = [
+    "TALLY_SIZE",
+    "FusedChain",
+    "RunResult",
+    "new_tally",
+    "plain_decision",
+    "shield_decision",
+]
 
 # tally: the running sums the kernels update in place (float64)
 #: ActionRepeat's sums over the decision: reward, cost, min d (m), collision (0/1), substeps
@@ -78,7 +85,7 @@ C_STEP, C_N_STEPS, C_ELAPSED, C_MAX_STEPS = 0, 1, 2, 3
 
 # stop reasons of the kernels
 STOP_DONE = 0  # the n substeps ran, or the last one terminated or truncated
-STOP_SHIELD = 1  # shield_step's code needs Python (see _shield_kernel; before the env step)
+STOP_SHIELD = 1  # shield_step's code needs Python (see shield_decision; before the env step)
 STOP_ACTION = 2  # the env refused the action (not finite; nothing changed)
 
 
@@ -150,7 +157,7 @@ def _tick(clock: np.ndarray) -> bool:
 
 
 @njit(cache=True)
-def _plain_kernel(n: int, a_in: np.ndarray, env: EnvCore, clock: np.ndarray,
+def plain_decision(n: int, a_in: np.ndarray, env: EnvCore, clock: np.ndarray,
                   tally: np.ndarray) -> tuple[int, int, int]:  # fmt: skip
     """Up to ``n`` env steps with the action a_in (no shield); see the module docstring.
 
@@ -171,7 +178,7 @@ def _plain_kernel(n: int, a_in: np.ndarray, env: EnvCore, clock: np.ndarray,
 
 
 @njit(cache=True)
-def _shield_kernel(
+def shield_decision(
     n: int, a_in: np.ndarray, filt: FilterCore, env: EnvCore, io: tuple, clock: np.ndarray,
     tally: np.ndarray, lam: float,
 ) -> tuple[int, int, int, int, float]:  # fmt: skip
@@ -316,13 +323,13 @@ class FusedChain:
             clock[C_ELAPSED], clock[C_MAX_STEPS] = 0, 1 << 62
         sh = self.shield
         if sh is None:
-            k, stop, tc = _plain_kernel(n, src, base.core, clock, tally)
+            k, stop, tc = plain_decision(n, src, base.core, clock, tally)
             code, pen = CODE_INACTIVE, 0.0
         else:
             f = sh.filter
             a, cmd = np.empty(4), np.empty(4)  # fresh: reported with the last substep
             self._a, self._cmd = a, cmd
-            k, stop, tc, code, pen = _shield_kernel(
+            k, stop, tc, code, pen = shield_decision(
                 n, src, f.core, base.core, (a, cmd, self._act), clock, tally, lam
             )
             if k:
