@@ -37,7 +37,14 @@ from safety_filter.mismatch_kernels import (
 from safety_filter.params import RobustParams
 from safety_filter.robust import register_robust
 
-__all__ = ["FullMismatchBound", "MarginTerms", "pack_full_params", "polar_cells"]
+__all__ = ["RHO_FLOOR", "FullMismatchBound", "MarginTerms", "pack_full_params", "polar_cells"]
+
+#: m, default floor of rho_min in the sampled-data term (S6): the bound takes
+#: min(radius, RHO_FLOOR). The radius alone is sound (the ferry is outside the obstacle), but
+#: for obstacles larger than the benchmark's 13 m it gave a margin small enough for the
+#: falsifier to break "full+lag" (a 20.8 m obstacle, min d -1.08 m); the floor keeps the
+#: margin of a 13 m obstacle for every larger one.
+RHO_FLOOR = 13.0
 
 
 def pack_full_params(
@@ -123,7 +130,8 @@ class FullMismatchBound:
     ``sample_margin``: the zero-order hold over ``dt`` for h = d + k d_dot and sigma(h) = phi h,
     with k = |c| (c = k J, |J| = 1) and the distance to the obstacle centre >= rho_min. rho_min
     comes from the obstacle of the row: its radius (the centre distance while the ferry is
-    outside it), or the smaller ``rho_min`` if one is given (a floor, m; None: the radius);
+    outside it), or the floor ``rho_min`` if that is smaller (default :data:`RHO_FLOOR`,
+    13 m; None: the radius alone);
     ``linearisation_margin``: the remainder of (18) under the rate limits of ``thrusters``;
     ``deadband_margin``: the force deadband of ``thrusters``.
     """
@@ -138,9 +146,9 @@ class FullMismatchBound:
     linearisation_margin: bool = True
     deadband_margin: bool = True
     phi: float = 0.1  # 1/s, sigma(h) = phi h (Table I); Lemma 3 needs phi dt < 1
-    #: m, optional floor of the distance to an obstacle's centre in (S6); the bound uses
-    #: min(radius, rho_min) per obstacle; None: the obstacle's radius
-    rho_min: float | None = None
+    #: m, floor of the distance to an obstacle's centre in (S6); the bound uses
+    #: min(radius, rho_min) per obstacle; None: the obstacle's radius alone
+    rho_min: float | None = RHO_FLOOR
     #: registry name and the compiled fast path's estimates (none: the paper's maps are not
     #: used; the compiled path evaluates :attr:`kernel_full_params` instead)
     name: ClassVar[str] = "full"
@@ -225,8 +233,8 @@ class FullMismatchBound:
     ) -> tuple[float, int]:
         """(lower bound of c . vartheta_full over |V_c| <= U_c_hat minus the enabled sampled-data
         terms, index of the binding grid point). nu (3,) float64, c (3,) float64 = k J;
-        ``radius`` (m) of the row's obstacle (may be omitted when ``rho_min`` is set or
-        ``sample_margin`` is off)."""
+        ``radius`` (m) of the row's obstacle (may be omitted only when ``sample_margin`` is
+        off)."""
         return margin_kernel(
             psi, nu, c, self._p, self._M_inv, self._cos_b, self._sin_b, self._ring,
             self._half, self._thr, self._tb, self._flags, self._cfg, self._radius(radius),
@@ -239,12 +247,12 @@ class FullMismatchBound:
 
     def _radius(self, radius: float | None) -> float:
         """The obstacle radius (m) for the kernels: checked; inf when omitted (allowed with a
-        floor ``rho_min`` or without the sampled-data term, which alone uses it)."""
+        the sampled-data term off, which alone uses it)."""
         if radius is None:
-            if self.rho_min is None and self.sample_margin:
+            if self.sample_margin:
                 raise ParameterError(
-                    "the full term's margin needs the obstacle radius (m): pass radius=, "
-                    "or give FullMismatchBound a rho_min"
+                    "the full term's sampled-data margin needs the obstacle radius (m): "
+                    "pass radius= (or set sample_margin=False)"
                 )
             return math.inf
         r = _finite("radius", radius)

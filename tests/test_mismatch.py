@@ -19,7 +19,7 @@ from asv_gym.model import B_matrix, C_matrix, nu_dot
 from asv_gym.params import PRESETS, ThrusterParams, VesselParams
 from safety_filter.design_model import DesignModel
 from safety_filter.errors import ParameterError
-from safety_filter.mismatch import FullMismatchBound, polar_cells
+from safety_filter.mismatch import RHO_FLOOR, FullMismatchBound, polar_cells
 from safety_filter.mismatch_kernels import (
     c_vartheta_coefficients,
     cover_bound,
@@ -274,36 +274,43 @@ def test_sample_data_margin_bounds_the_one_step_change_of_h_dot(preset: str, rad
 
 def test_rho_min_from_the_obstacle_radii() -> None:
     """(S6) bounds |d_ddot| by a_n + V^2 / rho with rho the distance to the obstacle's centre,
-    which is >= its radius while the ferry is outside it: rho_min is each row's obstacle
-    radius. The former fixed rho_min = 13 m does not bound a 1 m obstacle's samples."""
+    which is >= its radius while the ferry is outside it: rho_min is min(radius, RHO_FLOOR)
+    per row, the radius alone with ``rho_min=None``. A fixed rho_min = 13 m does not bound a
+    1 m obstacle's samples; the 13 m floor keeps a large obstacle's margin at a 13 m one's."""
     fb = FullMismatchBound()
-    assert [fb.sample_rho(r) for r in (1.0, 13.0, 30.0)] == [1.0, 13.0, 30.0]
-    floor = FullMismatchBound(rho_min=5.0)  # an optional floor: min(radius, rho_min)
+    assert RHO_FLOOR == 13.0
+    assert [fb.sample_rho(r) for r in (1.0, 13.0, 30.0)] == [1.0, 13.0, 13.0]
+    bare = FullMismatchBound(rho_min=None)  # the radius alone
+    assert [bare.sample_rho(r) for r in (1.0, 13.0, 30.0)] == [1.0, 13.0, 30.0]
+    floor = FullMismatchBound(rho_min=5.0)  # a smaller floor: min(radius, rho_min)
     assert [floor.sample_rho(r) for r in (1.0, 13.0)] == [1.0, 5.0]
-    assert floor.sample_rho() == 5.0
     # the regression: rho_min = 13 m for a 1 m obstacle is exceeded (up to ~7 times)
     stale = _sample_data_ratios("A", 1.0, 13.0)
     assert (stale > 1.0).sum() > 10 and stale.max() > 5.0
-    # the margin follows the radius: smaller obstacles, larger sampled-data term
+    # the margin follows the radius up to the floor: smaller obstacles, larger sampled term
     psi, nu, c = 0.3, np.array([1.5, 0.2, 0.1]), np.array([K_GAIN, 0.0, 0.0])
-    terms = [fb.terms(psi, nu, c, radius=r) for r in (1.0, 13.0, 30.0)]
+    terms = [bare.terms(psi, nu, c, radius=r) for r in (1.0, 13.0, 30.0)]
     assert terms[0].sample > terms[1].sample > terms[2].sample > 0.0
     assert terms[0].current == terms[1].current == terms[2].current
-    assert [t.value for t in terms] == [fb.margin(psi, nu, c, r)[0] for r in (1.0, 13.0, 30.0)]
-    # the paper's 13 m obstacle: the same margin as the former fixed rho_min = 13 m
-    assert fb.margin(psi, nu, c, 13.0) == FullMismatchBound(rho_min=13.0).margin(psi, nu, c)
+    assert [t.value for t in terms] == [bare.margin(psi, nu, c, r)[0] for r in (1.0, 13.0, 30.0)]
+    floored = [fb.terms(psi, nu, c, radius=r).sample for r in (1.0, 13.0, 30.0)]
+    assert floored[0] == terms[0].sample and floored[1] == floored[2] == terms[1].sample
+    # the paper's 13 m obstacle: the same margin with and without the floor
+    assert fb.margin(psi, nu, c, 13.0) == bare.margin(psi, nu, c, 13.0)
     # the compiled filter rows take each obstacle's radius (the Python twin: test_full_fused)
     s = np.zeros(13)
     s[0:6] = [-20.0, 0.0, 0.0, *nu]
-    obs = np.array([[0.0, 0.0, 13.0], [-20.0, 15.0, 1.0]])
+    obs = np.array([[0.0, 0.0, 13.0], [-20.0, 15.0, 1.0], [40.0, 0.0, 30.0]])
     dm = DesignModel(VesselParams(), ThrusterParams())
     arr, _ = filter_arrays(s, np.zeros(4), dm, CBFParams(), fb, np.ones(4), 0.01, obs, False)
     for j, r in enumerate(obs[:, 2]):
         m, _ = fb.margin(float(s[2]), s[3:6], arr.c[j], float(r))
-        stale_m, _ = FullMismatchBound(rho_min=13.0).margin(float(s[2]), s[3:6], arr.c[j])
-        assert (m == stale_m) == (r == 13.0)
+        at_13, _ = fb.margin(float(s[2]), s[3:6], arr.c[j], 13.0)
+        assert (m == at_13) == (r >= 13.0)
     with pytest.raises(ParameterError, match="radius"):
         fb.margin(psi, nu, c)  # the sampled-data term needs the obstacle
+    with pytest.raises(ParameterError, match="radius"):
+        floor.margin(psi, nu, c)  # a floor alone is no lower bound for a smaller obstacle
     with pytest.raises(ParameterError, match="radius"):
         fb.margin(psi, nu, c, radius=0.0)
 
