@@ -73,6 +73,7 @@ from safety_filter.repeat import (
     T_COST,
     T_DMIN,
     T_REWARD,
+    T_STEPS,
     T_SUBSTEPS,
     new_tally,
 )
@@ -81,6 +82,10 @@ from safety_filter.solution import STATUS_INACTIVE
 from safety_filter.solve import CODE_INACTIVE
 
 __all__ = ["MAX_ACTION_REPEAT", "ASVFerryVectorEnv"]
+
+#: the tally's columns of one decision (ActionRepeat's sums), cleared every step; the others
+#: (SafetyInfo's episode statistics, safety_filter.repeat T_STEPS...) carry over
+_DECISION = slice(0, T_STEPS)
 
 #: The largest ``action_repeat`` (physics substeps per decision), as train.envs bounds it.
 MAX_ACTION_REPEAT = 10_000
@@ -188,8 +193,14 @@ class ASVFerryVectorEnv(VectorEnv):
         self._eta_d = np.zeros((n, 3, 3))
         self._a, self._cmd, self._act = (np.zeros((n, 4)) for _ in range(3))
         self._counts = np.zeros((n, len(COUNTERS)), dtype=np.int64)
+        self._pens = np.zeros(n)
         self._acts = np.zeros((n, 4))
         self._autoreset_envs = np.zeros(n, dtype=np.bool_)
+        #: the intervention penalty's weight of the decision loop (safety_filter.repeat; 0:
+        #: none, the rewards are the env's) and whether the infos carry the shield's report;
+        #: a layer above (train.vec_env) sets them
+        self._lam = 0.0
+        self.shield_report = True
         self._layout()
         for i in range(n):
             self._bind(i)
@@ -222,7 +233,7 @@ class ASVFerryVectorEnv(VectorEnv):
             shield_batch(self._acts, self._envs, self._filts, run, self._clocks, self._tallies,
                          self._res, gather, self._obs, self._s, self._eta_d, self._dist,
                          self._a, self._cmd, self._act, self._h, self._binding,
-                         self._counts)  # fmt: skip
+                         self._counts, self._lam, self._pens)  # fmt: skip
         else:
             plain_batch(self._acts, self._envs, run, self._clocks, self._tallies, self._res,
                         gather, self._obs, self._s, self._eta_d, self._dist)  # fmt: skip
@@ -332,7 +343,7 @@ class ASVFerryVectorEnv(VectorEnv):
         run = self._run
         run[:] = k
         run[auto] = 0
-        self._tallies[:] = self._tally0
+        self._tallies[:, _DECISION] = self._tally0[_DECISION]
         self._gather[:] = True
         self._kernel(run, self._gather)
         py_infos = self._sync(stepped)
@@ -369,6 +380,12 @@ class ASVFerryVectorEnv(VectorEnv):
                 self._applied[i] = f.note(self.base_envs[i].s, self._cmd[i].copy(), code)
         return py
 
+    def _python_substep(self, i: int, info: dict[str, Any]) -> float:
+        """A substep of env i finished in Python (its info): the hook of a layer that keeps
+        the tally's episode statistics (train.vec_env); returns the substep's intervention
+        penalty, subtracted from its reward. Here: nothing, 0."""
+        return 0.0
+
     def _account(self, i: int, k: int, stop: int, code: int) -> None:
         """Env i's Python state after k kernel substeps, as FusedChain.run sets it."""
         self.base_envs[i].count_steps(int(k))
@@ -395,8 +412,10 @@ class ASVFerryVectorEnv(VectorEnv):
             else:
                 out = self._stacks[i].step(action)
             _, r, terminated, truncated, info = out
+            pen = self._python_substep(i, info)
+            self._pens[i] = pen
             # ActionRepeat's sums, as its loop adds them
-            tally[T_REWARD] += float(r)
+            tally[T_REWARD] += float(r) - pen
             tally[T_COST] += float(info.get("cost", 0.0))
             tally[T_DMIN] = min(tally[T_DMIN], float(info.get("d_min", math.inf)))
             if bool(info.get("collision", False)):
@@ -466,7 +485,7 @@ class ASVFerryVectorEnv(VectorEnv):
         masks = {key: np.ones(n, dtype=np.bool_) for key in cols}
         masks["substeps"] = stepped.copy()
         infos = interleave(cols, masks, stepped.any() or not reset_infos)
-        if self.shields and stepped.any():
+        if self.shields and self.shield_report and stepped.any():
             infos[self.info_key] = self._shield_info(stepped, py, ragged)
             infos["_" + self.info_key] = stepped.copy()
         return self._obs.copy(), rewards, terminated, truncated, infos

@@ -66,19 +66,22 @@ def plain_batch(actions, envs, run, clocks, tallies, res, gather, obs, s, eta_d,
 @njit(cache=True)
 def shield_batch(
     actions, envs, filts, run, clocks, tallies, res, gather, obs, s, eta_d, dist, a, cmd, act,
-    h, binding, counts,
+    h, binding, counts, lam, pens,
 ):  # fmt: skip
     """:func:`plain_batch` with the shield of filter i on every substep of env i; ``a``,
     ``cmd``, ``act`` (N, 4) are the decision loop's clipped action, nominal command and
-    mapped-back applied action of each env's last substep. Gathered rows also copy the
-    filter's h (58), binding estimates and counters."""
+    mapped-back applied action of each env's last substep; ``lam`` is the intervention
+    penalty's weight (the decision loop's, 0: none) and ``pens[i]`` the penalty of env i's
+    last substep. Gathered rows also copy the filter's h (58), binding estimates and
+    counters."""
     for i in range(len(envs)):
         env = envs[i]
         filt = filts[i]
         if run[i] > 0:
-            k, stop, tc, code, _ = shield_decision(
-                run[i], actions[i], filt, env, (a[i], cmd[i], act[i]), clocks[i], tallies[i], 0.0
+            k, stop, tc, code, pen = shield_decision(
+                run[i], actions[i], filt, env, (a[i], cmd[i], act[i]), clocks[i], tallies[i], lam
             )
+            pens[i] = pen
             res[i, RES_SUBSTEPS] = k
             res[i, RES_STOP] = stop
             res[i, RES_TERMINATION] = tc

@@ -38,6 +38,7 @@ from asv_gym.atomic import check_writable_dir
 from asv_gym.provenance import git_commit
 from train.config import (
     DEFAULT_HYPERPARAMS,
+    VEC_ENVS,
     TrainConfig,
     algorithm_class,
     apply_overrides,
@@ -79,7 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-timesteps", type=int, help="agent steps to train (the run's total)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int)
-    p.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy")
+    p.add_argument("--vec-env", choices=VEC_ENVS, default="dummy",
+                   help="SB3 DummyVecEnv / SubprocVecEnv of single envs, or the compiled "
+                   "vector env (train.vec_env)")  # fmt: skip
     p.add_argument("--robust", choices=ROBUST_TERMS, help="shield barrier (default full+lag)")
     p.add_argument("--no-shield", action="store_true", help="train without the shield")
     p.add_argument("--intervention-penalty", type=float, help="lambda (see train.wrappers)")
@@ -146,13 +149,21 @@ def make_vec(cfg: TrainConfig, n_envs: int, seed: int, *, training: bool = True,
     """SB3 VecEnv of :func:`train.envs.make_env` (Monitor-wrapped), seeded seed, seed + 1, ...
 
     Training envs with ``cfg.cost_penalty`` > 0 carry :class:`train.cost.CostPenalty` outside
-    the Monitor (the logged return is without the penalty)."""
+    the Monitor (the logged return is without the penalty). ``vec_env`` "vector" (default
+    ``cfg.vec_env``): the same in one compiled vector env
+    (:func:`train.vec_env.make_training_vec_env`)."""
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from train.cost import CostPenalty
 
     kind = cfg.vec_env if vec_env is None else vec_env
+    if kind == "vector":
+        from train.vec_env import make_training_vec_env
+
+        venv = make_training_vec_env(cfg.env, n_envs, training=training)
+        venv.seed(seed)
+        return venv
     cls = SubprocVecEnv if kind == "subproc" else DummyVecEnv
     kwargs = {"start_method": "forkserver"} if cls is SubprocVecEnv else None
     fn = functools.partial(make_env, cfg.env, training=training)
@@ -457,7 +468,10 @@ def train(cfg: TrainConfig, command: str | None = None, verbose: int = 1,
         cbs: list[Any] = [safety, EpisodeLog(paths.log_dir / EPISODES_FILE)]
         if paths.eval_dir is not None and paths.best_dir is not None:
             # the paper's benchmark scenario, shielded like training (no randomisation)
-            eval_env = make_vec(cfg, 1, cfg.env_seeds()[-1], training=False, vec_env="dummy")
+            # (the vector env's own kind with --vec-env vector: SB3's EvalCallback expects
+            # the training env's type)
+            kind = "vector" if cfg.vec_env == "vector" else "dummy"
+            eval_env = make_vec(cfg, 1, cfg.env_seeds()[-1], training=False, vec_env=kind)
             cbs.append(EvalCallback(
                 eval_env, n_eval_episodes=cfg.n_eval_episodes,
                 eval_freq=max(cfg.eval_freq // cfg.n_envs, 1), log_path=str(paths.eval_dir),

@@ -443,6 +443,11 @@ def check_policy(
         ) from None
 
 
+#: The VecEnv kinds of a training run: SB3's DummyVecEnv / SubprocVecEnv of single stacks,
+#: or the compiled vector env with the same training layers (train.vec_env)
+VEC_ENVS = ("dummy", "subproc", "vector")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """A validated training run (checked when made: :meth:`validate`).
@@ -571,8 +576,8 @@ class TrainConfig:
                 f"suite's seed (env seeds seed .. seed + n_envs - 1 and seed + "
                 f"{EVAL_SEED_OFFSET}); expected another seed"
             )
-        if self.vec_env not in ("dummy", "subproc"):
-            raise ConfigError(f"vec_env must be 'dummy' or 'subproc', got {_show(self.vec_env)}")
+        if self.vec_env not in VEC_ENVS:
+            raise ConfigError(f"vec_env must be one of {list(VEC_ENVS)}, got {_show(self.vec_env)}")
         for name in ("eval_freq", "checkpoint_freq", "n_eval_episodes"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:

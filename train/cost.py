@@ -18,7 +18,13 @@ import gymnasium as gym
 
 from train.errors import ConfigError
 
-__all__ = ["CostPenalty"]
+__all__ = ["CostPenalty", "cost_penalty"]
+
+
+def cost_penalty(cost: Any, weight: float) -> Any:
+    """The penalty ``weight * cost`` of an agent step's cost (a float or an array over envs);
+    the reward is ``r - cost_penalty(cost, weight)``."""
+    return weight * cost
 
 
 class CostPenalty(gym.Wrapper):
@@ -33,6 +39,6 @@ class CostPenalty(gym.Wrapper):
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
-        penalty = self.weight * float(info.get("cost", 0.0))
+        penalty = float(cost_penalty(float(info.get("cost", 0.0)), self.weight))
         info["cost_penalty"] = penalty
         return obs, float(reward) - penalty, terminated, truncated, info

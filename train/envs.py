@@ -49,6 +49,7 @@ __all__ = [
     "ACTION_KINDS",
     "ROBUST_TERMS",
     "EnvSettings",
+    "episode_setup",
     "make_env",
     "parse_randomization",
 ]
@@ -255,6 +256,30 @@ class EnvSettings:
         return asdict(self)
 
 
+def episode_setup(
+    settings: EnvSettings, scenario: Scenario | None = None, training: bool = True
+) -> tuple[Scenario, Randomization | None]:
+    """The scenario and randomisation :func:`make_env` builds the env with (the training
+    vector env, :mod:`train.vec_env`, builds its envs with the same)."""
+    if scenario is None:
+        scenario = benchmark_scenario()
+    elif not isinstance(scenario, Scenario):
+        raise ConfigError(f"scenario must be a Scenario or None, got {show(scenario)}")
+    changes: dict[str, Any] = {}
+    if training and settings.obstacles is not None:
+        if not scenario.obstacles:
+            raise ConfigError("obstacles needs a scenario with an obstacle to copy")
+        changes["obstacles"] = scenario.obstacles[:1] * int(settings.obstacles)
+    if training and settings.episode_seconds is not None:
+        changes["duration"] = float(settings.episode_seconds)
+    if training and settings.max_cross_track is not None:
+        changes["max_cross_track"] = float(settings.max_cross_track)
+    if changes:
+        scenario = scenario.replace(**changes)
+    randomization = parse_randomization(settings.randomization) if training else None
+    return scenario, randomization
+
+
 def make_env(
     settings: EnvSettings | None = None,
     *,
@@ -275,22 +300,7 @@ def make_env(
         settings = EnvSettings(**overrides)
     elif overrides:
         settings = settings.replace(**overrides)
-    if scenario is None:
-        scenario = benchmark_scenario()
-    elif not isinstance(scenario, Scenario):
-        raise ConfigError(f"scenario must be a Scenario or None, got {show(scenario)}")
-    changes: dict[str, Any] = {}
-    if training and settings.obstacles is not None:
-        if not scenario.obstacles:
-            raise ConfigError("obstacles needs a scenario with an obstacle to copy")
-        changes["obstacles"] = scenario.obstacles[:1] * int(settings.obstacles)
-    if training and settings.episode_seconds is not None:
-        changes["duration"] = float(settings.episode_seconds)
-    if training and settings.max_cross_track is not None:
-        changes["max_cross_track"] = float(settings.max_cross_track)
-    if changes:
-        scenario = scenario.replace(**changes)
-    randomization = parse_randomization(settings.randomization) if training else None
+    scenario, randomization = episode_setup(settings, scenario, training)
     # The env ends itself at scenario.duration; the registered 42,000-step TimeLimit (420 s at
     # 0.01 s) must not cut a longer scenario short, so the limit follows the duration.
     env = gym.make(

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Mapping
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -63,11 +64,20 @@ from train.errors import ConfigError
 
 __all__ = [
     "SAFETY_COUNTERS",
+    "SHIELD_COUNTERS",
+    "TALLIED_STATS",
     "RewardScale",
     "SafetyInfo",
     "SafetyStats",
     "TrackingBonus",
+    "account_step",
     "action_gap",
+    "episode_stats",
+    "safety_stats",
+    "scale_reward",
+    "stats_to_tally",
+    "tally_to_stats",
+    "tracking_bonus",
 ]
 
 #: Additive per-episode counters of ``info["safety"]``.
@@ -93,6 +103,86 @@ def _check_nonneg(name: str, value: object) -> float:
     if not math.isfinite(x) or x < 0.0:
         raise ConfigError(f"{name} must be finite and >= 0, got {value!r}")
     return x
+
+
+#: ``info["safety"]``'s statistics the fused loop tallies: (key, tally column, type)
+TALLIED_STATS = (
+    ("steps", T_STEPS, int), ("collisions", T_COLLISIONS, float), ("min_d", T_MIN_D, float),
+    ("min_h", T_MIN_H, float), ("interventions", T_INTERVENTIONS, int),
+    ("penalty", T_PENALTY, float),
+)  # fmt: skip
+#: ``info["safety"]``'s copies of the shield's cumulative counters (its report's "counters")
+SHIELD_COUNTERS = ("fallbacks", "infeasible", "solver_failures")
+
+
+def episode_stats(reset_info: Mapping[str, Any]) -> dict[str, Any]:
+    """An episode's statistics at its reset: the counters 0, ``min_h`` inf, ``min_d`` the
+    reset's ``info["d_min"]`` (m; inf without one)."""
+    st: dict[str, Any] = dict.fromkeys(SAFETY_COUNTERS, 0)
+    st["penalty"] = 0.0
+    st["collisions"] = 0.0
+    st["min_h"] = math.inf
+    st["min_d"] = float(reset_info.get("d_min", math.inf))
+    return st
+
+
+def account_step(st: dict[str, Any], info: Mapping[str, Any], info_key: str, lam: float) -> float:
+    """One physics step's share of the episode statistics ``st`` (updated in place) from
+    its ``info`` (the shield's report ``info[info_key]``, if any); returns its intervention
+    penalty ``lam * gap(applied, proposed)`` (0 unless the shield intervened). The Python
+    twin of the fused loop's accounting (:mod:`safety_filter.repeat`)."""
+    st["steps"] += 1
+    st["collisions"] += float(info.get("cost", 0.0))
+    st["min_d"] = min(st["min_d"], float(info.get("d_min", math.inf)))
+    penalty = 0.0
+    rep = info.get(info_key)
+    if rep is not None:
+        if rep["intervened"]:
+            st["interventions"] += 1
+            if lam > 0.0:
+                penalty = lam * action_gap(rep["applied_action"], rep["nominal_action"])
+        h = rep["h"]
+        if len(h):
+            # min over a few values: np.min's call overhead dominates, so min() of the
+            # list; a NaN (its sum is NaN) takes np.min's path, which propagates it
+            hl = h.tolist() if type(h) is np.ndarray else list(h)
+            t = sum(hl)
+            m = min(hl) if t == t else float(np.min(h))
+            st["min_h"] = min(st["min_h"], m)
+    st["penalty"] += penalty
+    return penalty
+
+
+def stats_to_tally(st: Mapping[str, Any], tally: np.ndarray) -> None:
+    """The episode statistics into the fused loop's tally (:mod:`safety_filter.repeat`)."""
+    for key, col, _ in TALLIED_STATS:
+        tally[col] = st[key]
+
+
+def tally_to_stats(tally: np.ndarray, st: dict[str, Any]) -> None:
+    """The fused loop's episode statistics back into ``st`` (counts as ints)."""
+    for key, col, kind in TALLIED_STATS:
+        st[key] = kind(tally[col])
+
+
+def safety_stats(st: dict[str, Any], counters: Mapping[str, Any] | None) -> SafetyStats:
+    """``info["safety"]``: the statistics ``st`` with the shield's cumulative counters
+    (:data:`SHIELD_COUNTERS`, copied into ``st``), if shielded."""
+    if counters is not None:
+        for key in SHIELD_COUNTERS:
+            st[key] = counters[key]
+    return SafetyStats(st)
+
+
+def scale_reward(reward: Any, scale: float) -> Any:
+    """:class:`RewardScale`'s rule: ``reward * scale`` (a float or an array over envs)."""
+    return reward * scale
+
+
+def tracking_bonus(dx: Any, dy: Any, weight: float, scale: float) -> Any:
+    """:class:`TrackingBonus`'s rule: ``weight * max(0, 1 - |(dx, dy)| / scale)``, with
+    (dx, dy) = p - p_d (m); floats or arrays over envs (the same operations either way)."""
+    return weight * np.maximum(0.0, 1.0 - np.hypot(dx, dy) / scale)
 
 
 class SafetyInfo(gym.Wrapper):
@@ -129,18 +219,13 @@ class SafetyInfo(gym.Wrapper):
         self._clear()
 
     def _clear(self) -> None:
-        self._stats = dict.fromkeys(SAFETY_COUNTERS, 0)
-        self._stats["penalty"] = 0.0
-        self._stats["collisions"] = 0.0
-        self._stats["min_h"] = math.inf
-        self._stats["min_d"] = math.inf
+        self._stats = episode_stats({})
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
-        self._clear()
         info = dict(info)
-        self._stats["min_d"] = float(info.get("d_min", math.inf))
-        info["safety"] = SafetyStats(self._stats)
+        self._stats = episode_stats(info)
+        info["safety"] = safety_stats(self._stats, None)
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -173,26 +258,8 @@ class SafetyInfo(gym.Wrapper):
     ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:  # fmt: skip
         """The statistics and penalty of one inner step's result (see :meth:`substep`)."""
         st = self._stats
-        st["steps"] += 1
-        st["collisions"] += float(info.get("cost", 0.0))
-        st["min_d"] = min(st["min_d"], float(info.get("d_min", math.inf)))
-        penalty = 0.0
+        penalty = account_step(st, info, self.info_key, self.intervention_penalty)
         rep = info.get(self.info_key)
-        if rep is not None:
-            if rep["intervened"]:
-                st["interventions"] += 1
-                if self.intervention_penalty > 0.0:
-                    gap = action_gap(rep["applied_action"], rep["nominal_action"])
-                    penalty = self.intervention_penalty * gap
-            h = rep["h"]
-            if len(h):
-                # min over a few values: np.min's call overhead dominates, so min() of the
-                # list; a NaN (its sum is NaN) takes np.min's path, which propagates it
-                hl = h.tolist() if type(h) is np.ndarray else list(h)
-                t = sum(hl)
-                m = min(hl) if t == t else float(np.min(h))
-                st["min_h"] = min(st["min_h"], m)
-        st["penalty"] += penalty
         info["intervention_penalty"] = penalty
         if last or terminated or truncated:
             self._materialise(info, rep["counters"] if rep is not None else None)
@@ -202,12 +269,7 @@ class SafetyInfo(gym.Wrapper):
 
     def _materialise(self, info: dict[str, Any], counters: Any) -> None:
         """``info["safety"]`` (with the shield's cumulative counters, if shielded)."""
-        st = self._stats
-        if counters is not None:
-            st["fallbacks"] = counters["fallbacks"]
-            st["infeasible"] = counters["infeasible"]
-            st["solver_failures"] = counters["solver_failures"]
-        info["safety"] = SafetyStats(st)
+        info["safety"] = safety_stats(self._stats, counters)
 
     def repeat_step(
         self, action: Any, n: int
@@ -238,9 +300,7 @@ class SafetyInfo(gym.Wrapper):
             return None
         st = self._stats
         tally = new_tally()
-        tally[T_STEPS], tally[T_COLLISIONS] = st["steps"], st["collisions"]
-        tally[T_MIN_D], tally[T_MIN_H] = st["min_d"], st["min_h"]
-        tally[T_INTERVENTIONS], tally[T_PENALTY] = st["interventions"], st["penalty"]
+        stats_to_tally(st, tally)
         k = 0
         while True:
             out = chain.run(action, n - k, tally, self.intervention_penalty)
@@ -260,9 +320,7 @@ class SafetyInfo(gym.Wrapper):
             else:
                 res = self.env.step(action)  # raises the env's error
             obs, r, terminated, truncated, info = self._account(*res, last)
-            tally[T_STEPS], tally[T_COLLISIONS] = st["steps"], st["collisions"]
-            tally[T_MIN_D], tally[T_MIN_H] = st["min_d"], st["min_h"]
-            tally[T_INTERVENTIONS], tally[T_PENALTY] = st["interventions"], st["penalty"]
+            stats_to_tally(st, tally)
             # ActionRepeat's sums, as its loop adds them
             tally[T_REWARD] += float(r)
             cost = float(info.get("cost", 0.0))
@@ -283,13 +341,7 @@ class SafetyInfo(gym.Wrapper):
 
     def _untally(self, tally: np.ndarray) -> None:
         """Write the fused loop's episode statistics back into the stats dict."""
-        st = self._stats
-        st["steps"] = int(tally[T_STEPS])
-        st["collisions"] = float(tally[T_COLLISIONS])
-        st["min_d"] = float(tally[T_MIN_D])
-        st["min_h"] = float(tally[T_MIN_H])
-        st["interventions"] = int(tally[T_INTERVENTIONS])
-        st["penalty"] = float(tally[T_PENALTY])
+        tally_to_stats(tally, self._stats)
 
 
 class SafetyStats(dict):
@@ -322,7 +374,7 @@ class RewardScale(gym.Wrapper):
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
-        return obs, float(reward) * self.scale, terminated, truncated, info
+        return obs, float(scale_reward(float(reward), self.scale)), terminated, truncated, info
 
 
 class TrackingBonus(gym.Wrapper):
@@ -342,7 +394,7 @@ class TrackingBonus(gym.Wrapper):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         base = self.env.unwrapped
-        e = math.hypot(base.s[0] - base.eta_d[0, 0], base.s[1] - base.eta_d[0, 1])
-        bonus = self.weight * max(0.0, 1.0 - e / self.scale)
+        dx, dy = base.s[0] - base.eta_d[0, 0], base.s[1] - base.eta_d[0, 1]
+        bonus = float(tracking_bonus(dx, dy, self.weight, self.scale))
         info["tracking_bonus"] = bonus
         return obs, float(reward) + bonus, terminated, truncated, info
