@@ -365,3 +365,22 @@ def test_sb3_adapter_matches_dummy_vec_env() -> None:
             _same(mine[3][i], ref[3][i], f"info {t} env {i}")
         ends += int(mine[2].sum())
     assert ends >= 2 * n
+
+
+def test_monte_carlo_worker_counts_finished_episodes() -> None:
+    """benchmarks.mc_vector: a worker's share of finished episodes, the same for the same
+    job (a pure function of it), min d from every physics step; a bad barrier exits 2."""
+    from benchmarks.mc_vector import Job, jobs, main, run_job
+
+    job = Job(episodes=5, n_envs=2, seed=3, seconds=0.3, barrier="full+lag", policy="random",
+              action_repeat=10, obstacle_s=(25.0, 50.0))  # fmt: skip
+    a, b = run_job(job), run_job(job)
+    assert a.min_d.shape == a.cost.shape == (5,) and np.array_equal(a.min_d, b.min_d)
+    assert a.physics_steps == 6 * 30  # three rounds of two 0.3 s episodes
+    assert np.all(np.isfinite(a.min_d)) and np.all(a.cost >= 0.0)
+    shares = jobs(7, 3, 64, 0, seconds=1.0, barrier=None, policy="ahead", action_repeat=10,
+                  obstacle_s=(25.0, 50.0))  # fmt: skip
+    assert [j.episodes for j in shares] == [3, 2, 2] and [j.seed for j in shares] == [0, 64, 128]
+    with pytest.raises(SystemExit) as exc:
+        main(["--barrier", "fuller"])
+    assert exc.value.code == 2
