@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import fields
 from typing import Any
 
 import numpy as np
@@ -316,6 +317,15 @@ def _weight(name: str, value: object) -> float:
     return x
 
 
+#: The EnvSettings fields make_training_vec_env builds (any other one, set away from its
+#: default, is a ConfigError rather than silently ignored).
+_BUILT_FROM = frozenset({
+    "env_id", "robust", "action_repeat", "episode_seconds", "max_cross_track", "obstacles",
+    "randomization", "intervention_penalty", "cost_penalty", "reward_scale", "tracking_bonus",
+    "tracking_scale", "fused", "actions", "shield_report",
+})  # fmt: skip
+
+
 def make_training_vec_env(
     settings: EnvSettings, num_envs: int, *, training: bool = True
 ) -> SB3VectorEnv:
@@ -326,6 +336,16 @@ def make_training_vec_env(
     do raise ConfigError naming them."""
     if not isinstance(settings, EnvSettings):
         raise ConfigError(f"settings must be EnvSettings, got {type(settings).__name__}")
+    default = EnvSettings()
+    unknown = sorted(
+        f.name for f in fields(EnvSettings)
+        if f.name not in _BUILT_FROM and getattr(settings, f.name) != getattr(default, f.name)
+    )  # fmt: skip
+    if unknown:
+        raise ConfigError(
+            f"env_wrapper setting(s) {unknown} are not built into the vector env (yet); use "
+            "--vec-env dummy or subproc"
+        )
     if settings.env_id != "ASVFerry-v0":
         raise ConfigError(
             f"env_id {settings.env_id!r}: the vector env builds ASVFerry-v0 only; use "
