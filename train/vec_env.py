@@ -266,7 +266,7 @@ class TrainingVectorEnv(ASVFerryVectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:  # fmt: skip
         obs, rewards, terminated, truncated, infos = super()._results(stepped, py, reset_infos)
         n = self.num_envs
-        every = np.ones(n, dtype=np.bool_)
+        every = np.ones(n, dtype=np.bool_)  # (copied: each key its own mask, as Gymnasium's)
         tal = self._tallies
         safety: dict[str, Any] = {key: np.zeros(n, dtype=np.int64) for key in SAFETY_COUNTERS}
         for key, col, kind in TALLIED_STATS:
@@ -274,9 +274,10 @@ class TrainingVectorEnv(ASVFerryVectorEnv):
         if self.shields:
             for key in SHIELD_COUNTERS:
                 safety[key] = self._counts[:, COUNTERS.index(key)].copy()
-        infos["safety"] = interleave(safety, dict.fromkeys(safety, every), True)
-        infos["_safety"] = every
-        infos["intervention_penalty"], infos["_intervention_penalty"] = self._pens.copy(), every
+        infos["safety"] = interleave(safety, {key: every.copy() for key in safety}, True)
+        infos["_safety"] = every.copy()
+        infos["intervention_penalty"] = self._pens.copy()
+        infos["_intervention_penalty"] = every.copy()
         # RewardScale, TrackingBonus (at the state after the step, before any reset)
         if self._scale != 1.0:
             rewards = scale_reward(rewards, self._scale)
@@ -285,7 +286,7 @@ class TrainingVectorEnv(ASVFerryVectorEnv):
             dy = self._s[:, 1] - self._eta_d[:, 0, 1]
             bonus = tracking_bonus(dx, dy, self._bonus, self._bonus_scale)
             rewards = rewards + bonus
-            infos["tracking_bonus"], infos["_tracking_bonus"] = bonus, every
+            infos["tracking_bonus"], infos["_tracking_bonus"] = bonus, every.copy()
         # SB3's Monitor (the return without the cost penalty)
         done = terminated | truncated
         for i, r in enumerate(rewards.tolist()):
@@ -298,12 +299,12 @@ class TrainingVectorEnv(ASVFerryVectorEnv):
                 ep["r"][i] = round(sum(self._returns[i]), 6)
                 ep["l"][i] = len(self._returns[i])
                 ep["t"][i] = round(now - self._t_start, 6)
-            infos["episode"] = interleave(ep, dict.fromkeys(ep, done), True)
+            infos["episode"] = interleave(ep, {key: done.copy() for key in ep}, True)
             infos["_episode"] = done.copy()
         if self._cost_weight > 0.0:
             penalty = cost_penalty(infos["cost"], self._cost_weight)
             rewards = rewards - penalty
-            infos["cost_penalty"], infos["_cost_penalty"] = penalty, every
+            infos["cost_penalty"], infos["_cost_penalty"] = penalty, every.copy()
         return obs, rewards, terminated, truncated, infos
 
 
