@@ -14,7 +14,10 @@ from safety_filter.params import CBFParams, RobustParams
 from safety_filter.robust import RobustTerm, robust_names
 from safety_filter.thrust_lag import K_TAU
 
-__all__ = ["DEFAULT_BARRIER", "DEFAULT_ROBUST", "barrier_config", "resolve_barrier"]
+__all__ = [
+    "DEFAULT_BARRIER", "DEFAULT_ROBUST", "INVARIANT", "barrier_config", "is_invariant",
+    "resolve_barrier",
+]  # fmt: skip
 
 #: The strongest barrier of the project, the shields' default: the full-mismatch robust
 #: term with the thrust-lag barrier (docs/robust_barrier.md).
@@ -22,6 +25,14 @@ DEFAULT_BARRIER = "full+lag"
 
 #: The robust term of a shield given only ``cbf=`` (the robust term of DEFAULT_BARRIER).
 DEFAULT_ROBUST = "full"
+
+#: The name of the invariant shield (backup rollouts on the exact plant, docs/invariance.md).
+INVARIANT = "invariant"
+
+
+def is_invariant(barrier: object) -> bool:
+    """True if ``barrier`` names the invariant shield (:data:`INVARIANT`)."""
+    return isinstance(barrier, str) and barrier == INVARIANT
 
 
 def barrier_config(name: str) -> tuple[str, CBFParams]:
@@ -31,6 +42,12 @@ def barrier_config(name: str) -> tuple[str, CBFParams]:
     """
     if not isinstance(name, str):
         raise ParameterError(f"barrier name must be a string, got {name!r}")
+    if name == INVARIANT:
+        raise ParameterError(
+            f"{name!r} names the invariant shield, not a CBF-QP barrier: build it with "
+            "Shield(env, barrier='invariant') or ShieldedPolicy(policy, env, "
+            "barrier='invariant'); a QP barrier is '<robust>' or '<robust>+lag'"
+        )
     robust, plus, variant = name.partition("+")
     if robust not in robust_names() or (plus and variant != "lag"):
         raise ParameterError(

@@ -41,7 +41,7 @@ from asv_gym.validate import real_array
 from safety_filter.checks import ferry_base, warn_current_above_bound
 from safety_filter.errors import CommandError, ParameterError
 from safety_filter.filter import RobustCBFFilter
-from safety_filter.named import resolve_barrier
+from safety_filter.named import is_invariant, resolve_barrier
 from safety_filter.params import CBFParams, RobustParams, ShieldParams
 from safety_filter.robust import RobustTerm
 from safety_filter.solution import STATUS_INACTIVE
@@ -108,6 +108,30 @@ def check_action(action: object) -> np.ndarray:
     return a
 
 
+def _invariant_shield(
+    env: gym.Env,
+    *,
+    barrier: str,
+    cbf: CBFParams | None = None,
+    robust: RobustParams | RobustTerm | str | None = None,
+    params: Any = None,
+    solver: str | QPBackend = DEFAULT_SOLVER,
+    info_key: str = "shield",
+) -> gym.Wrapper:
+    """``Shield(env, barrier="invariant", ...)``: the invariant shield over env."""
+    from safety_filter.invariant.wrapper import InvariantShield
+
+    ferry_base(env, "Shield")
+    given = {"cbf": cbf, "robust": robust, "solver": None if solver == DEFAULT_SOLVER else solver}
+    extra = {k: v for k, v in given.items() if v is not None}
+    if extra:
+        raise ParameterError(
+            f"barrier={barrier!r} takes no {sorted(extra)} (got {extra!r}): the invariant "
+            "shield is set by params=InvariantParams(...)"
+        )
+    return InvariantShield(env, params, info_key=info_key)
+
+
 class Shield(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Filter every action of an ASVFerry env through the robust CBF-QP (see module doc).
 
@@ -124,7 +148,18 @@ class Shield(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     At each reset, a current faster than the robust term's bound U_c_hat warns
     :class:`~safety_filter.errors.CurrentBoundWarning`.
+
+    ``Shield(env, barrier="invariant")`` (:data:`safety_filter.named.INVARIANT`) builds the
+    invariant shield instead, :class:`safety_filter.invariant.wrapper.InvariantShield`
+    (docs/invariance.md); ``params`` may then be an
+    :class:`~safety_filter.invariant.params.InvariantParams`, and ``robust``, ``cbf`` and
+    ``solver`` do not apply (giving them is a ParameterError).
     """
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> Any:
+        if cls is Shield and is_invariant(kwargs.get("barrier")):
+            return _invariant_shield(*args, **kwargs)
+        return super().__new__(cls)
 
     def __init__(
         self,

@@ -13,9 +13,13 @@ the env's time goes back (then a current faster than the robust term's bound U_c
 
 The barrier is named as for :class:`~safety_filter.shield.Shield`: ``barrier="full+lag"``
 (the default, :data:`safety_filter.named.DEFAULT_BARRIER`) or ``robust=`` / ``cbf=``. The
-policy's ``predict`` must return ``(action, state)`` (a bare array raises
-:class:`~safety_filter.errors.PolicyError`); ``env`` must wrap an
-:class:`~asv_gym.env.ASVFerryEnv` (else :class:`~safety_filter.errors.ParameterError`).
+name ``barrier="invariant"`` builds the invariant shield
+(:class:`safety_filter.invariant.adapter.InvariantCommandFilter`, docs/invariance.md;
+``params`` an :class:`~safety_filter.invariant.params.InvariantParams` or None): it filters
+every physics sample, so the env must step one sample per ``predict`` (an ``ActionRepeat``
+with repeat > 1 is a ParameterError). The policy's ``predict`` must return ``(action,
+state)`` (a bare array raises :class:`~safety_filter.errors.PolicyError`); ``env`` must wrap
+an :class:`~asv_gym.env.ASVFerryEnv` (else :class:`~safety_filter.errors.ParameterError`).
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from asv_gym.actions import action_to_command, command_to_action
 from safety_filter.checks import check_prediction, ferry_base, warn_current_above_bound
 from safety_filter.errors import CommandError, ParameterError
 from safety_filter.filter import RobustCBFFilter
-from safety_filter.named import resolve_barrier
+from safety_filter.named import is_invariant, resolve_barrier
 from safety_filter.params import CBFParams, RobustParams, ShieldParams
 from safety_filter.robust import RobustTerm
 from safety_filter.shield import check_action
@@ -54,13 +58,16 @@ class ShieldedPolicy:
         if not callable(getattr(policy, "predict", None)):
             raise ParameterError(f"policy must have a predict method, got {policy!r}")
         base = ferry_base(env, "ShieldedPolicy")
-        robust, cbf = resolve_barrier(barrier, robust, cbf)
         self.policy = policy
         self.env = env
-        self.filter = RobustCBFFilter(
-            base.vessel, base.thruster_params, base.obstacles, T=base.dt, cbf=cbf,
-            robust=robust, params=params, solver=solver,
-        )  # fmt: skip
+        if is_invariant(barrier):
+            self.filter = _invariant_filter(base, env, barrier, cbf, robust, params, solver)
+        else:
+            robust, cbf = resolve_barrier(barrier, robust, cbf)
+            self.filter = RobustCBFFilter(
+                base.vessel, base.thruster_params, base.obstacles, T=base.dt, cbf=cbf,
+                robust=robust, params=params, solver=solver,
+            )  # fmt: skip
         self._thr = np.ascontiguousarray(base.thruster_params.array())
         self._t_last = -np.inf
         self.last_info: dict[str, Any] = {}
@@ -105,3 +112,20 @@ class ShieldedPolicy:
         self.last_info = rep
         out = act.astype(raw.dtype if raw.dtype.kind == "f" else np.float64)
         return (out[None, :] if batched else out), state
+
+
+def _invariant_filter(
+    base: Any, env: Any, barrier: str, cbf: Any, robust: Any, params: Any, solver: Any
+) -> Any:
+    """The invariant shield's per-sample filter for ``barrier="invariant"``."""
+    from safety_filter.invariant.adapter import InvariantCommandFilter, check_one_sample_per_call
+
+    given = {"cbf": cbf, "robust": robust, "solver": None if solver == DEFAULT_SOLVER else solver}
+    extra = {k: v for k, v in given.items() if v is not None}
+    if extra:
+        raise ParameterError(
+            f"barrier={barrier!r} takes no {sorted(extra)} (got {extra!r}): the invariant "
+            "shield is set by params=InvariantParams(...)"
+        )
+    check_one_sample_per_call(env, "ShieldedPolicy")
+    return InvariantCommandFilter(base, params)

@@ -326,3 +326,106 @@ def test_hold_acceleration_bounds_of_the_far_certificate():
         rdot_max = max(rdot_max, abs(float(nd[2])))
     assert a_max < A_BAR, a_max
     assert rdot_max < R_DOT_BAR, rdot_max
+
+
+def test_compiled_decision_matches_its_python_twin():
+    """The compiled decision (candidate chain x cover x rollout in one call, the cover in a
+    remembered order) chooses the same candidate and command as the readable Python twin
+    over the full cover in its natural order (docs/invariance.md, Section 4): at the
+    decisions of the boundary start's closed loop, where every branch of the chain occurs,
+    and at random states near the obstacle."""
+    from safety_filter.invariant.decide import BACKUP, decide
+
+    f = InvariantFilter(PRESETS["A"], ThrusterParams(), OBS)
+    p = f.params
+    seen: dict[int, list] = {}
+    z = S0.copy()
+    for _ in range(900):  # the shield's own decisions along the closed loop
+        u = at_obstacle(z)
+        n = f.decisions
+        z_before = z.copy()
+        cmd = f.command(z, u)
+        if f.decisions > n:
+            seen.setdefault(f.code, []).append((z_before, u, cmd))
+        plant_step(z, cmd, V0, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
+    assert {0, BACKUP} <= set(seen), sorted(seen)
+    assert len(seen) >= 4, sorted(seen)
+    for code, cases in seen.items():
+        for z_k, u_k, cmd_k in cases[:3]:
+            ref_code, ref_cmd = f.decide_reference(z_k, u_k)
+            assert ref_code == code
+            np.testing.assert_array_equal(cmd_k, ref_cmd)
+    rng = np.random.default_rng(21)
+    order = np.arange(f.covers.shape[0], dtype=np.int64)
+    out = np.empty(4)
+    for k in range(10):
+        rho = 13.0 + f.r_hull + rng.uniform(0.5, 12.0)
+        b = rng.uniform(-math.pi, math.pi)
+        z = np.array(
+            [rho * math.cos(b), rho * math.sin(b), rng.uniform(-math.pi, math.pi),
+             *rng.uniform(-1.5, 1.5, 2), rng.uniform(-0.5, 0.5),
+             *rng.uniform(-293, 500, 2), *rng.uniform(-math.pi, math.pi, 2)]
+        )  # fmt: skip
+        u = at_obstacle(z)
+        code = decide(
+            z, u, p.hold, f.covers, order, f._blends, p.slide_force, p.delta_gap, p.far_exit,
+            f.obstacles, f.M, f.M_inv, f.D_l, f.d, f.thr, f.prm, f.far, out,
+        )  # fmt: skip
+        ref_code, ref_cmd = f.decide_reference(z, u)
+        assert code == ref_code, k
+        np.testing.assert_array_equal(out, ref_cmd)
+        assert sorted(order.tolist()) == list(range(f.covers.shape[0]))  # a permutation
+
+
+def test_barrier_name_builds_the_invariant_shield():
+    """``Shield(env, barrier="invariant")`` and ``ShieldedPolicy(..., barrier="invariant")``
+    build the invariant shield; the default barrier is unchanged; bad input is refused."""
+    import pickle
+
+    from asv_gym.wrappers import ActionRepeat
+    from safety_filter.invariant.adapter import InvariantCommandFilter
+    from safety_filter.named import DEFAULT_BARRIER, barrier_config
+    from safety_filter.params import CBFParams, ShieldParams
+    from safety_filter.shield import Shield
+    from safety_filter.shielded_policy import ShieldedPolicy
+
+    env = gym.make("ASVFerry-v0")
+    sh = Shield(env, barrier="invariant", params=InvariantParams(delta_gap=0.4), info_key="inv")
+    assert isinstance(sh, InvariantShield) and sh.params.delta_gap == 0.4
+    _, info = sh.reset(seed=0)
+    assert info["inv"]["start_margin"] >= 0.0
+    _, _, _, _, info = sh.step(np.zeros(4))
+    assert {"backup", "intervened", "decisions"} <= set(info["inv"])
+    default = Shield(gym.make("ASVFerry-v0"))  # the default barrier is still the CBF-QP's
+    assert type(default) is Shield and DEFAULT_BARRIER == "full+lag"
+    assert type(pickle.loads(pickle.dumps(default))) is Shield
+
+    class Zero:
+        def predict(self, obs, state=None, episode_start=None, deterministic=False):
+            return np.zeros(4), state
+
+    env2 = gym.make("ASVFerry-v0")
+    obs, _ = env2.reset(seed=0)
+    sp = ShieldedPolicy(Zero(), env2, barrier="invariant")
+    assert isinstance(sp.filter, InvariantCommandFilter)
+    a, _ = sp.predict(obs, episode_start=np.array([True]))
+    np.testing.assert_array_equal(sp.predict(obs)[0], a)  # the same sample: the same action
+    assert sp.last_info["qp_status"] in ("far", "verified", "backup")
+    env2.step(a)
+    env2.step(a)  # a sample the shield did not filter
+    with pytest.raises(StateError, match="every sample"):
+        sp.predict(obs)
+    with pytest.raises(ParameterError, match="repeats each action 2 samples"):
+        ShieldedPolicy(Zero(), ActionRepeat(gym.make("ASVFerry-v0"), 2), barrier="invariant")
+    with pytest.raises(ParameterError, match="takes no"):
+        Shield(gym.make("ASVFerry-v0"), barrier="invariant", cbf=CBFParams())
+    with pytest.raises(ParameterError, match="takes no"):
+        ShieldedPolicy(Zero(), gym.make("ASVFerry-v0"), barrier="invariant", robust="full")
+    with pytest.raises(ParameterError, match="InvariantParams"):
+        Shield(gym.make("ASVFerry-v0"), barrier="invariant", params=ShieldParams())
+    with pytest.raises(ParameterError, match="ASVFerry env"):
+        Shield(object(), barrier="invariant")
+    with pytest.raises(ParameterError, match="invariant shield"):
+        barrier_config("invariant")
+    with pytest.raises(ParameterError, match="invariant shield"):
+        InvariantParams(refine="invariant")

@@ -33,7 +33,7 @@ from safety_filter.invariant.plant import plant_step
 
 __all__ = [
     "A_BAR", "R_DOT_BAR", "candidate_margin", "far_certificate", "far_closing", "hull_clearance",
-    "is_terminal",
+    "is_terminal", "ordered_margin", "rollout_value",
 ]  # fmt: skip
 
 #: Bounds (I2) on the ground acceleration (m/s^2) and yaw acceleration (rad/s^2) for ground
@@ -127,12 +127,67 @@ def is_terminal(z: np.ndarray, obstacles: np.ndarray, thr: np.ndarray, prm: np.n
     return ex * vx + ey * vy >= prm[P_VT]
 
 
+@njit(cache=True, inline="always")
+def _inter(z: np.ndarray, prm: np.ndarray) -> float:
+    """Bound (m) on the hull's motion between two samples: 1.1 T (|v_g| + |r| R_hull)."""
+    return 1.1 * prm[P_DT] * (math.hypot(z[3], z[4]) + abs(z[5]) * prm[P_RHULL])
+
+
 @njit(cache=True)
-def _sample_margin(z: np.ndarray, obstacles: np.ndarray, prm: np.ndarray) -> float:
+def rollout_value(
+    z0: np.ndarray,
+    cmd_hold: np.ndarray,
+    n_hold: int,
+    V: np.ndarray,
+    obstacles: np.ndarray,
+    M: np.ndarray,
+    M_inv: np.ndarray,
+    D_l: np.ndarray,
+    d: np.ndarray,
+    thr: np.ndarray,
+    prm: np.ndarray,
+    far: np.ndarray,
+    stop_below: float,
+    z: np.ndarray,
+    cmd: np.ndarray,
+) -> float:
+    """The value (m) of one rollout under the current V (2,): ``n_hold`` samples of cmd_hold,
+    then pi_b until T or T_far; its smallest sampled clearance, with clearance - Delta at the
+    exit into T_far; -inf if neither is reached within prm[P_NMAX] backup samples.
+
+    Returns the first value < stop_below as soon as the running minimum drops below it (the
+    caller rejects then). z (10,) and cmd (4,) are scratch arrays. The hull clearance of each
+    sample is computed once and serves both the sampled margin and the T_far test.
+    """
+    dt = prm[P_DT]
     r_hull = prm[P_RHULL]
-    speed = math.hypot(z[3], z[4])
-    inter = 1.1 * prm[P_DT] * (speed + abs(z[5]) * r_hull)
-    return hull_clearance(z, obstacles, r_hull) - inter
+    n_max = int(prm[P_NMAX])
+    for k in range(10):
+        z[k] = z0[k]
+    exit_far = max(stop_below, prm[P_FAREXIT])
+    c = hull_clearance(z, obstacles, r_hull)
+    m = c - _inter(z, prm)
+    for _ in range(n_hold):
+        plant_step(z, cmd_hold, V, dt, M, M_inv, D_l, d, thr)
+        c = hull_clearance(z, obstacles, r_hull)
+        m = min(m, c - _inter(z, prm))
+    if m < stop_below:
+        return m
+    if is_terminal(z, obstacles, thr, prm):
+        return m
+    for _ in range(n_max):
+        g = c - far_closing(z, far, prm)
+        if g >= exit_far:  # far terminal set T_far: the future stays >= g (A-F)
+            return min(m, g)
+        backup_command(z, obstacles, thr, prm[P_KR], prm[P_YAW], cmd)
+        plant_step(z, cmd, V, dt, M, M_inv, D_l, d, thr)
+        c = hull_clearance(z, obstacles, r_hull)
+        m = min(m, c - _inter(z, prm))
+        if m < stop_below:
+            return m
+        if is_terminal(z, obstacles, thr, prm):
+            return m
+    return -math.inf
 
 
 @njit(cache=True)
@@ -153,41 +208,63 @@ def candidate_margin(
 ) -> float:
     """min over the cover's currents of the smallest sampled clearance (m) of the candidate.
 
-    covers (K, 2): NED currents (m/s). -inf if a rollout misses the terminal set within
-    prm[P_NMAX] backup samples. Stops at the first rollout whose value is < stop_below.
+    covers (K, 2): NED currents (m/s), tried in their order. -inf if a rollout misses the
+    terminal set within prm[P_NMAX] backup samples. Stops at the first rollout whose value
+    is < stop_below (:func:`rollout_value`).
     """
-    dt = prm[P_DT]
-    n_max = int(prm[P_NMAX])
     z = np.empty(10)
     cmd = np.empty(4)
     worst = math.inf
     for jv in range(covers.shape[0]):
-        V = covers[jv]
-        for k in range(10):
-            z[k] = z0[k]
-        exit_far = max(stop_below, prm[P_FAREXIT])
-        m = _sample_margin(z, obstacles, prm)
-        for _ in range(n_hold):
-            plant_step(z, cmd_hold, V, dt, M, M_inv, D_l, d, thr)
-            m = min(m, _sample_margin(z, obstacles, prm))
+        m = rollout_value(
+            z0, cmd_hold, n_hold, covers[jv], obstacles, M, M_inv, D_l, d, thr, prm, far,
+            stop_below, z, cmd,
+        )  # fmt: skip
         if m < stop_below:
             return m
-        reached = is_terminal(z, obstacles, thr, prm)
-        steps = 0
-        while not reached and steps < n_max:
-            g = hull_clearance(z, obstacles, prm[P_RHULL]) - far_closing(z, far, prm)
-            if g >= exit_far:  # far terminal set T_far: the future stays >= g (A-F)
-                m = min(m, g)
-                reached = True
-                break
-            backup_command(z, obstacles, thr, prm[P_KR], prm[P_YAW], cmd)
-            plant_step(z, cmd, V, dt, M, M_inv, D_l, d, thr)
-            m = min(m, _sample_margin(z, obstacles, prm))
-            if m < stop_below:
-                return m
-            reached = is_terminal(z, obstacles, thr, prm)
-            steps += 1
-        if not reached:
-            return -math.inf
         worst = min(worst, m)
+    return worst
+
+
+@njit(cache=True)
+def ordered_margin(
+    z0: np.ndarray,
+    cmd_hold: np.ndarray,
+    n_hold: int,
+    covers: np.ndarray,
+    order: np.ndarray,
+    obstacles: np.ndarray,
+    M: np.ndarray,
+    M_inv: np.ndarray,
+    D_l: np.ndarray,
+    d: np.ndarray,
+    thr: np.ndarray,
+    prm: np.ndarray,
+    far: np.ndarray,
+    stop_below: float,
+    z: np.ndarray,
+    cmd: np.ndarray,
+) -> float:
+    """:func:`candidate_margin` with the cover tried in the order ``order`` (K,) (indices
+    into covers), which it updates: the current that failed, else the one with the smallest
+    value, moves to the front (the likeliest to fail at the next check).
+
+    Whether the value is >= stop_below does not depend on the order (it is so iff every
+    rollout's value is); only the cost of a rejection does.
+    """
+    worst = math.inf
+    i_worst = 0
+    for i in range(order.shape[0]):
+        m = rollout_value(
+            z0, cmd_hold, n_hold, covers[order[i]], obstacles, M, M_inv, D_l, d, thr, prm,
+            far, stop_below, z, cmd,
+        )  # fmt: skip
+        if m < worst:
+            worst, i_worst = m, i
+        if m < stop_below:
+            break
+    j = order[i_worst]
+    for i in range(i_worst, 0, -1):
+        order[i] = order[i - 1]
+    order[0] = j
     return worst

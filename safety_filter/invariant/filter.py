@@ -30,22 +30,23 @@ from safety_filter.invariant.check import (
     far_certificate,
     hull_clearance,
 )
+from safety_filter.invariant.decide import (
+    BACKUP,
+    FAR,
+    S_BACKUP,
+    S_BAD,
+    S_DECIDE,
+    S_FAR,
+    S_HELD,
+    blend,
+    decide,
+    sample,
+    tangential,
+)
 from safety_filter.invariant.farfield import far_table_for
 from safety_filter.invariant.params import InvariantParams, current_cover
 
-__all__ = ["A_BAR", "R_DOT_BAR", "InvariantFilter", "blend_commands"]
-
-
-def blend_commands(u: np.ndarray, b: np.ndarray, lam: float) -> np.ndarray:
-    """Per thruster, the force vector lam f(u) + (1 - lam) f(b) as (mu, alpha) commands."""
-    out = np.empty(4)
-    for i in range(2):
-        fx = lam * u[i] * math.cos(u[2 + i]) + (1.0 - lam) * b[i] * math.cos(b[2 + i])
-        fy = lam * u[i] * math.sin(u[2 + i]) + (1.0 - lam) * b[i] * math.sin(b[2 + i])
-        m = math.hypot(fx, fy)
-        out[i] = m
-        out[2 + i] = math.atan2(fy, fx) if m > 1e-9 else b[2 + i]
-    return out
+__all__ = ["A_BAR", "R_DOT_BAR", "InvariantFilter"]
 
 
 class InvariantFilter:
@@ -78,6 +79,8 @@ class InvariantFilter:
         self.covers = current_cover(self.params)
         self.far = far_table_for(vessel, thrusters, self.params, self.dt)
         self._cmd = np.empty(4)
+        self._out = np.empty(4)
+        self._blends = np.array(self.params.blends, dtype=np.float64)
         self.reset()
 
     # ----------------------------------------------------------------- the safe set S
@@ -108,20 +111,23 @@ class InvariantFilter:
     # ----------------------------------------------------------------- the shield
     def reset(self) -> None:
         """Start a new run: the next call of :meth:`command` decides."""
-        self._countdown = 0
+        self._st = np.zeros(2, dtype=np.int64)  # samples left of the decision period, backup
+        self._st[1] = 1
         self._held = np.zeros(4)
-        self._backup = True
         self.blend = 0.0
         self.refined = False
         self.modified = False  # the command held is not the decision sample's raw nominal
         self.far_samples = 0
         self.decisions = 0
         self.rejections = 0
+        self.code = BACKUP  # the last decision's outcome (safety_filter.invariant.decide)
+        self.sample_code = S_BACKUP  # the last sample's: S_FAR, S_HELD or S_BACKUP
+        self._order: np.ndarray | None = None  # the cover's order for the compiled check
 
     @property
     def in_backup(self) -> bool:
         """True while the backup manoeuvre runs (the nominal was rejected)."""
-        return self._backup
+        return bool(self._st[1])
 
     def far_certificate(self, z: np.ndarray, n_hold: int) -> float:
         """Lower bound (m) of every candidate's value at z from the far field alone (I2),
@@ -134,20 +140,11 @@ class InvariantFilter:
         g = self.far_certificate(z, n_hold)
         if g >= self.params.far_exit + gap:
             return g - gap
-        order = self._order(z)
         m = candidate_margin(
-            z, cmd, n_hold, order, self.obstacles, self.M, self.M_inv, self.D_l, self.d,
+            z, cmd, n_hold, self.covers, self.obstacles, self.M, self.M_inv, self.D_l, self.d,
             self.thr, self.prm, self.far, self.params.delta_gap,
         )  # fmt: skip
         return m - self.params.delta_gap
-
-    def _order(self, z: np.ndarray) -> np.ndarray:
-        # currents pushing towards the nearest obstacle first: a failing check stops early
-        ob = self.obstacles
-        g = np.hypot(ob[:, 0] - z[0], ob[:, 1] - z[1]) - ob[:, 2]
-        j = int(np.argmin(g))
-        e = self.obstacles[j, :2] - z[:2]
-        return np.ascontiguousarray(self.covers[np.argsort(-(self.covers @ e))])
 
     def command(
         self,
@@ -162,91 +159,105 @@ class InvariantFilter:
         passes the ``refine`` barrier of :class:`InvariantParams`). Its output is verified
         like any other candidate, so it shapes tracking, never the guarantee.
         """
-        z = self._state(z)
-        u = np.asarray(nominal, dtype=np.float64)
-        if u.shape != (4,) or not np.isfinite(u).all():
-            raise CommandError(f"nominal command must be a finite (4,) array, got {nominal!r}")
         p = self.params
-        if self.far_certificate(z, 1) >= p.far_exit + p.delta_gap:
+        zz = np.asarray(z, dtype=np.float64)
+        u = np.asarray(nominal, dtype=np.float64)
+        if zz.ndim != 1 or zz.shape[0] < 10:
+            raise StateError(f"state must be a finite array of >= 10 entries, got {z!r}")
+        if u.shape != (4,):
+            raise CommandError(f"nominal command must be a finite (4,) array, got {nominal!r}")
+        zz = np.ascontiguousarray(zz[:10])
+        u = np.ascontiguousarray(u)
+        out = np.empty(4)
+        code = sample(
+            zz, u, self._st, self._held, p.delta_gap, p.far_exit, self.obstacles, self.thr,
+            self.prm, self.far, out,
+        )  # fmt: skip
+        if code == S_FAR:
             # far field: any command for one sample ends in T_far (I2), so this sample's
             # nominal is applied as it is and the next sample decides afresh
             self.far_samples += 1
-            self._countdown = 0
-            self._backup = False
             self.blend, self.refined, self.modified = 1.0, False, False
-            self._held[:] = u
-            return u.copy()
-        if self._countdown == 0:
+        elif code == S_DECIDE:
             self.decisions += 1
-            self._countdown = self.params.hold
-            self._decide(z, u, refine)
-        self._countdown -= 1
-        if self._backup:
-            backup_command(z, self.obstacles, self.thr, p.k_r, p.yaw_share, self._cmd)
-            return self._cmd.copy()
-        return self._held.copy()
+            self._decide(zz, u, refine)
+            self._st[0] = p.hold - 1
+            out[:] = self._out
+            code = S_BACKUP if self._st[1] else S_HELD
+        elif code == S_BAD:
+            if not np.isfinite(zz).all():
+                raise StateError(f"state must be a finite array of >= 10 entries, got {z!r}")
+            raise CommandError(f"nominal command must be a finite (4,) array, got {nominal!r}")
+        self.sample_code = code
+        return out
 
     def _decide(
         self, z: np.ndarray, u: np.ndarray, refine: Callable[[np.ndarray], np.ndarray] | None
     ) -> None:
-        """Accept the first verified of: the nominal (first refined by ``refine`` if given),
-        its force turned tangential (no part towards the nearest obstacle) at full and at
-        projected magnitude, blends of that with the backup; else run the backup."""
-        n = self.params.hold
-        self.blend = 1.0
+        """Refine the nominal (if ``refine`` is given), then accept the first verified of the
+        candidate chain (:func:`safety_filter.invariant.decide.decide`, one compiled call),
+        else run the backup."""
         self.refined = False
         if refine is not None:
             q = np.asarray(refine(u), dtype=np.float64)
             if q.shape != (4,) or not np.isfinite(q).all():
                 raise CommandError(f"refine must return a finite (4,) command, got {q!r}")
             self.refined = bool(np.abs(q - u).max() > 1e-9)
-            u = q
-        self.modified = self.refined
-        if self.verify(z, u, n) >= 0.0:
-            self._held = u.copy()
-            self._backup = False
-            return
-        self.rejections += 1
-        self.modified = True
+            u = np.ascontiguousarray(q)
+        if self._order is None:
+            self._order = self._initial_order(z)
         p = self.params
-        for keep in (True, False):
-            t = self._tangential(z, u, keep)
-            if self.verify(z, t, n) >= 0.0:
-                self._held = t
-                self._backup = False
-                return
-        backup_command(z, self.obstacles, self.thr, p.k_r, p.yaw_share, self._cmd)
-        for lam in p.blends:
-            c = blend_commands(t, self._cmd, lam)
-            if self.verify(z, c, n) >= 0.0:
-                self._held = c
-                self._backup = False
-                self.blend = lam
-                return
-        self.blend = 0.0
-        self._backup = True
+        code = decide(
+            z, u, p.hold, self.covers, self._order, self._blends, p.slide_force, p.delta_gap,
+            p.far_exit, self.obstacles, self.M, self.M_inv, self.D_l, self.d, self.thr,
+            self.prm, self.far, self._out,
+        )  # fmt: skip
+        self._note(code)
 
-    def _tangential(self, z: np.ndarray, u: np.ndarray, keep: bool) -> np.ndarray:
-        """u with each thruster's force component towards the nearest obstacle removed
-        (keep: and the rest scaled to max(nominal magnitude, slide_force))."""
+    def _note(self, code: int) -> None:
+        """The bookkeeping of one decision's outcome (one place for the compiled decision
+        and its Python twin)."""
+        self.code = code
+        accepted_first = code in (0, FAR)
+        self.rejections += not accepted_first
+        self.modified = self.refined or not accepted_first
+        self._st[1] = code == BACKUP
+        self.blend = 0.0 if code == BACKUP else (
+            self.params.blends[code - 3] if code >= 3 else 1.0
+        )  # fmt: skip
+        self._held = self._out.copy()
+
+    def decide_reference(self, z: np.ndarray, u: np.ndarray) -> tuple[int, np.ndarray]:
+        """The decision in plain Python over the full cover in its natural order (the twin of
+        the compiled :func:`~safety_filter.invariant.decide.decide`, for tests): (code,
+        command) for the state z and the (already refined) nominal u."""
+        z = self._state(z)
+        u = np.ascontiguousarray(np.asarray(u, dtype=np.float64))
+        p, n = self.params, self.params.hold
+        if self.far_certificate(z, n) >= p.far_exit + p.delta_gap:
+            return FAR, u.copy()
+        if self.verify(z, u, n) >= 0.0:
+            return 0, u.copy()
+        t = np.empty(4)
+        for code, keep in ((1, True), (2, False)):
+            tangential(z, u, keep, p.slide_force, self.obstacles, t)
+            if self.verify(z, t, n) >= 0.0:
+                return code, t
+        b = np.empty(4)
+        backup_command(z, self.obstacles, self.thr, p.k_r, p.yaw_share, b)
+        c = np.empty(4)
+        for i, lam in enumerate(p.blends):
+            blend(t, b, lam, c)
+            if self.verify(z, c, n) >= 0.0:
+                return 3 + i, c
+        return BACKUP, b
+
+    def _initial_order(self, z: np.ndarray) -> np.ndarray:
+        """The cover's first order: currents pushing towards the nearest obstacle first."""
         ob = self.obstacles
         g = np.hypot(ob[:, 0] - z[0], ob[:, 1] - z[1]) - ob[:, 2]
-        j = int(np.argmin(g))
-        ex, ey = z[0] - ob[j, 0], z[1] - ob[j, 1]
-        n = math.hypot(ex, ey)
-        ex, ey = (ex / n, ey / n) if n > 0.0 else (1.0, 0.0)
-        c, s = math.cos(z[2]), math.sin(z[2])
-        eb0, eb1 = c * ex + s * ey, -s * ex + c * ey  # e in the body frame
-        out = u.copy()
-        for i in range(2):
-            fx, fy = u[i] * math.cos(u[2 + i]), u[i] * math.sin(u[2 + i])
-            along = fx * eb0 + fy * eb1
-            if along < 0.0:
-                fx, fy = fx - along * eb0, fy - along * eb1
-                m = math.hypot(fx, fy)
-                out[i] = max(abs(u[i]), self.params.slide_force) if keep else m
-                out[2 + i] = math.atan2(fy, fx) if m > 1e-9 else u[2 + i]
-        return out
+        e = ob[int(np.argmin(g)), :2] - z[:2]
+        return np.ascontiguousarray(np.argsort(-(self.covers @ e)).astype(np.int64))
 
     @staticmethod
     def _state(z: np.ndarray) -> np.ndarray:

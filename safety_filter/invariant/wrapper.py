@@ -1,14 +1,15 @@
 """``InvariantShield(env)``: the invariant shield as a Gymnasium wrapper of ``ASVFerry-v0``.
 
 Reads the plant state ``env.unwrapped.s`` (the shield assumes full state knowledge), the
-vessel, thrusters, obstacles and ``dt`` of the env, and replaces each action by the
-shield's command (:class:`InvariantFilter`). ``info["shield"]`` reports per step whether the
-backup ran (``"backup"``), whether the command differs from the nominal of the decision it
-comes from (``"intervened"``: the backup, or a candidate other than the raw nominal, e.g. the
-``refine`` barrier's QP output), whether an accepted nominal command of an earlier sample was
-held instead of this sample's (``"held"``), the decision counts, the shield's wall time
-(``"solve_time"``, s) and ``"counters"`` (steps, interventions, fallbacks = backup samples,
-infeasible = 0; reset at every reset), as :class:`~safety_filter.shield.Shield` reports.
+vessel, thrusters, obstacles and ``dt`` of the env, and replaces each action by the shield's
+command (:class:`InvariantFilter`). ``info[info_key]`` (default ``"shield"``) reports per
+step whether the backup ran (``"backup"``), whether the command differs from the nominal of
+the decision it comes from (``"intervened"``: the backup, or a candidate other than the raw
+nominal, e.g. the ``refine`` barrier's QP output), whether an accepted nominal command of an
+earlier sample was held instead of this sample's (``"held"``), the decision counts, the
+shield's wall time (``"solve_time"``, s) and ``"counters"`` (steps, interventions, fallbacks
+= backup samples, infeasible = 0; reset at every reset), as
+:class:`~safety_filter.shield.Shield` reports.
 """
 
 from __future__ import annotations
@@ -21,10 +22,11 @@ import gymnasium as gym
 import numpy as np
 
 from asv_gym.actions import action_to_command, check_action, command_to_action
+from safety_filter.errors import ParameterError
 from safety_filter.filter import RobustCBFFilter
+from safety_filter.invariant.adapter import refine_qp
 from safety_filter.invariant.filter import InvariantFilter
 from safety_filter.invariant.params import InvariantParams
-from safety_filter.named import barrier_config
 
 __all__ = ["InvariantShield"]
 
@@ -34,20 +36,24 @@ logger = logging.getLogger(__name__)
 class InvariantShield(gym.Wrapper):
     """Keep the env's state in the backup-invariant safe set S (docs/invariance.md)."""
 
-    def __init__(self, env: gym.Env, params: InvariantParams | None = None) -> None:
+    def __init__(
+        self, env: gym.Env, params: InvariantParams | None = None, info_key: str = "shield"
+    ) -> None:
+        if params is not None and not isinstance(params, InvariantParams):
+            raise ParameterError(
+                f"InvariantShield takes InvariantParams, got {type(params).__name__}"
+            )
+        if not isinstance(info_key, str):
+            raise ParameterError(f"info_key must be a string, got {info_key!r}")
         super().__init__(env)
         self.params = params if params is not None else InvariantParams()
+        self.info_key = info_key
         self.filter: InvariantFilter | None = None
         self._qp: RobustCBFFilter | None = None
 
     def _build(self) -> InvariantFilter:
         u = self.env.unwrapped
-        self._qp = None
-        if self.params.refine is not None:
-            robust, cbf = barrier_config(self.params.refine)
-            self._qp = RobustCBFFilter(
-                u.vessel, u.thruster_params, u.obstacles, T=u.dt, robust=robust, cbf=cbf
-            )
+        self._qp = refine_qp(u, self.params)
         return InvariantFilter(u.vessel, u.thruster_params, u.obstacles, self.params, u.dt)
 
     def _refine(self, nominal: np.ndarray) -> np.ndarray:
@@ -60,7 +66,7 @@ class InvariantShield(gym.Wrapper):
         self._counts = {"steps": 0, "interventions": 0, "fallbacks": 0, "infeasible": 0}
         z = self.env.unwrapped.s
         m = self.filter.margin(z)
-        info["shield"] = {"start_margin": m}
+        info[self.info_key] = {"start_margin": m}
         if m < 0.0:
             logger.warning("start state is outside the safe set S (margin %.3f m)", m)
         return obs, info
@@ -94,7 +100,7 @@ class InvariantShield(gym.Wrapper):
         c["steps"] += 1
         c["interventions"] += intervened
         c["fallbacks"] += backup
-        info["shield"] = {
+        info[self.info_key] = {
             "backup": backup,
             "intervened": intervened,
             "held": (not intervened) and bool(np.abs(applied - a).max() > 1e-9),
