@@ -29,7 +29,7 @@ from numba import njit
 from asv_gym.model import wrap_angle
 from asv_gym.params import ALPHA_RATE, L_X, MU_MAX, MU_MIN, MU_RATE
 
-__all__ = ["backup_command", "nearest_obstacle"]
+__all__ = ["backup_along", "backup_command", "nearest_obstacle"]
 
 
 @njit(cache=True)
@@ -57,14 +57,25 @@ def backup_command(
     k_r (N m s/rad): yaw damping gain of N_d = -k_r r; yaw_share: |N_d| is capped at this
     fraction of the largest moment mu_max (l_x1 - l_x2), leaving the rest for translation.
     """
-    x, y, psi, r = z[0], z[1], z[2], z[5]
-    j = nearest_obstacle(x, y, obstacles)
-    ex, ey = x - obstacles[j, 0], y - obstacles[j, 1]
+    j = nearest_obstacle(z[0], z[1], obstacles)
+    ex, ey = z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]
     n = math.hypot(ex, ey)
     if n > 0.0:
         ex, ey = ex / n, ey / n
     else:
         ex, ey = 1.0, 0.0
+    backup_along(z, ex, ey, thr, k_r, yaw_share, cmd)
+
+
+@njit(cache=True)
+def backup_along(
+    z: np.ndarray, ex: float, ey: float, thr: np.ndarray, k_r: float, yaw_share: float,
+    cmd: np.ndarray,
+) -> None:  # fmt: skip
+    """:func:`backup_command` for the unit escape direction (ex, ey) (NED), given: pi_b(z)
+    with e the direction from the nearest obstacle's centre to the ferry ((1, 0) at the
+    centre), as :func:`backup_command` computes it."""
+    psi, r = z[2], z[5]
     c, s = math.cos(psi), math.sin(psi)
     eb0 = c * ex + s * ey
     eb1 = -s * ex + c * ey

@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from asv_gym.params import MU_MAX, MU_MIN
-from safety_filter.invariant.backup import backup_command, nearest_obstacle
+from safety_filter.invariant.backup import backup_along, nearest_obstacle
 from safety_filter.invariant.plant import plant_step
 
 __all__ = [
@@ -112,7 +112,13 @@ def is_terminal(z: np.ndarray, obstacles: np.ndarray, thr: np.ndarray, prm: np.n
     n = math.hypot(ex, ey)
     if n <= 0.0:
         return False
-    ex, ey = ex / n, ey / n
+    return _terminal_along(z, ex / n, ey / n, thr, prm)
+
+
+@njit(cache=True, inline="always")
+def _terminal_along(z: np.ndarray, ex: float, ey: float, thr: np.ndarray, prm: np.ndarray) -> bool:
+    """The rest of :func:`is_terminal` for |r| <= r_T and the unit direction (ex, ey) from
+    the nearest obstacle's centre to the ferry."""
     c, s = math.cos(z[2]), math.sin(z[2])
     eb0 = c * ex + s * ey
     eb1 = -s * ex + c * ey
@@ -125,6 +131,20 @@ def is_terminal(z: np.ndarray, obstacles: np.ndarray, thr: np.ndarray, prm: np.n
     vx = c * z[3] - s * z[4]
     vy = s * z[3] + c * z[4]
     return ex * vx + ey * vy >= prm[P_VT]
+
+
+@njit(cache=True, inline="always")
+def _nearest(z: np.ndarray, obstacles: np.ndarray) -> tuple[float, float, float, float]:
+    """(min_j |p - c_j| - r_j, and for the j attaining it: p - c_j and |p - c_j|) in one
+    pass, with the arithmetic of :func:`hull_clearance` and :func:`nearest_obstacle`."""
+    best, bx, by, bn = math.inf, 0.0, 0.0, 0.0
+    for j in range(obstacles.shape[0]):
+        ex, ey = z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]
+        n = math.hypot(ex, ey)
+        g = n - obstacles[j, 2]
+        if g < best:
+            best, bx, by, bn = g, ex, ey, n
+    return best, bx, by, bn
 
 
 @njit(cache=True, inline="always")
@@ -165,6 +185,7 @@ def rollout_value(
     for k in range(10):
         z[k] = z0[k]
     exit_far = max(stop_below, prm[P_FAREXIT])
+    r_T = prm[P_RT]
     c = hull_clearance(z, obstacles, r_hull)
     m = c - _inter(z, prm)
     for _ in range(n_hold):
@@ -175,17 +196,24 @@ def rollout_value(
         return m
     if is_terminal(z, obstacles, thr, prm):
         return m
+    # each backup sample: the nearest obstacle once, for the clearance, the T_far test, the
+    # escape direction of pi_b and the terminal test (the same values as hull_clearance,
+    # backup_command and is_terminal compute)
+    g_min, ex, ey, n = _nearest(z, obstacles)
     for _ in range(n_max):
-        g = c - far_closing(z, far, prm)
-        if g >= exit_far:  # far terminal set T_far: the future stays >= g (A-F)
-            return min(m, g)
-        backup_command(z, obstacles, thr, prm[P_KR], prm[P_YAW], cmd)
+        c = g_min - r_hull
+        if c - far_closing(z, far, prm) >= exit_far:  # T_far: the future stays >= (A-F)
+            return min(m, c - far_closing(z, far, prm))
+        if n > 0.0:
+            backup_along(z, ex / n, ey / n, thr, prm[P_KR], prm[P_YAW], cmd)
+        else:
+            backup_along(z, 1.0, 0.0, thr, prm[P_KR], prm[P_YAW], cmd)
         plant_step(z, cmd, V, dt, M, M_inv, D_l, d, thr)
-        c = hull_clearance(z, obstacles, r_hull)
-        m = min(m, c - _inter(z, prm))
+        g_min, ex, ey, n = _nearest(z, obstacles)
+        m = min(m, (g_min - r_hull) - _inter(z, prm))
         if m < stop_below:
             return m
-        if is_terminal(z, obstacles, thr, prm):
+        if abs(z[5]) <= r_T and n > 0.0 and _terminal_along(z, ex / n, ey / n, thr, prm):
             return m
     return -math.inf
 
