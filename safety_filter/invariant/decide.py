@@ -33,7 +33,7 @@ from safety_filter.invariant.check import P_KR, P_YAW, far_certificate, ordered_
 
 __all__ = [
     "BACKUP", "FAR", "S_BACKUP", "S_BAD", "S_DECIDE", "S_FAR", "S_HELD", "blend", "decide",
-    "sample", "tangential",
+    "follow_plan", "sample", "tangential",
 ]  # fmt: skip
 
 #: code of :func:`decide` when no candidate passed: the backup pi_b runs
@@ -166,10 +166,11 @@ def sample(
 ) -> int:
     """One sample of the shield up to a decision: the code (S_*) and the command in out (4,).
 
-    st (int64, 2): samples left of the present decision period, backup flag (1: the last
-    decision rejected every candidate); held (4,): the accepted command. If the one-sample
-    far certificate (I2) holds, u is applied and the next sample decides afresh (Lemma 3);
-    else, with samples left, the held command or pi_b(z); else S_DECIDE (out untouched).
+    The committed plan is "``held`` for st[0] more samples, then pi_b" (st int64 (2,);
+    st[1]: samples until the next decision). If the one-sample far certificate (I2) holds,
+    u is applied, the plan becomes pi_b and the next sample decides (Lemma 3); else, before
+    a decision is due, the plan's next command (``held`` or pi_b(z)); else S_DECIDE (out
+    untouched, st unchanged).
     """
     for k in range(10):
         if not math.isfinite(z[k]):
@@ -184,12 +185,23 @@ def sample(
             held[k] = u[k]
             out[k] = u[k]
         return S_FAR
-    if st[0] == 0:
+    if st[1] == 0:
         return S_DECIDE
-    st[0] -= 1
-    if st[1] != 0:
-        backup_command(z, obstacles, thr, prm[P_KR], prm[P_YAW], out)
-        return S_BACKUP
-    for k in range(4):
-        out[k] = held[k]
-    return S_HELD
+    st[1] -= 1
+    return follow_plan(z, st, held, obstacles, thr, prm, out)
+
+
+@njit(cache=True)
+def follow_plan(
+    z: np.ndarray, st: np.ndarray, held: np.ndarray, obstacles: np.ndarray, thr: np.ndarray,
+    prm: np.ndarray, out: np.ndarray,
+) -> int:  # fmt: skip
+    """The committed plan's command at z into out: ``held`` while st[0] > 0 (counted down),
+    then pi_b(z); S_HELD or S_BACKUP."""
+    if st[0] > 0:
+        st[0] -= 1
+        for k in range(4):
+            out[k] = held[k]
+        return S_HELD
+    backup_command(z, obstacles, thr, prm[P_KR], prm[P_YAW], out)
+    return S_BACKUP

@@ -37,9 +37,9 @@ from safety_filter.invariant.decide import (
     S_BAD,
     S_DECIDE,
     S_FAR,
-    S_HELD,
     blend,
     decide,
+    follow_plan,
     sample,
     tangential,
 )
@@ -81,6 +81,8 @@ class InvariantFilter:
         self._cmd = np.empty(4)
         self._out = np.empty(4)
         self._blends = np.array(self.params.blends, dtype=np.float64)
+        #: samples between two decisions (<= hold: a rejected decision continues the plan)
+        self.decide_every = self.params.decide_period()
         self.reset()
 
     # ----------------------------------------------------------------- the safe set S
@@ -111,8 +113,9 @@ class InvariantFilter:
     # ----------------------------------------------------------------- the shield
     def reset(self) -> None:
         """Start a new run: the next call of :meth:`command` decides."""
-        self._st = np.zeros(2, dtype=np.int64)  # samples left of the decision period, backup
-        self._st[1] = 1
+        # the committed plan: self._held for _st[0] more samples, then pi_b; _st[1]: samples
+        # until the next decision
+        self._st = np.zeros(2, dtype=np.int64)
         self._held = np.zeros(4)
         self.blend = 0.0
         self.refined = False
@@ -127,7 +130,7 @@ class InvariantFilter:
     @property
     def in_backup(self) -> bool:
         """True while the backup manoeuvre runs (the nominal was rejected)."""
-        return bool(self._st[1])
+        return self.sample_code == S_BACKUP
 
     def far_certificate(self, z: np.ndarray, n_hold: int) -> float:
         """Lower bound (m) of every candidate's value at z from the far field alone (I2),
@@ -181,9 +184,12 @@ class InvariantFilter:
         elif code == S_DECIDE:
             self.decisions += 1
             self._decide(zz, u, refine)
-            self._st[0] = p.hold - 1
-            out[:] = self._out
-            code = S_BACKUP if self._st[1] else S_HELD
+            self._st[1] = self.decide_every - 1
+            if self.code != BACKUP:  # the new plan: the accepted command for hold samples
+                self._held = self._out.copy()
+                self._st[0] = p.hold
+            # else the plan committed before continues (its held command, then pi_b)
+            code = follow_plan(zz, self._st, self._held, self.obstacles, self.thr, self.prm, out)
         elif code == S_BAD:
             if not np.isfinite(zz).all():
                 raise StateError(f"state must be a finite array of >= 10 entries, got {z!r}")
@@ -221,11 +227,9 @@ class InvariantFilter:
         accepted_first = code in (0, FAR)
         self.rejections += not accepted_first
         self.modified = self.refined or not accepted_first
-        self._st[1] = code == BACKUP
         self.blend = 0.0 if code == BACKUP else (
             self.params.blends[code - 3] if code >= 3 else 1.0
         )  # fmt: skip
-        self._held = self._out.copy()
 
     def decide_reference(self, z: np.ndarray, u: np.ndarray) -> tuple[int, np.ndarray]:
         """The decision in plain Python over the full cover in its natural order (the twin of

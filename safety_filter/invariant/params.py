@@ -25,7 +25,11 @@ class InvariantParams:
     n_outer: int = 36  # current directions on the rim |V_c| = U_c_hat
     n_inner: int = 8  # current directions on the ring |V_c| = U_c_hat / 2 (plus V_c = 0)
     delta_gap: float = 0.3  # m, clearance kept for currents between cover points (A-L)
-    hold: int = 5  # samples a verified nominal command is held (decision period)
+    hold: int = 5  # samples a verified command is held, then the backup (the candidate)
+    #: samples between decisions, 1..hold (None: hold). Below hold, an accepted command is
+    #: applied until the next decision, and a rejected decision continues the plan committed
+    #: before (the rest of its held command, then the backup)
+    decide_every: int | None = None
     slide_force: float = 0.0  # N, least force of the tangential candidate (0: nominal's)
     blends: tuple[float, ...] = (0.6, 0.3)  # nominal weights tried when the nominal fails
     horizon: float = 40.0  # s, longest backup rollout before the check fails
@@ -61,12 +65,24 @@ class InvariantParams:
             barrier_config(self.refine)  # a ParameterError naming the valid forms
         if self.hold < 1:
             raise ParameterError(f"hold must be >= 1 sample, got {self.hold}")
+        de = self.decide_every
+        if de is not None and (
+            isinstance(de, bool) or not isinstance(de, int) or not 1 <= de <= self.hold
+        ):
+            raise ParameterError(
+                f"decide_every must be None or in [1, hold = {self.hold}] samples, got "
+                f"{self.decide_every!r}"
+            )
         if not 0.0 < self.yaw_share <= 1.0:
             raise ParameterError(f"yaw_share must be in (0, 1], got {self.yaw_share}")
         if not 0.0 < self.mu_T <= 1.0:
             raise ParameterError(f"mu_T must be in (0, 1], got {self.mu_T}")
         if not 0.0 <= self.angle_T < math.pi / 2:
             raise ParameterError(f"angle_T must be in [0, pi/2) rad, got {self.angle_T}")
+
+    def decide_period(self) -> int:
+        """Samples between two decisions: ``decide_every``, or ``hold`` if None."""
+        return self.hold if self.decide_every is None else int(self.decide_every)
 
     def hull_radius(self, length: float, beam: float) -> float:
         """R_hull (m): the given value or half the diagonal of the length x beam box."""
