@@ -6,6 +6,9 @@
     python -m benchmarks.bench_invariant --part spin --episodes 16 --seconds 40
     python -m benchmarks.bench_invariant --part farfield --per-bin 200   # the (A-F) table
 
+``--hold N`` and ``--decide-every N`` set those fields of :class:`InvariantParams` for every
+part.
+
 ``regression``: the boundary start of "full+lag" (obstacle (0, 0), r = 13 m, nominal "full
 thrust at the obstacle") and a spin-up nominal (max yaw moment 25 s, then full thrust at the
 obstacle), on the exact plant; prints min hull clearance, min S_{V_c} margin, backup share
@@ -26,6 +29,7 @@ import time
 import numpy as np
 
 from asv_gym.params import PRESETS, ThrusterParams
+from safety_filter.errors import ParameterError
 from safety_filter.invariant import InvariantFilter, InvariantParams
 from safety_filter.invariant.plant import plant_step
 
@@ -76,7 +80,7 @@ def regression(seconds: float) -> None:
             [-25.0, -20.0, 0.3, 0, 0, 0, 0, 0, 0, 0.0]), 1.1 * np.array([math.cos(0.7),
             math.sin(0.7)]), _spin),
     ):  # fmt: skip
-        f = InvariantFilter(PRESETS["A"], ThrusterParams(), OBS)
+        f = InvariantFilter(PRESETS["A"], ThrusterParams(), OBS, InvariantParams(**_PARAMS))
         f.margin(z0)  # compile
         timer = _Timed(f)
         z = z0.copy()
@@ -105,7 +109,7 @@ def monte_carlo(episodes: int, seconds: float, seed: int) -> None:
     while done < episodes:
         r_o = rng.uniform(1.0, 30.0)
         obs = np.array([[0.0, 0.0, r_o]])
-        f = InvariantFilter(PRESETS["A"], ThrusterParams(), obs)
+        f = InvariantFilter(PRESETS["A"], ThrusterParams(), obs, InvariantParams(**_PARAMS))
         rho = r_o + f.r_hull + rng.uniform(1.0, 25.0)
         b = rng.uniform(-math.pi, math.pi)
         z = np.array(
@@ -152,7 +156,7 @@ def spin_sweep(episodes: int, seconds: float, seed: int) -> None:
     obstacle (r = 13 m), from rest 8-20 m off the hull, currents of 1.1 m/s midway between
     cover directions and pushing towards the obstacle within +-60 deg."""
     rng = np.random.default_rng(seed)
-    f = InvariantFilter(PRESETS["A"], ThrusterParams(), OBS)
+    f = InvariantFilter(PRESETS["A"], ThrusterParams(), OBS, InvariantParams(**_PARAMS))
     step = 2.0 * math.pi / f.params.n_outer
     collisions, clr_min, m_min, r_max, times, skipped = 0, math.inf, math.inf, 0.0, [], 0
     for _ in range(episodes):
@@ -251,7 +255,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=40.0, help="regression run length (s)")
     ap.add_argument("--duration", type=float, default=420.0, help="tracking run length (s)")
     ap.add_argument("--compare", action="store_true", help="also clf-qp alone and full+lag")
+    ap.add_argument("--hold", type=int, help="InvariantParams.hold (samples)")
+    ap.add_argument("--decide-every", type=int, help="InvariantParams.decide_every (samples)")
     args = ap.parse_args(argv)
+    _PARAMS.clear()
+    for key in ("hold", "decide_every"):
+        if getattr(args, key) is not None:
+            _PARAMS[key] = getattr(args, key)
+    try:
+        InvariantParams(**_PARAMS)
+    except ParameterError as e:
+        ap.error(str(e))
     if args.seconds <= 0 or args.duration <= 0:
         ap.error(f"run lengths must be > 0 s, got {args.seconds}, {args.duration}")
     if args.episodes < 1:

@@ -429,3 +429,33 @@ def test_barrier_name_builds_the_invariant_shield():
         barrier_config("invariant")
     with pytest.raises(ParameterError, match="invariant shield"):
         InvariantParams(refine="invariant")
+
+
+def test_deciding_every_sample_keeps_the_committed_plan_safe():
+    """decide_every = 1: a decision at every sample, a rejected one continuing the plan
+    committed before (the rest of its held command, then the backup). Along the boundary
+    start's closed loop the hull stays clear, every state whose plan is the backup alone is
+    in S_{V_c} (docs/invariance.md, Section 5), and accepted commands are this sample's
+    nominal (no hold) more often than with a decision every ``hold`` samples."""
+    fresh = {}
+    for every in (1, None):
+        f = InvariantFilter(
+            PRESETS["A"], ThrusterParams(), OBS, InvariantParams(decide_every=every)
+        )
+        z = S0.copy()
+        unheld = checked = 0
+        for k in range(400):
+            u = at_obstacle(z)
+            cmd = f.command(z, u)
+            unheld += bool(np.array_equal(cmd, u))
+            if every == 1 and k % 10 == 0 and f.in_backup:  # the plan at z: the backup alone
+                assert f.margin(z, V0) >= 0.0
+                checked += 1
+            plant_step(z, cmd, V0, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
+            assert f.clearance(z) > 0.0
+        fresh[every] = unheld
+        assert every is None or checked >= 3
+    assert fresh[1] > fresh[None]
+    for bad in (0, 6, 2.0, True):
+        with pytest.raises(ParameterError, match="decide_every"):
+            InvariantParams(decide_every=bad)

@@ -3,11 +3,12 @@
 See ``docs/invariance.md``. :class:`InvariantFilter` is the pure filter (safe set margin,
 ``contains``, the per-sample decision); :class:`InvariantShield` wraps an ``ASVFerry-v0``.
 
-Experimental: a prototype next to the default shield, not yet wired into ``Shield`` or the
-barrier names (the benchmark's opt-in row ``shield(invariant)+clf-qp`` and the falsifier's
-``--barrier invariant`` build it by name). Its invariance argument rests on assumptions
-that are checked numerically, not proven (``docs/invariance.md`` names them), and a
-decision near an obstacle costs milliseconds.
+Not the default shield: the barrier name ``"invariant"`` builds it
+(``Shield(env, barrier="invariant")``, ``ShieldedPolicy(policy, env, barrier="invariant")``,
+the benchmark's opt-in row ``shield(invariant)+clf-qp``, the falsifier's ``--barrier
+invariant``). Its invariance argument rests on assumptions that are checked numerically,
+not proven (``docs/invariance.md`` names them), and an accepted decision near an obstacle
+costs milliseconds.
 """
 
 from __future__ import annotations

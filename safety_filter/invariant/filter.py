@@ -7,10 +7,13 @@
   clearance, minus ``delta_gap``. ``-inf`` if a rollout misses the terminal set.
   :meth:`contains` is ``margin >= 0``. With ``V_c`` given, the margin for that current only
   (the set S_{V_c} that the shield keeps invariant, docs/invariance.md).
-- :meth:`command`: one sample of the shield. Every ``hold`` samples it decides: the nominal
-  command, held for ``hold`` samples and followed by the backup, is verified for every
-  current of the cover with clearance >= ``delta_gap``; if so it is held, otherwise the
-  backup pi_b runs (re-evaluated every sample) until the next decision.
+- :meth:`command`: one sample of the shield. It follows a committed plan ("the accepted
+  command for its remaining samples, then the backup pi_b"); every ``decide_every`` samples
+  (default ``hold``) it decides: the first candidate of the chain (the nominal, refined, and
+  its modifications, :mod:`safety_filter.invariant.decide`) that, held for ``hold`` samples
+  and followed by the backup, is verified for every current of the cover with clearance >=
+  ``delta_gap`` becomes the plan; if none is, the plan committed before continues. Where
+  the one-sample far certificate holds, the nominal is applied as it is.
 """
 
 from __future__ import annotations
