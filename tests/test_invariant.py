@@ -328,6 +328,7 @@ def test_hold_acceleration_bounds_of_the_far_certificate():
     assert rdot_max < R_DOT_BAR, rdot_max
 
 
+@pytest.mark.slow
 def test_compiled_decision_matches_its_python_twin():
     """The compiled decision (candidate chain x cover x rollout in one call, the cover in a
     remembered order) chooses the same candidate and command as the readable Python twin
@@ -431,6 +432,7 @@ def test_barrier_name_builds_the_invariant_shield():
         InvariantParams(refine="invariant")
 
 
+@pytest.mark.slow
 def test_deciding_every_sample_keeps_the_committed_plan_safe():
     """decide_every = 1: a decision at every sample, a rejected one continuing the plan
     committed before (the rest of its held command, then the backup). Along the boundary
