@@ -119,16 +119,11 @@ def _invariant_shield(
     info_key: str = "shield",
 ) -> gym.Wrapper:
     """``Shield(env, barrier="invariant", ...)``: the invariant shield over env."""
+    from safety_filter.invariant.adapter import check_no_qp_arguments
     from safety_filter.invariant.wrapper import InvariantShield
 
     ferry_base(env, "Shield")
-    given = {"cbf": cbf, "robust": robust, "solver": None if solver == DEFAULT_SOLVER else solver}
-    extra = {k: v for k, v in given.items() if v is not None}
-    if extra:
-        raise ParameterError(
-            f"barrier={barrier!r} takes no {sorted(extra)} (got {extra!r}): the invariant "
-            "shield is set by params=InvariantParams(...)"
-        )
+    check_no_qp_arguments(barrier, cbf, robust, solver)
     return InvariantShield(env, params, info_key=info_key)
 
 

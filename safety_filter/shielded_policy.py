@@ -118,14 +118,12 @@ def _invariant_filter(
     base: Any, env: Any, barrier: str, cbf: Any, robust: Any, params: Any, solver: Any
 ) -> Any:
     """The invariant shield's per-sample filter for ``barrier="invariant"``."""
-    from safety_filter.invariant.adapter import InvariantCommandFilter, check_one_sample_per_call
+    from safety_filter.invariant.adapter import (
+        InvariantCommandFilter,
+        check_no_qp_arguments,
+        check_one_sample_per_call,
+    )
 
-    given = {"cbf": cbf, "robust": robust, "solver": None if solver == DEFAULT_SOLVER else solver}
-    extra = {k: v for k, v in given.items() if v is not None}
-    if extra:
-        raise ParameterError(
-            f"barrier={barrier!r} takes no {sorted(extra)} (got {extra!r}): the invariant "
-            "shield is set by params=InvariantParams(...)"
-        )
+    check_no_qp_arguments(barrier, cbf, robust, solver)
     check_one_sample_per_call(env, "ShieldedPolicy")
     return InvariantCommandFilter(base, params)

@@ -26,8 +26,12 @@ from safety_filter.invariant.decide import S_BACKUP, S_FAR, S_HELD
 from safety_filter.invariant.filter import InvariantFilter
 from safety_filter.invariant.params import InvariantParams
 from safety_filter.named import barrier_config
+from safety_filter.solvers import DEFAULT_SOLVER
 
-__all__ = ["SAMPLE_STATUS", "InvariantCommandFilter", "check_one_sample_per_call", "refine_qp"]
+__all__ = [
+    "SAMPLE_STATUS", "InvariantCommandFilter", "check_no_qp_arguments", "check_one_sample_per_call",
+    "refine_qp",
+]  # fmt: skip
 
 #: ``qp_status`` of a sample: the far certificate passed the nominal, a verified command
 #: (held over the decision period), or the backup
@@ -43,6 +47,18 @@ def refine_qp(base: Any, params: InvariantParams) -> RobustCBFFilter | None:
     return RobustCBFFilter(
         base.vessel, base.thruster_params, base.obstacles, T=base.dt, robust=robust, cbf=cbf
     )
+
+
+def check_no_qp_arguments(barrier: str, cbf: Any, robust: Any, solver: Any) -> None:
+    """ParameterError if a shield named ``barrier="invariant"`` is also given the CBF-QP's
+    ``cbf``, ``robust`` or a ``solver`` other than the default (they do not apply to it)."""
+    given = {"cbf": cbf, "robust": robust, "solver": None if solver == DEFAULT_SOLVER else solver}
+    extra = {k: v for k, v in given.items() if v is not None}
+    if extra:
+        raise ParameterError(
+            f"barrier={barrier!r} takes no {sorted(extra)} (got {extra!r}): the invariant "
+            "shield is set by params=InvariantParams(...)"
+        )
 
 
 def check_one_sample_per_call(env: Any, who: str) -> None:
