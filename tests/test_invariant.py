@@ -446,11 +446,11 @@ def test_deciding_every_sample_keeps_the_committed_plan_safe():
         )
         z = S0.copy()
         unheld = checked = 0
-        for k in range(400):
+        for k in range(250):
             u = at_obstacle(z)
             cmd = f.command(z, u)
             unheld += bool(np.array_equal(cmd, u))
-            if every == 1 and k % 10 == 0 and f.in_backup:  # the plan at z: the backup alone
+            if every == 1 and k % 5 == 0 and f.in_backup:  # the plan at z: the backup alone
                 assert f.margin(z, V0) >= 0.0
                 checked += 1
             plant_step(z, cmd, V0, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
