@@ -1,10 +1,12 @@
 """The run-time check: roll the exact plant forward under a candidate and the backup.
 
-:func:`candidate_margin` is the one kernel the safe set S, its margin and the shield share.
-For every current V_j of the cover it simulates, with :func:`plant_step` (the env's plant),
-``n_hold`` samples of the held command ``cmd_hold`` followed by the backup pi_b
-(:func:`backup_command`) until a terminal set is reached, and returns the smallest sampled
-clearance of the hull seen over all rollouts, less the inter-sample motion bound.
+:func:`rollout_value` is the one kernel the safe set S, its margin and the shield share: for
+one current V it simulates, with :func:`plant_step` (the env's plant), ``n_hold`` samples of
+the held command ``cmd_hold`` followed by the backup pi_b (:func:`backup_command`) until a
+terminal set is reached, and returns the smallest sampled clearance of the hull, less the
+inter-sample motion bound. :func:`candidate_margin` (the margin of S) takes its minimum over
+the cover in the cover's order, :func:`ordered_margin` (the shield's decisions) in a
+remembered order that puts the last failing current first.
 
 Terminal sets: T (:func:`is_terminal`: yaw damped, both thrust vectors pointing away, moving
 away; the clearance is taken not to decrease afterwards, (A-T)), and the far terminal set
