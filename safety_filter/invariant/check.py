@@ -1,10 +1,12 @@
 """The run-time check: roll the exact plant forward under a candidate and the backup.
 
-:func:`candidate_margin` is the one kernel the safe set S, its margin and the shield share.
-For every current V_j of the cover it simulates, with :func:`plant_step` (the env's plant),
-``n_hold`` samples of the held command ``cmd_hold`` followed by the backup pi_b
-(:func:`backup_command`) until a terminal set is reached, and returns the smallest sampled
-clearance of the hull seen over all rollouts, less the inter-sample motion bound.
+:func:`rollout_value` is the one kernel the safe set S, its margin and the shield share: for
+one current V it simulates, with :func:`plant_step` (the env's plant), ``n_hold`` samples of
+the held command ``cmd_hold`` followed by the backup pi_b (:func:`backup_command`) until a
+terminal set is reached, and returns the smallest sampled clearance of the hull, less the
+inter-sample motion bound. :func:`candidate_margin` (the margin of S) takes its minimum over
+the cover in the cover's order, :func:`ordered_margin` (the shield's decisions) in a
+remembered order that puts the last failing current first.
 
 Terminal sets: T (:func:`is_terminal`: yaw damped, both thrust vectors pointing away, moving
 away; the clearance is taken not to decrease afterwards, (A-T)), and the far terminal set
@@ -28,12 +30,12 @@ import numpy as np
 from numba import njit
 
 from asv_gym.params import MU_MAX, MU_MIN
-from safety_filter.invariant.backup import backup_command, nearest_obstacle
+from safety_filter.invariant.backup import backup_along, nearest_obstacle
 from safety_filter.invariant.plant import plant_step
 
 __all__ = [
     "A_BAR", "R_DOT_BAR", "candidate_margin", "far_certificate", "far_closing", "hull_clearance",
-    "is_terminal",
+    "is_terminal", "ordered_margin", "rollout_value",
 ]  # fmt: skip
 
 #: Bounds (I2) on the ground acceleration (m/s^2) and yaw acceleration (rad/s^2) for ground
@@ -112,7 +114,13 @@ def is_terminal(z: np.ndarray, obstacles: np.ndarray, thr: np.ndarray, prm: np.n
     n = math.hypot(ex, ey)
     if n <= 0.0:
         return False
-    ex, ey = ex / n, ey / n
+    return _terminal_along(z, ex / n, ey / n, thr, prm)
+
+
+@njit(cache=True, inline="always")
+def _terminal_along(z: np.ndarray, ex: float, ey: float, thr: np.ndarray, prm: np.ndarray) -> bool:
+    """The rest of :func:`is_terminal` for |r| <= r_T and the unit direction (ex, ey) from
+    the nearest obstacle's centre to the ferry."""
     c, s = math.cos(z[2]), math.sin(z[2])
     eb0 = c * ex + s * ey
     eb1 = -s * ex + c * ey
@@ -127,12 +135,89 @@ def is_terminal(z: np.ndarray, obstacles: np.ndarray, thr: np.ndarray, prm: np.n
     return ex * vx + ey * vy >= prm[P_VT]
 
 
+@njit(cache=True, inline="always")
+def _nearest(z: np.ndarray, obstacles: np.ndarray) -> tuple[float, float, float, float]:
+    """(min_j |p - c_j| - r_j, and for the j attaining it: p - c_j and |p - c_j|) in one
+    pass, with the arithmetic of :func:`hull_clearance` and :func:`nearest_obstacle`."""
+    best, bx, by, bn = math.inf, 0.0, 0.0, 0.0
+    for j in range(obstacles.shape[0]):
+        ex, ey = z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]
+        n = math.hypot(ex, ey)
+        g = n - obstacles[j, 2]
+        if g < best:
+            best, bx, by, bn = g, ex, ey, n
+    return best, bx, by, bn
+
+
+@njit(cache=True, inline="always")
+def _inter(z: np.ndarray, prm: np.ndarray) -> float:
+    """Bound (m) on the hull's motion between two samples: 1.1 T (|v_g| + |r| R_hull)."""
+    return 1.1 * prm[P_DT] * (math.hypot(z[3], z[4]) + abs(z[5]) * prm[P_RHULL])
+
+
 @njit(cache=True)
-def _sample_margin(z: np.ndarray, obstacles: np.ndarray, prm: np.ndarray) -> float:
+def rollout_value(
+    z0: np.ndarray,
+    cmd_hold: np.ndarray,
+    n_hold: int,
+    V: np.ndarray,
+    obstacles: np.ndarray,
+    M: np.ndarray,
+    M_inv: np.ndarray,
+    D_l: np.ndarray,
+    d: np.ndarray,
+    thr: np.ndarray,
+    prm: np.ndarray,
+    far: np.ndarray,
+    stop_below: float,
+    z: np.ndarray,
+    cmd: np.ndarray,
+) -> float:
+    """The value (m) of one rollout under the current V (2,): ``n_hold`` samples of cmd_hold,
+    then pi_b until T or T_far; its smallest sampled clearance, with clearance - Delta at the
+    exit into T_far; -inf if neither is reached within prm[P_NMAX] backup samples.
+
+    Returns the first value < stop_below as soon as the running minimum drops below it (the
+    caller rejects then). z (10,) and cmd (4,) are scratch arrays. The hull clearance of each
+    sample is computed once and serves both the sampled margin and the T_far test.
+    """
+    dt = prm[P_DT]
     r_hull = prm[P_RHULL]
-    speed = math.hypot(z[3], z[4])
-    inter = 1.1 * prm[P_DT] * (speed + abs(z[5]) * r_hull)
-    return hull_clearance(z, obstacles, r_hull) - inter
+    n_max = int(prm[P_NMAX])
+    for k in range(10):
+        z[k] = z0[k]
+    exit_far = max(stop_below, prm[P_FAREXIT])
+    r_T = prm[P_RT]
+    c = hull_clearance(z, obstacles, r_hull)
+    m = c - _inter(z, prm)
+    for _ in range(n_hold):
+        plant_step(z, cmd_hold, V, dt, M, M_inv, D_l, d, thr)
+        c = hull_clearance(z, obstacles, r_hull)
+        m = min(m, c - _inter(z, prm))
+    if m < stop_below:
+        return m
+    if is_terminal(z, obstacles, thr, prm):
+        return m
+    # each backup sample: the nearest obstacle once, for the clearance, the T_far test, the
+    # escape direction of pi_b and the terminal test (the same values as hull_clearance,
+    # backup_command and is_terminal compute)
+    g_min, ex, ey, n = _nearest(z, obstacles)
+    for _ in range(n_max):
+        c = g_min - r_hull
+        if c - far_closing(z, far, prm) >= exit_far:  # T_far: the future stays >= (A-F)
+            return min(m, c - far_closing(z, far, prm))
+        if n > 0.0:
+            backup_along(z, ex / n, ey / n, thr, prm[P_KR], prm[P_YAW], cmd)
+        else:
+            backup_along(z, 1.0, 0.0, thr, prm[P_KR], prm[P_YAW], cmd)
+        plant_step(z, cmd, V, dt, M, M_inv, D_l, d, thr)
+        g_min, ex, ey, n = _nearest(z, obstacles)
+        m = min(m, (g_min - r_hull) - _inter(z, prm))
+        if m < stop_below:
+            return m
+        if abs(z[5]) <= r_T and n > 0.0 and _terminal_along(z, ex / n, ey / n, thr, prm):
+            return m
+    return -math.inf
 
 
 @njit(cache=True)
@@ -153,41 +238,63 @@ def candidate_margin(
 ) -> float:
     """min over the cover's currents of the smallest sampled clearance (m) of the candidate.
 
-    covers (K, 2): NED currents (m/s). -inf if a rollout misses the terminal set within
-    prm[P_NMAX] backup samples. Stops at the first rollout whose value is < stop_below.
+    covers (K, 2): NED currents (m/s), tried in their order. -inf if a rollout misses the
+    terminal set within prm[P_NMAX] backup samples. Stops at the first rollout whose value
+    is < stop_below (:func:`rollout_value`).
     """
-    dt = prm[P_DT]
-    n_max = int(prm[P_NMAX])
     z = np.empty(10)
     cmd = np.empty(4)
     worst = math.inf
     for jv in range(covers.shape[0]):
-        V = covers[jv]
-        for k in range(10):
-            z[k] = z0[k]
-        exit_far = max(stop_below, prm[P_FAREXIT])
-        m = _sample_margin(z, obstacles, prm)
-        for _ in range(n_hold):
-            plant_step(z, cmd_hold, V, dt, M, M_inv, D_l, d, thr)
-            m = min(m, _sample_margin(z, obstacles, prm))
+        m = rollout_value(
+            z0, cmd_hold, n_hold, covers[jv], obstacles, M, M_inv, D_l, d, thr, prm, far,
+            stop_below, z, cmd,
+        )  # fmt: skip
         if m < stop_below:
             return m
-        reached = is_terminal(z, obstacles, thr, prm)
-        steps = 0
-        while not reached and steps < n_max:
-            g = hull_clearance(z, obstacles, prm[P_RHULL]) - far_closing(z, far, prm)
-            if g >= exit_far:  # far terminal set T_far: the future stays >= g (A-F)
-                m = min(m, g)
-                reached = True
-                break
-            backup_command(z, obstacles, thr, prm[P_KR], prm[P_YAW], cmd)
-            plant_step(z, cmd, V, dt, M, M_inv, D_l, d, thr)
-            m = min(m, _sample_margin(z, obstacles, prm))
-            if m < stop_below:
-                return m
-            reached = is_terminal(z, obstacles, thr, prm)
-            steps += 1
-        if not reached:
-            return -math.inf
         worst = min(worst, m)
+    return worst
+
+
+@njit(cache=True)
+def ordered_margin(
+    z0: np.ndarray,
+    cmd_hold: np.ndarray,
+    n_hold: int,
+    covers: np.ndarray,
+    order: np.ndarray,
+    obstacles: np.ndarray,
+    M: np.ndarray,
+    M_inv: np.ndarray,
+    D_l: np.ndarray,
+    d: np.ndarray,
+    thr: np.ndarray,
+    prm: np.ndarray,
+    far: np.ndarray,
+    stop_below: float,
+    z: np.ndarray,
+    cmd: np.ndarray,
+) -> float:
+    """:func:`candidate_margin` with the cover tried in the order ``order`` (K,) (indices
+    into covers), which it updates: the current that failed, else the one with the smallest
+    value, moves to the front (the likeliest to fail at the next check).
+
+    Whether the value is >= stop_below does not depend on the order (it is so iff every
+    rollout's value is); only the cost of a rejection does.
+    """
+    worst = math.inf
+    i_worst = 0
+    for i in range(order.shape[0]):
+        m = rollout_value(
+            z0, cmd_hold, n_hold, covers[order[i]], obstacles, M, M_inv, D_l, d, thr, prm,
+            far, stop_below, z, cmd,
+        )  # fmt: skip
+        if m < worst:
+            worst, i_worst = m, i
+        if m < stop_below:
+            break
+    j = order[i_worst]
+    for i in range(i_worst, 0, -1):
+        order[i] = order[i - 1]
+    order[0] = j
     return worst
