@@ -26,6 +26,13 @@ integrates (forward Euler, period T) only while K_i z stays inside its clamp (an
 :func:`tracking_force` is the law without its state; :class:`TrackingLaw` keeps z.
 ``baselines.dp_allocation.DPAllocation`` is the same law at the physics rate with its own
 allocation rate limits.
+
+With ``detour=True`` the base law tracks the detoured reference of
+:class:`asv_gym.detour.Detour` instead of eta_d: when an obstacle blocks the path ahead it
+follows a carrot round it (the reference ``baselines.detour.DetourPolicy`` passes on), so
+that a = 0 already goes round a blocking obstacle instead of stopping in front of it under
+the shield; the agent learns what this law lacks. The detour reads the obstacles of the
+env's present episode.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ import gymnasium as gym
 import numpy as np
 
 from asv_gym.allocation import ForceActions, ForcePolicy
+from asv_gym.detour import Detour, DetourParams
 from asv_gym.errors import ConfigError
 from asv_gym.model import wrap_angle
 from asv_gym.params import VesselParams
@@ -142,27 +150,49 @@ class TrackingLaw:
         return tau
 
 
+def _detour(detour: bool | DetourParams) -> Detour | None:
+    """The base law's detour: None (``False``), the default geometry (``True``) or ``detour``
+    given as :class:`~asv_gym.detour.DetourParams`."""
+    if isinstance(detour, DetourParams):
+        return Detour(detour)
+    if isinstance(detour, (bool, np.bool_)):
+        return Detour() if detour else None
+    raise ConfigError(f"detour must be true, false or DetourParams, got {detour!r}")
+
+
 class _Residual:
     """The law bound to an env's plant, its decision period ``T`` and the time of its last
-    call (a reset of the env, time going back, resets z)."""
+    call (a reset of the env, time going back, resets z and the detour)."""
 
-    def __init__(self, env: gym.Env, gains: TrackingGains | None, T: float) -> None:
+    def __init__(
+        self, env: gym.Env, gains: TrackingGains | None, T: float, detour: bool | DetourParams
+    ) -> None:
         self.base = env.unwrapped
         self.law = TrackingLaw(self.base.vessel, gains, T)
+        self.detour = _detour(detour)
         self._t = math.inf
 
     def reset(self) -> None:
         self.law.reset()
+        if self.detour is not None:
+            self.detour.reset()
         self._t = math.inf
 
-    def __call__(self, residual: np.ndarray, tau_max: np.ndarray) -> np.ndarray:
+    def base_force(self, tau_max: np.ndarray) -> np.ndarray:
+        """The base law's saturated force clip(tau_0, -tau_max, tau_max) at the env's present
+        state (one step of its integral state and detour)."""
         b = self.base
         t = float(b.t)
         if t < self._t:
-            self.law.reset()
+            self.reset()
         self._t = t
-        tau_0 = np.clip(self.law(b.s, b.eta_d), -tau_max, tau_max)
-        return np.clip(tau_0 + residual, -tau_max, tau_max)
+        eta_d = b.eta_d
+        if self.detour is not None:
+            eta_d = self.detour(b.s, eta_d, b.obstacles)
+        return np.clip(self.law(b.s, eta_d), -tau_max, tau_max)
+
+    def __call__(self, residual: np.ndarray, tau_max: np.ndarray) -> np.ndarray:
+        return np.clip(self.base_force(tau_max) + residual, -tau_max, tau_max)
 
 
 def _decision_period(env: gym.Env, T: float | None) -> float:
@@ -183,7 +213,9 @@ class ResidualActions(ForceActions):
 
     ``tau_max`` (N, N, N m) defaults to :func:`asv_gym.allocation.force_limits`; ``gains``
     are the tracking law's (:class:`TrackingGains`); ``T`` (s) is its sample period, by
-    default the wrapped env's decision period (dt times its action repeat).
+    default the wrapped env's decision period (dt times its action repeat). ``detour``
+    (True, or :class:`~asv_gym.detour.DetourParams`) makes the law track the detoured
+    reference round a blocking obstacle (module docstring).
     """
 
     def __init__(
@@ -192,10 +224,13 @@ class ResidualActions(ForceActions):
         tau_max: tuple[float, float, float] | None = None,
         gains: TrackingGains | None = None,
         T: float | None = None,
+        detour: bool | DetourParams = False,
     ) -> None:
         super().__init__(env, tau_max=tau_max)
-        gym.utils.RecordConstructorArgs.__init__(self, tau_max=tau_max, gains=gains, T=T)
-        self._residual = _Residual(env, gains, _decision_period(env, T))
+        gym.utils.RecordConstructorArgs.__init__(
+            self, tau_max=tau_max, gains=gains, T=T, detour=detour
+        )
+        self._residual = _Residual(env, gains, _decision_period(env, T), detour)
 
     @property
     def law(self) -> TrackingLaw:
@@ -213,7 +248,8 @@ class ResidualPolicy(ForcePolicy):
     """A residual-action policy seen as a thruster-action policy (SB3's ``predict`` seam),
     mapped as :class:`ResidualActions` maps it, at the state of ``env.unwrapped`` when
     ``predict`` is called; call it once per decision of period ``T`` (s). The law's integral
-    state resets on ``episode_start`` and when the env's time goes back."""
+    state (and ``detour``'s state) resets on ``episode_start`` and when the env's time goes
+    back."""
 
     def __init__(
         self,
@@ -222,9 +258,10 @@ class ResidualPolicy(ForcePolicy):
         T: float,
         tau_max: tuple[float, float, float] | None = None,
         gains: TrackingGains | None = None,
+        detour: bool | DetourParams = False,
     ) -> None:
         super().__init__(policy, env, tau_max=tau_max)
-        self._residual = _Residual(env, gains, T)
+        self._residual = _Residual(env, gains, T, detour)
 
     @property
     def law(self) -> TrackingLaw:

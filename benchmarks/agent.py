@@ -98,7 +98,10 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
     if settings.actions == "force":
         policy: Any = ForcePolicy(model, env)
     elif settings.actions == "residual":
-        policy = ResidualPolicy(model, env, T=env.unwrapped.dt * settings.action_repeat)
+        policy = ResidualPolicy(
+            model, env, T=env.unwrapped.dt * settings.action_repeat,
+            detour=settings.residual_base == "detour",
+        )  # fmt: skip
     else:
         policy = model
     return Rig(env, policy, settings.action_repeat, None, shield is not None)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from asv_gym.env import ASVFerryEnv
+from asv_gym.errors import ConfigError as GymConfigError
 from asv_gym.obstacles import Circle
 from asv_gym.scenario import benchmark_scenario
 from baselines.detour import DetourParams, DetourPolicy, detour_reference
@@ -94,7 +95,7 @@ def test_preview_and_hysteresis() -> None:
     "kw", [{"margin": -1.0}, {"lead": 2.0}, {"carrot": 0.0}, {"preview": math.nan}]
 )
 def test_bad_detour_settings(kw: dict) -> None:
-    with pytest.raises(ParameterError, match="detour"):
+    with pytest.raises(GymConfigError, match="detour"):
         DetourParams(**kw)
     with pytest.raises(ParameterError, match="inner must be a PlantPolicy"):
         DetourPolicy(object())  # type: ignore[arg-type]

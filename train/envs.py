@@ -56,6 +56,8 @@ __all__ = [
 #: Robust terms of the shield the trainer accepts (safety_filter.robust registry names).
 #: Action spaces the trainer offers (EnvSettings.actions).
 ACTION_KINDS = ("thrusters", "force", "residual")
+#: Base tracking laws of residual actions (EnvSettings.residual_base).
+RESIDUAL_BASES = ("pid", "detour")
 
 #: Shield barriers the trainer accepts (:func:`safety_filter.named.barrier_config` names):
 #: the robust term, optionally with the thrust-lag barrier ("+lag").
@@ -157,6 +159,9 @@ class EnvSettings:
       body-frame forces (X, Y, N), allocated to thruster commands once per decision,
       :class:`asv_gym.allocation.ForceActions`), or "residual" (the same force added to the
       force of a fixed PD tracking law, :class:`asv_gym.residual.ResidualActions`).
+    - ``residual_base``: (actions "residual") the base law: "pid" tracks the path reference;
+      "detour" tracks the detoured reference round a blocking obstacle
+      (:class:`asv_gym.residual.ResidualActions` with ``detour=True``).
     - ``fused``: run each agent decision's physics substeps in one compiled loop
       (:mod:`safety_filter.repeat`; the same results as substep by substep, faster); False
       steps through the Python wrappers substep by substep (for comparison).
@@ -181,8 +186,14 @@ class EnvSettings:
     fused: bool = True
     actions: str = "thrusters"
     shield_report: bool = True
+    residual_base: str = "pid"
 
     def __post_init__(self) -> None:
+        if self.residual_base not in RESIDUAL_BASES:
+            raise ConfigError(
+                f"residual_base must be one of {list(RESIDUAL_BASES)}, "
+                f"got {show(self.residual_base)}"
+            )
         if self.actions not in ACTION_KINDS:
             raise ConfigError(
                 f"actions must be one of {list(ACTION_KINDS)}, got {show(self.actions)}"
@@ -318,5 +329,5 @@ def make_env(
     if settings.actions == "force":
         env = ForceActions(env)
     elif settings.actions == "residual":
-        env = ResidualActions(env)
+        env = ResidualActions(env, detour=settings.residual_base == "detour")
     return env

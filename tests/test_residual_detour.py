@@ -1,0 +1,164 @@
+"""Residual actions on the detour base law (``ResidualActions(..., detour=True)``,
+``EnvSettings.residual_base = "detour"``): a = 0 is the detour law's command; short
+training runs train, save, load and predict, deterministic under a seed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from asv_gym.allocation import ForceActions
+from asv_gym.detour import Detour, DetourParams
+from asv_gym.env import ASVFerryEnv
+from asv_gym.errors import ConfigError as GymConfigError
+from asv_gym.obstacles import Circle
+from asv_gym.residual import ResidualActions, ResidualPolicy, TrackingLaw
+from asv_gym.scenario import benchmark_scenario
+from asv_gym.wrappers import ActionRepeat
+from train.agent import load_agent, make_agent_env
+from train.cli import build_model, main, make_vec
+from train.config import TrainConfig, apply_overrides, load_hyperparams
+from train.envs import EnvSettings, make_env
+from train.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+DETOUR_YML = ROOT / "train" / "hyperparams" / "ppo_detour.yml"
+
+#: A tiny but complete run: 2 envs x 64 steps a rollout, 20 s episodes.
+TINY = [
+    "n_envs=2", "n_steps=64", "batch_size=64", "n_epochs=2",
+    "policy_kwargs.net_arch=[16,16]", "env_wrapper.episode_seconds=20",
+]  # fmt: skip
+
+
+def _blocked_env() -> ResidualActions:
+    """The benchmark path with one obstacle dead on it 40 m ahead, a weak current."""
+    base = benchmark_scenario()
+    c = base.path.point(40.0)
+    sc = base.replace(obstacles=(Circle(float(c[0]), float(c[1]), 13.0),), U_c=0.3)
+    return ResidualActions(ActionRepeat(ASVFerryEnv(scenario=sc), 10), detour=True)
+
+
+def test_zero_residual_is_the_detour_law() -> None:
+    """With a = 0 the thruster action is the allocation of the PID law's saturated force
+    for the reference of asv_gym.detour.Detour (the one DetourPolicy passes on), step by
+    step along the trajectory; the detour is active on the way and changes the command."""
+    env = _blocked_env()
+    env.reset(seed=0)
+    b = env.unwrapped
+    law, detour = TrackingLaw(b.vessel, None, 0.1), Detour()
+    pid = TrackingLaw(b.vessel, None, 0.1)  # the plain law, for the difference
+    alloc = ForceActions(env.env)
+    zero = np.zeros(3, dtype=np.float32)
+    differs = 0
+    for _ in range(400):
+        s, eta_d = b.s.copy(), b.eta_d.copy()
+        tau_0 = np.clip(law(s, detour(s, eta_d, b.obstacles)), -env.tau_max, env.tau_max)
+        want = alloc.action(tau_0 / env.tau_max)
+        got = env.action(zero)
+        np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-6)
+        plain = alloc.action(np.clip(pid(s, eta_d), -env.tau_max, env.tau_max) / env.tau_max)
+        differs += not np.allclose(plain, got, atol=1e-3)
+        env.env.step(got)
+    assert detour.active_steps > 50 and differs > 50
+    np.testing.assert_array_equal(env.law.z, law.z)
+    assert env._residual.detour.active_steps == detour.active_steps
+
+
+def test_detour_base_goes_round_where_the_pid_base_stops() -> None:
+    """a = 0 under the "full+lag" shield with an obstacle dead on the path: the PID base
+    stops in front of it (the deadlock), the detour base passes it without a collision."""
+    base = benchmark_scenario()
+    c = base.path.point(60.0)
+    sc = base.replace(obstacles=(Circle(float(c[0]), float(c[1]), 13.0),), duration=120.0,
+                      U_c=0.3)  # fmt: skip
+    progress = {}
+    for kind in ("pid", "detour"):
+        settings = EnvSettings(robust="full+lag", actions="residual", residual_base=kind)
+        env = make_env(settings, scenario=sc, training=False)
+        env.reset(seed=0)
+        zero = np.zeros(3, dtype=np.float32)
+        for _ in range(1200):
+            _, _, term, trunc, info = env.step(zero)
+            assert info["cost"] == 0
+            if term or trunc:
+                break
+        progress[kind] = base.path.project(env.unwrapped.s[0:2])
+    assert progress["pid"] < 60.0 < 100.0 < progress["detour"]
+
+
+def test_residual_policy_with_detour_maps_as_residual_actions() -> None:
+    """The benchmark's adapter with detour=True gives ResidualActions' action."""
+
+    class Fixed:
+        a = np.zeros(3, dtype=np.float32)
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=False):
+            return self.a, state
+
+    env = _blocked_env()
+    env.reset(seed=0)
+    fixed = Fixed()
+    policy = ResidualPolicy(fixed, env, T=0.1, detour=True)
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        fixed.a = rng.uniform(-0.1, 0.1, 3).astype(np.float32)
+        got, _ = policy.predict(None)
+        want = env.action(fixed.a)
+        np.testing.assert_array_equal(got, want)
+        env.env.step(want)
+    assert policy._residual.detour.active_steps == env._residual.detour.active_steps > 0
+
+
+def test_bad_residual_base_and_detour_raise() -> None:
+    with pytest.raises(ConfigError, match="residual_base must be one of"):
+        EnvSettings(actions="residual", residual_base="carrot")
+    with pytest.raises(GymConfigError, match="detour must be true, false or DetourParams"):
+        ResidualActions(ASVFerryEnv(), detour="yes")  # type: ignore[arg-type]
+    with pytest.raises(GymConfigError, match="params must be DetourParams"):
+        Detour(params=3.0)  # type: ignore[arg-type]
+    ResidualActions(ASVFerryEnv(), detour=DetourParams(margin=20.0))  # accepted
+
+
+def test_detour_run_trains_saves_loads_predicts(tmp_path: Path) -> None:
+    save = tmp_path / "agent.zip"
+    argv = [
+        "--hyperparams-file", str(DETOUR_YML), "--hyperparams", *TINY, "--n-timesteps", "128",
+        "--log-dir", str(tmp_path / "log"), "--save-path", str(save), "--eval-freq", "0",
+        "--checkpoint-freq", "0", "--no-progress-bar", "--seed", "3",
+    ]  # fmt: skip
+    assert main(argv) == 0
+    model, meta = load_agent(save)
+    assert meta["env_settings"]["residual_base"] == "detour"
+    env = make_agent_env(meta)
+    residual = env
+    while not isinstance(residual, ResidualActions):
+        residual = residual.env
+    assert residual._residual.detour is not None
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (3,) and np.all(np.abs(action) <= 1.0)
+    env.step(action)
+
+
+def test_detour_run_is_deterministic_under_a_seed(tmp_path: Path) -> None:
+    def run(seed: int) -> list[np.ndarray]:
+        hp = apply_overrides(load_hyperparams(DETOUR_YML), TINY)
+        hp["n_timesteps"] = 128
+        cfg = TrainConfig.from_hyperparams(
+            hp, seed=seed, log_dir=str(tmp_path), eval_freq=0, checkpoint_freq=0,
+            progress_bar=False,
+        )  # fmt: skip
+        torch.set_num_threads(1)
+        env = make_vec(cfg, cfg.n_envs, cfg.seed)
+        model = build_model(cfg, env)
+        model.learn(cfg.n_timesteps)
+        env.close()
+        return [p.detach().numpy().copy() for p in model.policy.parameters()]
+
+    a, b, c = run(5), run(5), run(6)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c, strict=True))
