@@ -162,3 +162,18 @@ def test_detour_run_is_deterministic_under_a_seed(tmp_path: Path) -> None:
     a, b, c = run(5), run(5), run(6)
     assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
     assert not all(np.array_equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_saved_detour_agent_runs_on_its_detour_base() -> None:
+    """agents/ppo_residual_detour_full_lag: its record rebuilds the detour base law, in the
+    training stack and in the benchmark's rig, and it predicts in range."""
+    from benchmarks.agent import ppo_rig
+
+    path = ROOT / "agents" / "ppo_residual_detour_full_lag.zip"
+    model, meta = load_agent(path)
+    assert meta["env_settings"]["residual_base"] == "detour" and meta["robust"] == "full+lag"
+    rig = ppo_rig(path, benchmark_scenario(), "full+lag")
+    assert isinstance(rig.policy, ResidualPolicy) and rig.policy._residual.detour is not None
+    obs, _ = rig.env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (3,) and np.all(np.abs(action) <= 1.0)
