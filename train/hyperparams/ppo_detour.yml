@@ -5,7 +5,7 @@
 #   python -m train --hyperparams-file train/hyperparams/ppo_detour.yml --log-dir runs/detour
 ASVFerry-v0:
   n_envs: 4
-  n_timesteps: 1000000   # ~10 min a seed on an idle core
+  n_timesteps: 1000000   # seed 0: 2,031 s on an overloaded machine (~550 s at the shipped rate)
   policy: MlpPolicy
   n_steps: 1024          # per env: 4 x 1024 = 4096 agent steps (410 s of ferry time) a rollout
   batch_size: 256
