@@ -3,6 +3,8 @@
 - :class:`FilterConstants`: the sample time, the barrier's k (58), phi and k_tau, the
   always-solve and certify switches, the objective weights and the design model's M, M^-1,
   D_l with the thruster array (:meth:`asv_gym.params.ThrusterParams.array`);
+- :class:`UnifiedConstants`: the same for the unified CLF-CBF-QP (61), with its CLFs and
+  weights;
 - :class:`FilterCore` (a numba structref, one pointer across the Python-numba boundary):
   those constants, the obstacle rows, the robust term's compiled parameters (the paper's
   estimates ``est``, the packed "full" term ``rp``; either may be empty), the QP block ``w``
@@ -41,7 +43,10 @@ __all__ = [
     "VIOLATION",
     "FilterConstants",
     "FilterCore",
+    "UnifiedConstants",
+    "filter_constants",
     "new_filter_core",
+    "unified_constants",
 ]
 
 #: indices of FilterCore.counts (int64): filtered samples, interventions, fallbacks applied,
@@ -72,6 +77,64 @@ class FilterConstants(NamedTuple):
     M_inv: np.ndarray  # (3, 3)
     D_l: np.ndarray  # (3, 3) linear damping
     thr: np.ndarray  # (9,) ThrusterParams.array()
+
+
+class UnifiedConstants(NamedTuple):
+    """What every sample of the unified CLF-CBF-QP (61) reads (SI units)."""
+
+    T: float  # s, sample time
+    k: float  # s, look-ahead gain of (58)
+    phi: float  # 1/s, slope of sigma(h) = phi h
+    k_tau: float  # s^2, thrust-lag gain (0: the paper's barrier)
+    gamma1: float  # 1/s, decay rate of the surge-sway CLF (61b)
+    gamma2: float  # 1/s, decay rate of the yaw CLF (61c)
+    H1: float  # weight H of the thrust magnitudes in (61a)
+    Omega_mu: float  # weight Omega of the magnitude changes
+    Omega_alpha: float  # weight Omega of the azimuth changes
+    W: float  # weight W of the CLF slacks delta
+    M: np.ndarray  # (3, 3) design model inertia
+    M_inv: np.ndarray  # (3, 3)
+    D_l: np.ndarray  # (3, 3) linear damping
+    thr: np.ndarray  # (9,) ThrusterParams.array()
+    P1: np.ndarray  # (6, 6) Lyapunov matrix of the surge-sway CLF
+    FP1: np.ndarray  # (6, 6) its F^T P + P F
+    P2: np.ndarray  # (3, 3) Lyapunov matrix of the yaw CLF
+    FP2: np.ndarray  # (3, 3)
+
+
+_THR = 9  # length of ThrusterParams.array()
+
+
+def _arr(x: object) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float)
+
+
+def filter_constants(model: object, thr: np.ndarray, T: float, k: float, phi: float,
+                     k_tau: float, wdiag: np.ndarray, always: bool,
+                     certify: bool = True) -> FilterConstants:  # fmt: skip
+    """The filter's constants as the record the compiled step reads (``model`` has M, M_inv,
+    D_l; ``thr`` is :meth:`asv_gym.params.ThrusterParams.array`)."""
+    if thr.shape != (_THR,):
+        raise ValueError(f"thruster array must have {_THR} entries, got {thr.shape}")
+    return FilterConstants(
+        float(T), float(k), float(phi), float(k_tau), bool(always), bool(certify), _arr(wdiag),
+        _arr(model.M), _arr(model.M_inv), _arr(model.D_l), _arr(thr),
+    )  # fmt: skip
+
+
+def unified_constants(model: object, thr: np.ndarray, T: float, k: float, phi: float,
+                      k_tau: float, gamma1: float, gamma2: float, wts: np.ndarray, P1: np.ndarray,
+                      FP1: np.ndarray, P2: np.ndarray,
+                      FP2: np.ndarray) -> UnifiedConstants:  # fmt: skip
+    """The unified QP's constants as their record; wts = (H1, Omega_mu, Omega_alpha, W)."""
+    if thr.shape != (_THR,) or P1.shape != (6, 6) or P2.shape != (3, 3):
+        raise ValueError("unexpected thruster array or CLF matrix shapes")
+    H1, Om_mu, Om_al, W = (float(x) for x in wts)
+    return UnifiedConstants(
+        float(T), float(k), float(phi), float(k_tau), float(gamma1), float(gamma2), H1, Om_mu,
+        Om_al, W, _arr(model.M), _arr(model.M_inv), _arr(model.D_l), _arr(thr), _arr(P1),
+        _arr(FP1), _arr(P2), _arr(FP2),
+    )  # fmt: skip
 
 
 @structref.register

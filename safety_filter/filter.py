@@ -57,7 +57,6 @@ from safety_filter.qp import (
     kernel_full_params,
     python_margin,
 )
-from safety_filter.qp_arrays import shield_qp_arrays
 from safety_filter.robust import RobustTerm
 from safety_filter.solution import (
     STATUS_FALLBACK,
@@ -77,6 +76,7 @@ from safety_filter.solve import (
     book,
     fail_closed,
     fallback_change,
+    filter_build,
     filter_constants,
     filter_finish,
     filter_step,
@@ -111,6 +111,9 @@ def check_command(cmd: object, name: str = "nominal command") -> np.ndarray:
             and math.isfinite(a[3])):  # fmt: skip
         raise CommandError(f"{name} must be finite, got {a.tolist()}")
     return a
+
+
+_NO_MEM = np.zeros(0, dtype=np.int64)  # DAQP's struct block of a core that only builds
 
 
 class RobustCBFFilter(RebindsOnUnpickle):
@@ -168,17 +171,21 @@ class RobustCBFFilter(RebindsOnUnpickle):
         self._bind()
 
     def _bind(self) -> None:
-        """Set up the compiled path (constants and DAQP structs) when it applies."""
+        """Set up the compiled path (constants and DAQP structs) when it applies; the QP is
+        built by the compiled kernel on every path (``_build_core``)."""
         self._daqp: DaqpBinding | None = None
         self._mem: np.ndarray | None = None
         self._core: FilterCore | None = None
-        if type(self.backend) is not DaqpBackend or not compiled_available():
-            return
         b = self.buf
         m = self.model
         self._cst = filter_constants(m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.cbf.k_tau,
                                      self.wdiag, self._always,
                                      self.params.certify)  # fmt: skip
+        self._build_core = new_filter_core(self._cst, self.obstacles, self._estimates, self._full,
+                                           b.work, b.binding, _NO_MEM, self._counts,
+                                           self._dec)  # fmt: skip
+        if type(self.backend) is not DaqpBackend or not compiled_available():
+            return
         self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
                                  x=b.x, lam=b.lam)  # fmt: skip
         self._mem = self._daqp.mem
@@ -343,16 +350,11 @@ class RobustCBFFilter(RebindsOnUnpickle):
         """:meth:`filter` through the backend's Python ``solve`` (any backend), booked by
         the compiled path's :func:`safety_filter.solve.book`."""
         b = self.buf
-        m = self.model
         if not (np.isfinite(s[0:10]).all()):  # fail closed, as the compiled step
             fail_closed(s, b.work, b.n_obs, self._dec)
             book(self._counts, self._dec, CODE_NON_FINITE_STATE, b.n_obs)
             return self.note(s, cmd, CODE_NON_FINITE_STATE)
-        worst = shield_qp_arrays(
-            s, cmd, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
-            self.cbf.phi, self.cbf.k_tau, self._estimates, self._full, self.wdiag, b.Hq, b.f,
-            b.A, b.bu, b.bl, b.h, b.binding, b.c, b.feas, b.du_nom, self.params.certify,
-        )  # fmt: skip
+        worst = filter_build(self._build_core, s, cmd)
         if self._python_margin and b.n_obs:
             apply_python_margins(self.robust, s, b, self.obstacles)
             worst = float((b.A @ b.du_nom - b.bl[4:]).min())

@@ -25,10 +25,12 @@ import numpy as np
 from asv_gym.params import ThrusterParams, VesselParams
 from safety_filter.errors import ParameterError
 from safety_filter.mismatch_kernels import (
+    FullTerm,
     current_lower_bound,
     deadband_bound,
     linearisation_bound,
     margin_kernel,
+    pack_full_params,
     pack_vessel,
     sample_data_bound,
     sample_rho,
@@ -45,26 +47,6 @@ __all__ = ["RHO_FLOOR", "FullMismatchBound", "MarginTerms", "pack_full_params", 
 #: falsifier to break "full+lag" (a 20.8 m obstacle, min d -1.08 m); the floor keeps the
 #: margin of a 13 m obstacle for every larger one.
 RHO_FLOOR = 13.0
-
-
-def pack_full_params(
-    p: np.ndarray, M_inv: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray, ring: np.ndarray,
-    half: np.ndarray, thr: np.ndarray, tb: np.ndarray, flags: np.ndarray, cfg: np.ndarray,
-) -> np.ndarray:  # fmt: skip
-    """The arguments of ``margin_kernel`` after (psi, nu, c) as one contiguous float64 vector:
-    (n_directions, ring rows, p (19), M_inv (9), cos_b, sin_b, ring (rows x 4), half (2),
-    thr (9), tb (3), flags (3), cfg (4)); unpacked by
-    :func:`safety_filter.qp_arrays.packed_full_margin`. Plumbing only: values are copied."""
-    nd, nr = cos_b.shape[0], ring.shape[0]
-    if p.shape != (19,) or M_inv.shape != (3, 3) or sin_b.shape != (nd,) or ring.shape[1] != 4:
-        raise ValueError("unexpected shapes of the full mismatch bound's arrays")
-    if half.shape != (2,) or thr.shape != (9,) or tb.shape != (3,) or flags.shape != (3,):
-        raise ValueError("unexpected shapes of the full mismatch bound's arrays")
-    if cfg.shape != (4,):
-        raise ValueError("unexpected shapes of the full mismatch bound's arrays")
-    parts = (np.array([nd, nr], dtype=float), p, M_inv, cos_b, sin_b, ring, half, thr, tb,
-             flags, cfg)  # fmt: skip
-    return np.ascontiguousarray(np.concatenate([np.ravel(x) for x in parts]), dtype=np.float64)
 
 
 def polar_cells(U_c_hat: float, n_directions: int, n_speeds: int) -> tuple[np.ndarray, np.ndarray]:
@@ -163,8 +145,7 @@ class FullMismatchBound:
     _half: np.ndarray = field(init=False, repr=False, compare=False)
     _thr: np.ndarray = field(init=False, repr=False, compare=False)
     _tb: np.ndarray = field(init=False, repr=False, compare=False)
-    _flags: np.ndarray = field(init=False, repr=False, compare=False)
-    _cfg: np.ndarray = field(init=False, repr=False, compare=False)
+    _term: FullTerm = field(init=False, repr=False, compare=False)
     _packed: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -193,32 +174,28 @@ class FullMismatchBound:
             math.hypot(x, y) for x, y in zip(self.thrusters.l_x, self.thrusters.l_y, strict=True)
         )
         tb = np.array([2.0 * mu_bar, 2.0 * mu_bar, mu_bar * arm])  # |tau_j| bounds, (15)-(16)
-        flags = np.array(
-            [
-                float(self.sample_margin),
-                float(self.linearisation_margin),
-                float(self.deadband_margin),
-            ]
-        )
         rho_floor = math.inf if self.rho_min is None else float(self.rho_min)
-        cfg = np.array([float(self.dt), float(self.phi), rho_floor, U])
+        p = pack_vessel(self.vessel)
+        M_inv = np.ascontiguousarray(self.vessel.M_inv, dtype=float)
+        cos_b, sin_b = np.cos(beta), np.sin(beta)
+        term = FullTerm(
+            p, M_inv, cos_b, sin_b, ring, half, thr, tb, self.sample_margin,
+            self.linearisation_margin, self.deadband_margin, float(self.dt), float(self.phi),
+            rho_floor, U,
+        )  # fmt: skip
         for name, val in (
-            ("_p", pack_vessel(self.vessel)),
-            ("_M_inv", np.ascontiguousarray(self.vessel.M_inv, dtype=float)),
-            ("_cos_b", np.cos(beta)),
-            ("_sin_b", np.sin(beta)),
+            ("_p", p),
+            ("_M_inv", M_inv),
+            ("_cos_b", cos_b),
+            ("_sin_b", sin_b),
             ("_ring", ring),
             ("_half", half),
             ("_thr", thr),
             ("_tb", tb),
-            ("_flags", flags),
-            ("_cfg", cfg),
+            ("_term", term),
+            ("_packed", pack_full_params(term)),
         ):
             object.__setattr__(self, name, val)
-        object.__setattr__(self, "_packed", pack_full_params(
-            self._p, self._M_inv, self._cos_b, self._sin_b, self._ring, self._half, self._thr,
-            self._tb, self._flags, self._cfg,
-        ))  # fmt: skip
 
     @property
     def kernel_full_params(self) -> np.ndarray:
@@ -235,15 +212,12 @@ class FullMismatchBound:
         terms, index of the binding grid point). nu (3,) float64, c (3,) float64 = k J;
         ``radius`` (m) of the row's obstacle (may be omitted only when ``sample_margin`` is
         off)."""
-        return margin_kernel(
-            psi, nu, c, self._p, self._M_inv, self._cos_b, self._sin_b, self._ring,
-            self._half, self._thr, self._tb, self._flags, self._cfg, self._radius(radius),
-        )  # fmt: skip
+        return margin_kernel(psi, nu, c, self._term, self._radius(radius))
 
     def sample_rho(self, radius: float | None = None) -> float:
         """rho_min (m) of the sampled-data term (S6) for an obstacle of this radius (m):
         min(radius, rho_min) (:func:`~safety_filter.mismatch_kernels.sample_rho`)."""
-        return sample_rho(self._cfg[2], self._radius(radius))
+        return sample_rho(self._term.rho_floor, self._radius(radius))
 
     def _radius(self, radius: float | None) -> float:
         """The obstacle radius (m) for the kernels: checked; inf when omitted (allowed with a
@@ -268,9 +242,7 @@ class FullMismatchBound:
         rho = self.sample_rho(radius)
         nu = np.ascontiguousarray(nu, dtype=float)
         c = np.ascontiguousarray(c, dtype=float)
-        cur, idx = current_lower_bound(
-            psi, nu, c, self._p, self._M_inv, self._cos_b, self._sin_b, self._ring, self._half
-        )
+        cur, idx = current_lower_bound(psi, nu, c, self._term)
         k = float(np.linalg.norm(c))
         smp = (
             sample_data_bound(

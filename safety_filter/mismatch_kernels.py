@@ -21,6 +21,7 @@ X_uuu, Y_vvv, Y_r, N_r) in SI units (see :func:`pack_vessel`).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -28,6 +29,8 @@ from numba import njit
 from asv_gym.params import ALPHA_RATE, DEADBAND, L_X, L_Y, MU_MAX, MU_MIN, MU_RATE
 
 __all__ = [
+    "FullTerm",
+    "SampleBounds",
     "c_vartheta_coefficients",
     "cover_bound",
     "crude_bound",
@@ -41,12 +44,14 @@ __all__ = [
     "margin_extras",
     "margin_kernel",
     "margin_terms",
+    "pack_full_params",
     "pack_vessel",
     "sample_bounds",
     "sample_data_bound",
     "sample_data_bound_from",
     "sample_rho",
     "subtract_extras",
+    "unpack_full",
     "vartheta_full",
 ]
 
@@ -68,6 +73,88 @@ def pack_vessel(vessel: object) -> np.ndarray:
         ],
         dtype=np.float64,
     )  # fmt: skip
+
+
+class FullTerm(NamedTuple):
+    """The "full" robust term's parameters, as the kernels read them (SI units)."""
+
+    p: np.ndarray  # (19,) packed vessel parameters (:func:`pack_vessel`)
+    M_inv: np.ndarray  # (3, 3) 1/kg, ...: the vessel's inverse inertia
+    cos_b: np.ndarray  # (n_directions,) cosines of the grid directions beta_j
+    sin_b: np.ndarray  # (n_directions,) sines of beta_j
+    ring: np.ndarray  # (K + 1, 4) m/s: (s_k, rho_lo, rho_hi, delta_k) of the polar cover
+    half: np.ndarray  # (2,) (cos(Delta_beta / 2), sin(min(Delta_beta / 2, pi / 2)))
+    thr: np.ndarray  # (9,) ThrusterParams.array()
+    tb: np.ndarray  # (3,) N, N, N m: bounds of |tau_j|
+    sample: bool  # subtract the zero-order-hold term (S1)-(S6)
+    linearisation: bool  # subtract the remainder of (18), (E2)
+    deadband: bool  # subtract the force deadband term (E3)
+    dt: float  # s, sample time of the zero-order hold
+    phi: float  # 1/s, slope of sigma(h) = phi h
+    rho_floor: float  # m, floor of rho_min in (S6) (inf: none), :func:`sample_rho`
+    U: float  # m/s, radius U_c_hat of the current disc
+
+
+class SampleBounds(NamedTuple):
+    """Bounds over one zero-order-hold sample of :func:`sample_bounds`, eqs. (S1)-(S5)."""
+
+    V: float  # m/s, sup |p_dot|
+    rb: float  # rad/s, sup |r|
+    a_n: float  # m/s^2, sup |p_ddot|
+    j_n: float  # m/s^3, sup |p_dddot|
+    rdot_b: float  # rad/s^2, sup |r_dot|
+
+
+#: offsets of the scalars after the arrays in :func:`pack_full_params`' vector
+_N_HEAD = 2  # (n_directions, ring rows)
+_SCALARS = 7  # sample, linearisation, deadband (0/1), dt, phi, rho_floor, U
+
+
+def pack_full_params(term: FullTerm) -> np.ndarray:
+    """The record as one contiguous float64 vector (:func:`unpack_full` reads it back):
+    (n_directions, ring rows, p (19), M_inv (9), cos_b, sin_b, ring (rows x 4), half (2),
+    thr (9), tb (3), the three switches as 0/1, dt, phi, rho_floor, U). Plumbing only:
+    values are copied."""
+    t = term
+    nd, nr = t.cos_b.shape[0], t.ring.shape[0]
+    if t.p.shape != (19,) or t.M_inv.shape != (3, 3) or t.sin_b.shape != (nd,):
+        raise ValueError("unexpected shapes of the full mismatch bound's arrays")
+    if t.ring.shape[1] != 4 or t.half.shape != (2,) or t.thr.shape != (9,) or t.tb.shape != (3,):
+        raise ValueError("unexpected shapes of the full mismatch bound's arrays")
+    scalars = np.array([float(t.sample), float(t.linearisation), float(t.deadband), t.dt, t.phi,
+                        t.rho_floor, t.U])  # fmt: skip
+    parts = (np.array([nd, nr], dtype=float), t.p, t.M_inv, t.cos_b, t.sin_b, t.ring, t.half,
+             t.thr, t.tb, scalars)  # fmt: skip
+    return np.ascontiguousarray(np.concatenate([np.ravel(x) for x in parts]), dtype=np.float64)
+
+
+@njit(cache=True, inline="always")
+def _mat(v: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """v (contiguous, rows * cols long) as a C-ordered (rows, cols) view without a reshape."""
+    return np.lib.stride_tricks.as_strided(v, shape=(rows, cols), strides=(cols * 8, 8))
+
+
+@njit(cache=True, inline="always")
+def unpack_full(rp: np.ndarray) -> FullTerm:
+    """The record of a vector of :func:`pack_full_params` (views, no copies)."""
+    nd, nr = int(rp[0]), int(rp[1])
+    o = _N_HEAD
+    p = rp[o : o + 19]
+    o += 19
+    M_inv = _mat(rp[o : o + 9], 3, 3)
+    o += 9
+    cos_b = rp[o : o + nd]
+    o += nd
+    sin_b = rp[o : o + nd]
+    o += nd
+    ring = _mat(rp[o : o + 4 * nr], nr, 4)
+    o += 4 * nr
+    half = rp[o : o + 2]
+    thr = rp[o + 2 : o + 11]
+    tb = rp[o + 11 : o + 14]
+    o += 14
+    return FullTerm(p, M_inv, cos_b, sin_b, ring, half, thr, tb, rp[o] > 0.0, rp[o + 1] > 0.0,
+                    rp[o + 2] > 0.0, rp[o + 3], rp[o + 4], rp[o + 5], rp[o + 6])  # fmt: skip
 
 
 @njit(cache=True)
@@ -142,39 +229,23 @@ def g_value(co: np.ndarray, u: float, v: float, a: float, b: float) -> float:
 
 @njit(cache=True)
 def current_lower_bound(
-    psi: float,
-    nu: np.ndarray,
-    c: np.ndarray,
-    p: np.ndarray,
-    M_inv: np.ndarray,
-    cos_b: np.ndarray,
-    sin_b: np.ndarray,
-    ring: np.ndarray,
-    half: np.ndarray,
+    psi: float, nu: np.ndarray, c: np.ndarray, full: FullTerm
 ) -> tuple[float, int]:
     """A lower bound of min over the disc |nu_c| <= U_c_hat of g, eqs. (L1)-(L6) of the docs.
 
     Cells: the small disc around the origin (index 0) and, for rings k = 1..K and grid
     directions j, the annular sectors around q = s_k R^T(psi) (cos b_j, sin b_j)
-    (index 1 + j K + k - 1). ``ring`` rows k = (s_k, rho_lo, rho_hi, delta_k) in m/s;
-    ``half`` = (cos(Delta_beta / 2), sin(min(Delta_beta / 2, pi / 2))). On each cell,
+    (index 1 + j K + k - 1). ``full.ring`` rows k = (s_k, rho_lo, rho_hi, delta_k) in m/s;
+    ``full.half`` = (cos(Delta_beta / 2), sin(min(Delta_beta / 2, pi / 2))). On each cell,
     g >= g(q) + min grad g(q) . Delta - L_grad delta_k^2 / 2 (L5), with the kink of
     s_v |v_r| bounded separately. Returns (lower bound, index of the binding cell).
     """
-    co = c_vartheta_coefficients(nu, c, p, M_inv)
-    return cover_bound(co, psi, nu, cos_b, sin_b, ring, half)
+    co = c_vartheta_coefficients(nu, c, full.p, full.M_inv)
+    return cover_bound(co, psi, nu, full)
 
 
 @njit(cache=True)
-def cover_bound(
-    co: np.ndarray,
-    psi: float,
-    nu: np.ndarray,
-    cos_b: np.ndarray,
-    sin_b: np.ndarray,
-    ring: np.ndarray,
-    half: np.ndarray,
-) -> tuple[float, int]:
+def cover_bound(co: np.ndarray, psi: float, nu: np.ndarray, full: FullTerm) -> tuple[float, int]:
     """:func:`current_lower_bound` from the coefficients ``co`` of
     :func:`c_vartheta_coefficients` at (nu, c).
 
@@ -183,6 +254,7 @@ def cover_bound(
     order (direction, ring): the same operations per cell and the same binding cell as one
     loop over the cells (tests/test_mismatch.py checks it against that loop).
     """
+    cos_b, sin_b, ring, half = full.cos_b, full.sin_b, full.ring, full.half
     u, v = nu[0], nu[1]
     K0, A, B, kap = co[0], co[1], co[2], co[3]
     q_u, k_u, rho_v, q_v, s_v, k_v = co[4], co[5], co[6], co[7], co[8], co[9]
@@ -357,7 +429,7 @@ def _force_bounds(
 @njit(cache=True)
 def sample_bounds(
     nu: np.ndarray, U: float, dt: float, p: np.ndarray, M_inv: np.ndarray, tb: np.ndarray
-) -> tuple[float, float, float, float, float]:
+) -> SampleBounds:
     """Bounds over one zero-order-hold sample, eqs. (S1)-(S5): (V, r_b, a_n, j_n, r_dot_b) =
     sup |p_dot| (m/s), sup |r| (rad/s), sup |p_ddot| (m/s^2), sup |p_dddot| (m/s^3) and
     sup |r_dot| (rad/s^2), with |tau_j| <= tb[j] constant over the sample and every current
@@ -381,7 +453,7 @@ def sample_bounds(
             break
         eu, ev, er = 1.25 * dt * A0 + 1e-12, 1.25 * dt * A1 + 1e-12, 1.25 * dt * A2 + 1e-12
     if not ok:
-        return math.inf, math.inf, math.inf, math.inf, math.inf
+        return SampleBounds(math.inf, math.inf, math.inf, math.inf, math.inf)
     ub, vb, rb = u0 + eu, v0 + ev, r0 + er
     urb, vrb = ub + U, vb + U
     V = math.hypot(ub, vb)  # |p_dot|
@@ -414,7 +486,7 @@ def sample_bounds(
     ad0 = G00 * F0 + G01 * F1 + G02 * F2  # |d a_b / dt| along nu_r_dot = M^-1 (tau - n)
     ad1 = G10 * F0 + G11 * F1 + G12 * F2
     j_n = math.hypot(ad0, ad1) + rb * a_n  # (S5): p_dddot = R2 (a_b_dot + r S a_b)
-    return V, rb, a_n, j_n, F2
+    return SampleBounds(V, rb, a_n, j_n, F2)
 
 
 @njit(cache=True)
@@ -501,93 +573,72 @@ def crude_bound(co: np.ndarray, nu: np.ndarray, U: float) -> float:
 
 
 @njit(cache=True)
-def margin_extras(nu: np.ndarray, c: np.ndarray, p: np.ndarray, M_inv: np.ndarray,
-                  thr: np.ndarray, tb: np.ndarray, flags: np.ndarray, cfg: np.ndarray,
-                  radius: float) -> float:  # fmt: skip
+def margin_extras(nu: np.ndarray, c: np.ndarray, full: FullTerm, radius: float) -> float:
     """The sampled-data, linearisation and deadband terms that :func:`margin_kernel`
     subtracts from the current bound for an obstacle of this radius (m) (m/s, >= 0)."""
-    V, a_n, j_n = _sample_triple(nu, p, M_inv, tb, flags, cfg)
-    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n, radius)
-    return extras_sum(flags, sdb, lin, dead)
+    V, a_n, j_n = _sample_triple(nu, full)
+    sdb, lin, dead = margin_terms(c, full, V, a_n, j_n, radius)
+    return extras_sum(full, sdb, lin, dead)
 
 
 @njit(cache=True, inline="always")
-def _sample_triple(nu, p, M_inv, tb, flags, cfg):
+def _sample_triple(nu: np.ndarray, full: FullTerm) -> tuple[float, float, float]:
     """(V, a_n, j_n) of :func:`sample_bounds` when the sample-data margin is on, else 0s."""
-    if flags[0] > 0.0:
-        V, _rb, a_n, j_n, _rd = sample_bounds(nu, cfg[3], cfg[0], p, M_inv, tb)
+    if full.sample:
+        V, _rb, a_n, j_n, _rd = sample_bounds(nu, full.U, full.dt, full.p, full.M_inv, full.tb)
         return V, a_n, j_n
     return 0.0, 0.0, 0.0
 
 
 @njit(cache=True, inline="always")
-def margin_terms(c: np.ndarray, M_inv: np.ndarray, thr: np.ndarray, flags: np.ndarray,
-                 cfg: np.ndarray, V: float, a_n: float, j_n: float,
+def margin_terms(c: np.ndarray, full: FullTerm, V: float, a_n: float, j_n: float,
                  radius: float) -> tuple[float, float, float]:  # fmt: skip
     """(sampled-data, linearisation, deadband) terms of :func:`margin_extras` for the row c
     of an obstacle of this radius (m) from the bounds (V, a_n, j_n) of
     :func:`sample_bounds`; a term that is off is 0. rho_min is :func:`sample_rho`."""
-    dt = cfg[0]
+    dt = full.dt
     sdb = 0.0
-    if flags[0] > 0.0:
+    if full.sample:
         k = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-        sdb = sample_data_bound_from(V, a_n, j_n, k, sample_rho(cfg[2], radius), dt)
+        sdb = sample_data_bound_from(V, a_n, j_n, k, sample_rho(full.rho_floor, radius), dt)
     lin, dead = 0.0, 0.0
-    if flags[1] > 0.0 or flags[2] > 0.0:
-        lin, dead = linearisation_deadband(c, M_inv, thr, dt)
+    if full.linearisation or full.deadband:
+        lin, dead = linearisation_deadband(c, full.M_inv, full.thr, dt)
     return sdb, lin, dead
 
 
 @njit(cache=True, inline="always")
-def extras_sum(flags: np.ndarray, sdb: float, lin: float, dead: float) -> float:
+def extras_sum(full: FullTerm, sdb: float, lin: float, dead: float) -> float:
     """The terms of :func:`margin_terms` summed as :func:`margin_extras` sums them."""
     out = 0.0
-    if flags[0] > 0.0:
+    if full.sample:
         out += sdb
-    if flags[1] > 0.0:
+    if full.linearisation:
         out += lin
-    if flags[2] > 0.0:
+    if full.deadband:
         out += dead
     return out
 
 
 @njit(cache=True, inline="always")
-def subtract_extras(lb: float, flags: np.ndarray, sdb: float, lin: float,
-                    dead: float) -> float:  # fmt: skip
+def subtract_extras(lb: float, full: FullTerm, sdb: float, lin: float, dead: float) -> float:
     """lb minus the terms of :func:`margin_terms` in :func:`margin_kernel`'s order."""
-    if flags[0] > 0.0:
+    if full.sample:
         lb -= sdb
-    if flags[1] > 0.0:
+    if full.linearisation:
         lb -= lin
-    if flags[2] > 0.0:
+    if full.deadband:
         lb -= dead
     return lb
 
 
 @njit(cache=True)
 def margin_kernel(
-    psi: float,
-    nu: np.ndarray,
-    c: np.ndarray,
-    p: np.ndarray,
-    M_inv: np.ndarray,
-    cos_b: np.ndarray,
-    sin_b: np.ndarray,
-    ring: np.ndarray,
-    half: np.ndarray,
-    thr: np.ndarray,
-    tb: np.ndarray,
-    flags: np.ndarray,
-    cfg: np.ndarray,
-    radius: float,
+    psi: float, nu: np.ndarray, c: np.ndarray, full: FullTerm, radius: float
 ) -> tuple[float, int]:
     """The robust term of (61d) for the "full" strategy: (M1) of the docs, for the row c of
-    an obstacle of this radius (m).
-
-    flags = (sample_margin, linearisation_margin, deadband_margin) as 0/1 floats;
-    cfg = (dt, phi, rho_floor, U_c_hat) with rho_floor of :func:`sample_rho` (inf: none).
-    """
-    lb, idx = current_lower_bound(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half)
-    V, a_n, j_n = _sample_triple(nu, p, M_inv, tb, flags, cfg)
-    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n, radius)
-    return subtract_extras(lb, flags, sdb, lin, dead), idx
+    an obstacle of this radius (m), with the term's parameters ``full``."""
+    lb, idx = current_lower_bound(psi, nu, c, full)
+    V, a_n, j_n = _sample_triple(nu, full)
+    sdb, lin, dead = margin_terms(c, full, V, a_n, j_n, radius)
+    return subtract_extras(lb, full, sdb, lin, dead), idx

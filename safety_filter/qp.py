@@ -9,15 +9,16 @@ controllers and the filter run them on reused :class:`QPBuffers`.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 import qpsolvers
 
 from safety_filter.clf import IntegralCLF
+from safety_filter.core import filter_constants, unified_constants
 from safety_filter.design_model import DesignModel
 from safety_filter.params import CBFParams, QPWeights
 from safety_filter.qp_arrays import (
+    QPArrays,
+    barriers,
     buffer_size,
     buffer_views,
     shield_qp_arrays,
@@ -42,20 +43,6 @@ __all__ = [
 N_CLF_ROWS = 2  # (61b), (61c)
 _NO_ESTIMATES = np.zeros((0, 2))
 _NO_FULL = np.zeros(0)
-
-
-class QPArrays(NamedTuple):
-    """The dense QP (Hq, f, A, bu, bl) and per-barrier data (h, binding, c, feas)."""
-
-    Hq: np.ndarray
-    f: np.ndarray
-    A: np.ndarray
-    bu: np.ndarray
-    bl: np.ndarray
-    h: np.ndarray
-    binding: np.ndarray
-    c: np.ndarray
-    feas: np.ndarray
 
 
 class QPBuffers:
@@ -161,16 +148,15 @@ def unified_arrays(
     """The unified QP (61) at plant state s (13,), reference eta_d (3, 3), integral z (3,)."""
     obs = _obstacles(obstacles)
     buf = QPBuffers(6, N_CLF_ROWS, obs.shape[0])
-    unified_qp_arrays(
-        np.asarray(s, dtype=float), np.asarray(eta_d, dtype=float), np.asarray(z, dtype=float),
-        model.M, model.M_inv, model.D_l, model.thr, float(T), obs, cbf.k, cbf.phi,
-        cbf.k_tau, kernel_estimates(robust), kernel_full_params(robust), clf1.P, clf1.FP, clf2.P,
-        clf2.FP, clf1.gamma, clf2.gamma,
-        np.array([weights.H1, weights.Omega_mu, weights.Omega_alpha, weights.W]),
-        buf.Hq, buf.f, buf.A, buf.bu, buf.bl, buf.h, buf.binding, buf.c, buf.feas, buf.aux,
-    )  # fmt: skip
+    wts = np.array([weights.H1, weights.Omega_mu, weights.Omega_alpha, weights.W])
+    cst = unified_constants(model, model.thr, T, cbf.k, cbf.phi, cbf.k_tau, clf1.gamma,
+                            clf2.gamma, wts, clf1.P, clf1.FP, clf2.P, clf2.FP)  # fmt: skip
+    bar = barriers(obs, kernel_estimates(robust), kernel_full_params(robust))
+    s = np.asarray(s, dtype=float)
+    eta_d, z = np.asarray(eta_d, dtype=float), np.asarray(z, dtype=float)
+    unified_qp_arrays(s, eta_d, z, cst, bar, buf.arrays(), buf.aux)
     if python_margin(robust):
-        apply_python_margins(robust, np.asarray(s, dtype=float), buf, obs)
+        apply_python_margins(robust, s, buf, obs)
     return buf.arrays()
 
 
@@ -211,12 +197,10 @@ def filter_arrays(
     obs = _obstacles(obstacles)
     buf = QPBuffers(4, 0, obs.shape[0])
     s = np.asarray(s, dtype=float)
-    shield_qp_arrays(
-        s, np.asarray(cmd_nom, dtype=float), model.M, model.M_inv, model.D_l, model.thr,
-        float(T), obs, cbf.k, cbf.phi, cbf.k_tau, kernel_estimates(robust),
-        kernel_full_params(robust), np.asarray(wdiag, dtype=float), buf.Hq, buf.f, buf.A,
-        buf.bu, buf.bl, buf.h, buf.binding, buf.c, buf.feas, buf.du_nom, bool(certify),
-    )  # fmt: skip
+    cst = filter_constants(model, model.thr, T, cbf.k, cbf.phi, cbf.k_tau,
+                           np.asarray(wdiag, dtype=float), False, bool(certify))  # fmt: skip
+    bar = barriers(obs, kernel_estimates(robust), kernel_full_params(robust))
+    shield_qp_arrays(s, np.asarray(cmd_nom, dtype=float), cst, bar, buf.arrays(), buf.du_nom)
     if python_margin(robust):
         apply_python_margins(robust, s, buf, obs)
     return buf.arrays(), buf.du_nom

@@ -16,15 +16,21 @@ negative means the row cannot be met inside the box (the fallback case).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
+from asv_gym.geometry import closest_point
 from asv_gym.model import wrap_angle
 from asv_gym.params import ALPHA_RATE, MU_MAX, MU_MIN, MU_RATE
-from safety_filter.cbf import barrier_scalars
+from safety_filter.cbf import barrier_row
 from safety_filter.clf import clf_terms_into
+from safety_filter.core import FilterConstants, UnifiedConstants
 from safety_filter.design_model import design_nu_dot_into, error_dynamics
 from safety_filter.mismatch_kernels import (
+    FullTerm,
+    SampleBounds,
     c_vartheta_coefficients,
     cover_bound,
     crude_bound,
@@ -33,10 +39,11 @@ from safety_filter.mismatch_kernels import (
     margin_terms,
     sample_bounds,
     subtract_extras,
+    unpack_full,
 )
 from safety_filter.robust import estimates_margin_row
 from safety_filter.thrust_lag import (
-    lag_norms,
+    lag_constants,
     lag_sample_margin_from,
     thrust_force,
     thrust_lag_terms_from,
@@ -44,7 +51,10 @@ from safety_filter.thrust_lag import (
 
 __all__ = [
     "INF",
+    "Barriers",
+    "QPArrays",
     "actuator_box",
+    "barriers",
     "buffer_size",
     "buffer_views",
     "filter_views",
@@ -56,6 +66,35 @@ __all__ = [
 
 INF = 1e30
 _NO_NOMINAL = np.empty(0)  # the unified QP has no nominal change to certify
+
+
+class QPArrays(NamedTuple):
+    """The dense QP (Hq, f, A, bu, bl) and per-barrier data (h, binding, c, feas) a build
+    writes (views into the block of :func:`buffer_views`)."""
+
+    Hq: np.ndarray  # (n, n) DAQP's Hessian
+    f: np.ndarray  # (n,) linear cost
+    A: np.ndarray  # (m, n) general rows
+    bu: np.ndarray  # (4 + m,) upper bounds (the box first)
+    bl: np.ndarray  # (4 + m,) lower bounds
+    h: np.ndarray  # (n_obs,) m, the barrier values h
+    binding: np.ndarray  # (n_obs,) int64, binding estimate or grid point of each row
+    c: np.ndarray  # (n_obs, 3) c = dh/dnu = k J of each row
+    feas: np.ndarray  # (n_obs,) m/s, max of a row's left side over the box minus its bound
+
+
+class Barriers(NamedTuple):
+    """What the barrier rows read besides the constants: the obstacles and robust terms."""
+
+    obs: np.ndarray  # (n_obs, w) obstacle rows, read by ``geometry``
+    est: np.ndarray  # (P, 2) m/s, the paper's current estimates (empty: none)
+    rp: np.ndarray  # the packed "full" term (pack_full_params; empty: none)
+    geometry: object  # compiled obstacle kind: point(row, x, y) (asv_gym.geometry)
+
+
+def barriers(obs: np.ndarray, est: np.ndarray, rp: np.ndarray, geometry=closest_point) -> Barriers:
+    """The record of obstacle rows obs, estimates est and packed "full" term rp."""
+    return Barriers(obs, est, rp, geometry)
 
 
 @njit(cache=True, inline="always")
@@ -150,56 +189,32 @@ def actuator_box(mu0: np.ndarray, thr: np.ndarray, T: float, lo: np.ndarray, hi:
 
 
 @njit(cache=True, inline="always")
-def _unpack_full(rp: np.ndarray):
-    """The "full" term's arrays packed by :func:`safety_filter.mismatch.pack_full_params`
-    (views, no copies): (p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg)."""
-    nd, nr = int(rp[0]), int(rp[1])
-    o = 2
-    p = rp[o : o + 19]
-    o += 19
-    M_inv = mat_view(rp[o : o + 9], 3, 3)
-    o += 9
-    cos_b = rp[o : o + nd]
-    o += nd
-    sin_b = rp[o : o + nd]
-    o += nd
-    ring = mat_view(rp[o : o + 4 * nr], nr, 4)
-    o += 4 * nr
-    half = rp[o : o + 2]
-    thr = rp[o + 2 : o + 11]
-    tb = rp[o + 11 : o + 14]
-    flags = rp[o + 14 : o + 17]
-    cfg = rp[o + 17 : o + 21]
-    return p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg
-
-
-@njit(cache=True, inline="always")
 def packed_full_margin(psi: float, nu: np.ndarray, c: np.ndarray, rp: np.ndarray,
-                       radius: float):  # fmt: skip
-    """``margin_kernel(psi, nu, c, ..., radius)`` of the "full" robust term on its arguments
-    packed by :func:`safety_filter.mismatch.pack_full_params` (views, no copies), for an
+                       radius: float) -> tuple[float, int]:  # fmt: skip
+    """``margin_kernel`` of the "full" robust term on its parameters packed by
+    :func:`safety_filter.mismatch_kernels.pack_full_params` (views, no copies), for an
     obstacle of this radius (m): (m, index)."""
-    p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg = _unpack_full(rp)
-    return margin_kernel(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, tb, flags, cfg,
-                         radius)  # fmt: skip
+    return margin_kernel(psi, nu, c, unpack_full(rp), radius)
 
 
 @njit(cache=True, inline="always")
-def _full_row_margin(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flags, cfg, Arow,
-                     lower, du_nom, V, a_n, j_n, radius):  # fmt: skip
-    """(m, index) of the "full" term (its arrays unpacked by :func:`_unpack_full`) for one
-    row L_gh Delta_u >= lower - m of an obstacle of this radius (m), given the sample bounds
-    (V, a_n, j_n) of :func:`~safety_filter.mismatch_kernels.sample_bounds` at nu. With a
-    nominal change du_nom (4,) (the shield; empty: none) the cheap bound
+def _full_row_margin(full: FullTerm, sb: SampleBounds, s: np.ndarray, c: np.ndarray,
+                     Arow: np.ndarray, lower: float, du_nom: np.ndarray,
+                     radius: float) -> tuple[float, int]:  # fmt: skip
+    """(m, index) of the "full" term for one row L_gh Delta_u >= lower - m of an obstacle of
+    this radius (m) at the plant state s, given the sample bounds ``sb`` of
+    :func:`~safety_filter.mismatch_kernels.sample_bounds` at nu. With a nominal change
+    du_nom (4,) (the shield; empty: none) the cheap bound
     :func:`~safety_filter.mismatch_kernels.crude_lower_bound` is tried first: when the
     nominal already meets the row with it, it is the margin (a valid, smaller one: the row
     is certified without the cell cover) and the index is -1. Each term is computed once
     and combined exactly as :func:`~safety_filter.mismatch_kernels.margin_extras` and
     :func:`~safety_filter.mismatch_kernels.margin_kernel` combine them."""
-    co = c_vartheta_coefficients(nu, c, p, M_inv)
-    sdb, lin, dead = margin_terms(c, M_inv, thr, flags, cfg, V, a_n, j_n, radius)
+    nu = s[3:6]
+    co = c_vartheta_coefficients(nu, c, full.p, full.M_inv)
+    sdb, lin, dead = margin_terms(c, full, sb.V, sb.a_n, sb.j_n, radius)
     if du_nom.shape[0] == 4:
-        crude = crude_bound(co, nu, cfg[3]) - extras_sum(flags, sdb, lin, dead)
+        crude = crude_bound(co, nu, full.U) - extras_sum(full, sdb, lin, dead)
         res = -(lower - crude)
         for col in range(4):
             res += Arow[col] * du_nom[col]
@@ -207,100 +222,103 @@ def _full_row_margin(psi, nu, c, p, M_inv, cos_b, sin_b, ring, half, thr, flags,
             return crude, -1
     # the cover's margin exactly as margin_kernel sums it (its terms in this order: the
     # paper scenario's closed loop is sensitive to the last bit of the margin)
-    lb, idx = cover_bound(co, psi, nu, cos_b, sin_b, ring, half)
-    return subtract_extras(lb, flags, sdb, lin, dead), idx
+    lb, idx = cover_bound(co, s[2], nu, full)
+    return subtract_extras(lb, full, sdb, lin, dead), idx
 
 
 @njit(cache=True, inline="always")
-def _barrier_rows(
-    eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a, G, lo, hi,
-    A, bl, bu, row0, nb, h_out, bind_out, c_out, feas_out, du_nom,
-):  # fmt: skip
-    """Fill one (61d) row per obstacle: L_gh Delta_u >= -L_fh - phi h - m, with
-    m = min_i k J phi_i over the estimates V_hat, then (if ``rp`` is not empty) the "full"
-    margin of :func:`packed_full_margin` subtracted in the order of
-    :func:`safety_filter.qp.apply_python_margins`. With k_tau > 0 the row is the thrust-lag
-    barrier's (:mod:`safety_filter.thrust_lag`): h, L_fh and L_gh of h_tau. ``du_nom`` (4,)
-    is the shield's projected nominal change, for the certification of
-    :func:`_full_row_margin` (empty: none)."""
-    full = rp.shape[0] > 0
+def _barrier_rows(s: np.ndarray, cst, bar: Barriers, a: np.ndarray, G: np.ndarray, qp: QPArrays,
+                  row0: int, du_nom: np.ndarray) -> None:  # fmt: skip
+    """Fill one (61d) row per obstacle (rows row0.. of qp.A): L_gh Delta_u >= -L_fh - phi h
+    - m, with m = min_i k J phi_i over the estimates ``bar.est``, then (if ``bar.rp`` is not
+    empty) the "full" margin of :func:`packed_full_margin` subtracted in the order of
+    :func:`safety_filter.qp.apply_python_margins`. The obstacle of each row is the point of
+    ``bar.geometry`` (:mod:`asv_gym.geometry`). With k_tau > 0 the row is the thrust-lag
+    barrier's (:mod:`safety_filter.thrust_lag`): h, L_fh and L_gh of h_tau. ``cst`` holds T,
+    k, phi, k_tau and the design model (M, M_inv, D_l, thr); (a, G) is the design model's
+    nu_dot = a + G Delta_u at s; the box is qp.bl[:4], qp.bu[:4]. ``du_nom`` (4,) is the
+    shield's projected nominal change, for the certification of :func:`_full_row_margin`
+    (empty: none)."""
+    eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
+    obs, A, bl, bu = bar.obs, qp.A, qp.bl, qp.bu
+    lo, hi = bl[0:4], bu[0:4]
+    k, phi, k_tau, T = cst.k, cst.phi, cst.k_tau, cst.T
+    full_on = bar.rp.shape[0] > 0
     ncol = A.shape[1]
     # the "full" term's sample bounds depend on nu only: once for every row
-    V = rb = a_n = j_n = rd = 0.0
+    sb = SampleBounds(0.0, 0.0, 0.0, 0.0, 0.0)
     sample_margin = False
-    n_big0 = n_small0 = n_big1 = n_small1 = 0.0
-    if full:
-        p, Mi, cos_b, sin_b, ring, half, thr_f, tb, flags, cfg = _unpack_full(rp)
-        sample_margin = flags[0] > 0.0
+    if full_on:
+        full = unpack_full(bar.rp)
+        sample_margin = full.sample
         if sample_margin and obs.shape[0] > 0:
-            V, rb, a_n, j_n, rd = sample_bounds(nu, cfg[3], cfg[0], p, Mi, tb)
+            sb = sample_bounds(nu, full.U, full.dt, full.p, full.M_inv, full.tb)
             if k_tau > 0.0:
-                n_big0, n_small0, n_big1, n_small1 = lag_norms(Mi, thr_f)
+                lag = lag_constants(full.M_inv, full.thr)
     # the thrust-lag barrier's applied force: the same for every row
-    f0 = f1 = f2 = 0.0
+    f = (0.0, 0.0, 0.0)
     if k_tau > 0.0:
-        f0, f1, f2 = thrust_force(mu0, alpha0, thr)
+        f = thrust_force(mu0, alpha0, cst.thr)
     for j in range(obs.shape[0]):
         row = row0 + j
         Arow = A[row]
-        h, _d, J0, J1, Jd0, Jd1, Lfh = barrier_scalars(eta, nu, obs[j], k, a, G, Arow[:4])
+        q = bar.geometry(obs[j], eta[0], eta[1])
+        b = barrier_row(eta, nu, q, k, a, G, Arow[:4])
+        h, Lfh = b.h, b.Lfh
         if k_tau > 0.0:
-            Ja, Jda, a_b, a_b_dot = thrust_lag_terms_from(J0, J1, Jd0, Jd1, f0, f1, f2, M_inv, thr)
+            Ja, Jda, a_b, a_b_dot = thrust_lag_terms_from(b.J0, b.J1, b.Jd0, b.Jd1, f, cst.M_inv,
+                                                          cst.thr)  # fmt: skip
             h += k_tau * (Ja - a_b)
             Lfh += k_tau * (Jda - a_b_dot)
             scale = 1.0 + k_tau / (k * T)
             for col in range(4):
                 Arow[col] *= scale
-        c_out[j, 0], c_out[j, 1], c_out[j, 2] = k * J0, k * J1, k * 0.0  # c = dh/dnu = k J
-        m, arg = estimates_margin_row(eta[2], nu, c_out[j, 0], c_out[j, 1], c_out[j, 2], V_hat,
-                                      M, M_inv, D_l)  # fmt: skip
+        c = qp.c[j]
+        c[0], c[1], c[2] = k * b.J0, k * b.J1, k * 0.0  # c = dh/dnu = k J
+        m, arg = estimates_margin_row(eta[2], nu, c[0], c[1], c[2], bar.est, cst.M, cst.M_inv,
+                                      cst.D_l)  # fmt: skip
         for col in range(4, ncol):
             Arow[col] = 0.0
         best = 0.0
         for col in range(4):
             best += max(Arow[col] * lo[col], Arow[col] * hi[col])
         lower = -Lfh - phi * h - m  # (61d)
-        bl[nb + row] = lower
-        bu[nb + row] = INF
-        h_out[j] = h
-        bind_out[j] = arg
-        feas_out[j] = best - lower
-        if full:  # as apply_python_margins: bl -= m; feas += m; binding = index
+        bl[4 + row] = lower
+        bu[4 + row] = INF
+        qp.h[j] = h
+        qp.binding[j] = arg
+        qp.feas[j] = best - lower
+        if full_on:  # as apply_python_margins: bl -= m; feas += m; binding = index
             ml = 0.0
             if k_tau > 0.0 and sample_margin:  # packed_lag_margin, the bounds shared
-                ml = lag_sample_margin_from(k_tau, cfg[0], J0, J1, _d + obs[j, 2], V, rb, a_n,
-                                            rd, Mi, thr_f, n_big0, n_small0, n_big1,
-                                            n_small1)  # fmt: skip
-            mf, argf = _full_row_margin(eta[2], nu, c_out[j], p, Mi, cos_b, sin_b, ring, half,
-                                        thr_f, flags, cfg, Arow, lower + ml, du_nom, V, a_n,
-                                        j_n, obs[j, 2])  # fmt: skip
-            bl[nb + row] += ml - mf
-            feas_out[j] += mf - ml
-            bind_out[j] = argf
+                ml = lag_sample_margin_from(k_tau, full.dt, b.J0, b.J1, b.d + b.r, sb, lag)
+            mf, argf = _full_row_margin(full, sb, s, c, Arow, lower + ml, du_nom, b.r)
+            bl[4 + row] += ml - mf
+            qp.feas[j] += mf - ml
+            qp.binding[j] = argf
 
 
-@njit(cache=True)
-def unified_qp_arrays(
-    s, eta_d, z, M, M_inv, D_l, thr, T, obs, k, phi, k_tau, V_hat, rp, P1, FP1, P2, FP2, gamma1,
-    gamma2, wts, Hq, f, A, bu, bl, h_out, bind_out, c_out, feas_out, aux,
-):  # fmt: skip
-    """Write the unified QP (61a)-(61f) at the plant state s (13,) into the buffers.
+@njit(cache=True, inline="always")
+def unified_qp_arrays(s: np.ndarray, eta_d: np.ndarray, z: np.ndarray, cst: UnifiedConstants,
+                      bar: Barriers, qp: QPArrays, aux: np.ndarray) -> None:  # fmt: skip
+    """Write the unified QP (61a)-(61f) at the plant state s (13,) into the buffers ``qp``.
 
-    z = (z_1, z_2) (3,) integral states; wts = (H1, Omega_mu, Omega_alpha, W); V_hat the
-    paper's estimates and rp the packed "full" term (either may be empty, see
-    :func:`_barrier_rows`);
-    aux receives (y (3), V_1, V_2, L_fV_1, L_fV_2).
+    eta_d (3, 3) is the reference, z = (z_1, z_2) (3,) the integral states; ``cst`` the
+    QP's constants; ``bar`` the obstacles and the robust term (either margin may be empty,
+    see :func:`_barrier_rows`); aux receives (y (3), V_1, V_2, L_fV_1, L_fV_2).
     """
+    Hq, f, A, bu, bl = qp.Hq, qp.f, qp.A, qp.bu, qp.bl
     eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
+    thr = cst.thr
     a = np.empty(3)
     G = np.empty((3, 4))
-    design_nu_dot_into(nu, mu0, alpha0, M, M_inv, D_l, thr, a, G)
+    design_nu_dot_into(nu, mu0, alpha0, cst.M, cst.M_inv, cst.D_l, thr, a, G)
     y, y_dot, Ae, be = error_dynamics(eta, nu, eta_d, a, G)
     # (61a): Delta_u^T (H + Omega) Delta_u + 2 u0^T H Delta_u + delta^T W delta
     for i in range(6):
         for j in range(6):
             Hq[i, j] = 0.0
-    H1, Om_mu, Om_al, W = wts[0], wts[1], wts[2], wts[3]
+    H1, Om_mu, Om_al, W = cst.H1, cst.Omega_mu, cst.Omega_alpha, cst.W
     for i in range(2):
         Hq[i, i] = 2.0 * (H1 + Om_mu)
         Hq[2 + i, 2 + i] = 2.0 * Om_al
@@ -315,48 +333,47 @@ def unified_qp_arrays(
     xi1[4:6] = y_dot[0:2]
     xi2 = np.empty(3)
     xi2[0], xi2[1], xi2[2] = z[2], y[2], y_dot[2]
-    V1, LfV1 = clf_terms_into(xi1, P1, FP1, Ae[0:2, :], be[0:2], A[0, 0:4])  # L_gV1 -> row 0
-    V2, LfV2 = clf_terms_into(xi2, P2, FP2, Ae[2:3, :], be[2:3], A[1, 0:4])  # L_gV2 -> row 1
+    V1, LfV1 = clf_terms_into(xi1, cst.P1, cst.FP1, Ae[0:2, :], be[0:2], A[0, 0:4])  # L_gV1
+    V2, LfV2 = clf_terms_into(xi2, cst.P2, cst.FP2, Ae[2:3, :], be[2:3], A[1, 0:4])  # L_gV2
     lo = bl[0:4]
     hi = bu[0:4]
-    actuator_box(mu0, thr, T, lo, hi)
+    actuator_box(mu0, thr, cst.T, lo, hi)
     nb = 4
     for col in range(4, 6):
         A[0, col] = 0.0
         A[1, col] = 0.0
     A[0, 4] = -1.0  # (61b): L_fV1 + L_gV1 Delta_u <= -gamma_1 V_1 + delta_1
     A[1, 5] = -1.0  # (61c)
-    bu[nb + 0] = -gamma1 * V1 - LfV1
+    bu[nb + 0] = -cst.gamma1 * V1 - LfV1
     bl[nb + 0] = -INF
-    bu[nb + 1] = -gamma2 * V2 - LfV2
+    bu[nb + 1] = -cst.gamma2 * V2 - LfV2
     bl[nb + 1] = -INF
-    _barrier_rows(eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a,
-                  G, lo, hi, A, bl, bu, 2, nb, h_out, bind_out, c_out, feas_out,
-                  _NO_NOMINAL)  # fmt: skip
+    _barrier_rows(s, cst, bar, a, G, qp, 2, _NO_NOMINAL)
     aux[0:3] = y
     aux[3], aux[4], aux[5], aux[6] = V1, V2, LfV1, LfV2
 
 
 @njit(cache=True, inline="always")
-def shield_qp_arrays(
-    s, cmd_nom, M, M_inv, D_l, thr, T, obs, k, phi, k_tau, V_hat, rp, wdiag, Hq, f, A, bu, bl,
-    h_out, bind_out, c_out, feas_out, du_nom, certify,
-):  # fmt: skip
+def shield_qp_arrays(s: np.ndarray, cmd_nom: np.ndarray, cst: FilterConstants, bar: Barriers,
+                     qp: QPArrays, du_nom: np.ndarray) -> float:  # fmt: skip
     """Write the filter QP at the plant state s for the nominal command cmd_nom (4,).
 
     minimise (Delta_u - Delta_u_nom)^T diag(wdiag) (Delta_u - Delta_u_nom) subject to the
     box (61e)-(61f) and (61d) per obstacle, where Delta_u_nom is the nominal change projected
     on the box (what the thrusters would do with it; azimuth the short way round).
-    du_nom receives that projected change; ``certify`` lets the "full" term certify rows by
-    its cheap bound (:func:`_full_row_margin`). Returns the smallest barrier residual at du_nom.
+    du_nom receives that projected change; ``cst.certify`` lets the "full" term certify rows
+    by its cheap bound (:func:`_full_row_margin`). Returns the smallest barrier residual at
+    du_nom.
     """
-    eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
+    Hq, f, A, bu, bl = qp.Hq, qp.f, qp.A, qp.bu, qp.bl
+    nu, mu0, alpha0 = s[3:6], s[6:8], s[8:10]
+    thr, wdiag = cst.thr, cst.wdiag
     a = np.empty(3)
     G = np.empty((3, 4))
-    design_nu_dot_into(nu, mu0, alpha0, M, M_inv, D_l, thr, a, G)
+    design_nu_dot_into(nu, mu0, alpha0, cst.M, cst.M_inv, cst.D_l, thr, a, G)
     lo = bl[0:4]
     hi = bu[0:4]
-    actuator_box(mu0, thr, T, lo, hi)
+    actuator_box(mu0, thr, cst.T, lo, hi)
     for i in range(2):
         target = min(max(cmd_nom[i], thr[MU_MIN]), thr[MU_MAX])
         du_nom[i] = min(max(target - mu0[i], lo[i]), hi[i])
@@ -367,11 +384,9 @@ def shield_qp_arrays(
             Hq[i, j] = 0.0
         Hq[i, i] = 2.0 * wdiag[i]
         f[i] = -2.0 * wdiag[i] * du_nom[i]
-    _barrier_rows(eta, nu, mu0, alpha0, obs, k, phi, k_tau, T, thr, V_hat, rp, M, M_inv, D_l, a,
-                  G, lo, hi, A, bl, bu, 0, 4, h_out, bind_out, c_out, feas_out,
-                  du_nom if certify else _NO_NOMINAL)  # fmt: skip
+    _barrier_rows(s, cst, bar, a, G, qp, 0, du_nom if cst.certify else _NO_NOMINAL)
     worst = INF
-    for j in range(obs.shape[0]):
+    for j in range(bar.obs.shape[0]):
         res = -bl[4 + j]
         for col in range(4):
             res += A[j, col] * du_nom[col]

@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from asv_gym.actions import action_to_command_into, command_to_action_into
+from asv_gym.geometry import closest_point
 from asv_gym.model import wrap_angle
 from safety_filter.core import (
     FAILED,
@@ -29,14 +30,16 @@ from safety_filter.core import (
     SOLVE_TIME,
     STEPS,
     VIOLATION,
-    FilterConstants,
     FilterCore,
+    filter_constants,
+    unified_constants,
 )
 from safety_filter.fallback import max_effort, max_effort_into
 from safety_filter.qp_arrays import (
+    Barriers,
+    QPArrays,
     buffer_views,
     filter_views,
-    mat_view,
     shield_qp_arrays,
     unified_qp_arrays,
 )
@@ -58,13 +61,16 @@ __all__ = [
     "book",
     "fail_closed",
     "fallback_change",
+    "filter_build",
     "filter_constants",
     "filter_finish",
     "filter_step",
     "shield_step",
     "solve_arrays",
     "solve_qp",
+    "unified_build",
     "unified_constants",
+    "unified_finish",
     "unified_step",
 ]
 
@@ -145,41 +151,6 @@ def fallback_change(
 
 
 # ------------------------------------------------------------------ compiled steps
-_THR = 9  # length of ThrusterParams.array()
-
-
-def filter_constants(model: object, thr: np.ndarray, T: float, k: float, phi: float,
-                     k_tau: float, wdiag: np.ndarray, always: bool,
-                     certify: bool = True) -> FilterConstants:  # fmt: skip
-    """The filter's constants as the record :func:`filter_step` reads."""
-    if thr.shape != (_THR,):
-        raise ValueError(f"thruster array must have {_THR} entries, got {thr.shape}")
-    return FilterConstants(
-        float(T), float(k), float(phi), float(k_tau), bool(always), bool(certify),
-        np.ascontiguousarray(wdiag, dtype=float), np.ascontiguousarray(model.M, dtype=float),
-        np.ascontiguousarray(model.M_inv, dtype=float),
-        np.ascontiguousarray(model.D_l, dtype=float), np.ascontiguousarray(thr, dtype=float),
-    )  # fmt: skip
-
-
-def unified_constants(model: object, thr: np.ndarray, T: float, k: float, phi: float,
-                      k_tau: float, gamma1: float, gamma2: float, wts: np.ndarray, P1: np.ndarray,
-                      FP1: np.ndarray, P2: np.ndarray, FP2: np.ndarray) -> np.ndarray:  # fmt: skip
-    """The unified QP's constants packed for :func:`unified_step`."""
-    if thr.shape != (_THR,) or P1.shape != (6, 6) or P2.shape != (3, 3):
-        raise ValueError("unexpected thruster array or CLF matrix shapes")
-    head = np.array([T, k, phi, gamma1, gamma2, k_tau])
-    parts = (head, wts, model.M, model.M_inv, model.D_l, thr, P1, FP1, P2, FP2)
-    return np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=float)
-
-
-@njit(cache=True, inline="always")
-def _model(cst: np.ndarray, o: int):
-    M = mat_view(cst[o : o + 9], 3, 3)
-    M_inv = mat_view(cst[o + 9 : o + 18], 3, 3)
-    D_l = mat_view(cst[o + 18 : o + 27], 3, 3)
-    thr = cst[o + 27 : o + 27 + _THR]
-    return M, M_inv, D_l, thr, o + 27 + _THR
 
 
 @njit(cache=True)
@@ -338,15 +309,25 @@ def _filter_finish(core: FilterCore, s: np.ndarray, safe: bool) -> int:
 
 
 @njit(cache=True, inline="always")
+def _barriers(core: FilterCore) -> Barriers:
+    """The obstacles and robust terms of the core as the barrier rows read them."""
+    return Barriers(core.obs, core.est, core.rp, closest_point)
+
+
+@njit(cache=True, inline="always")
 def _filter_build(core: FilterCore, s: np.ndarray, cmd: np.ndarray) -> float:
     """Build the filter QP at s for the nominal cmd; the smallest barrier residual."""
-    cst, obs = core.cst, core.obs
-    Hq, f, A, bu, bl, h, c, feas, du_nom = filter_views(core.w, obs.shape[0])
-    return shield_qp_arrays(
-        s, cmd, cst.M, cst.M_inv, cst.D_l, cst.thr, cst.T, obs, cst.k, cst.phi, cst.k_tau,
-        core.est, core.rp, cst.wdiag, Hq, f, A, bu, bl, h, core.binding, c, feas, du_nom,
-        cst.certify,
-    )  # fmt: skip
+    Hq, f, A, bu, bl, h, c, feas, du_nom = filter_views(core.w, core.obs.shape[0])
+    qp = QPArrays(Hq, f, A, bu, bl, h, core.binding, c, feas)
+    return shield_qp_arrays(s, cmd, core.cst, _barriers(core), qp, du_nom)
+
+
+@njit(cache=True)
+def filter_build(core: FilterCore, s: np.ndarray, cmd: np.ndarray) -> float:
+    """Build the filter QP of the core at the plant state s for the nominal command cmd (4,)
+    (no check, no solve, nothing booked): the smallest barrier residual at the projected
+    nominal change (for a backend solved from Python)."""
+    return _filter_build(core, s, cmd)
 
 
 @njit(cache=True, inline="always")
@@ -418,29 +399,35 @@ def filter_finish(core: FilterCore, s: np.ndarray, safe: bool) -> int:
     return _filter_finish(core, s, safe)
 
 
+@njit(cache=True, inline="always")
+def _unified_build(core: FilterCore, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray) -> None:
+    n_obs = core.obs.shape[0]
+    Hq, f, A, bu, bl, h, c, feas, aux, _, _, _, _, _, _ = buffer_views(core.w, 6, 2 + n_obs, n_obs)
+    qp = QPArrays(Hq, f, A, bu, bl, h, core.binding, c, feas)
+    unified_qp_arrays(s, eta_d, z, core.cst, _barriers(core), qp, aux)
+
+
 @njit(cache=True)
-def unified_step(s, eta_d, z, cst, obs, est, rp, w, binding, mem, build_only):
+def unified_build(core: FilterCore, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray) -> None:
+    """Build the unified QP of the core (its ``cst`` a
+    :class:`~safety_filter.core.UnifiedConstants`) at s, reference eta_d, integral z."""
+    _unified_build(core, s, eta_d, z)
+
+
+@njit(cache=True)
+def unified_step(core: FilterCore, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray,
+                 build_only: bool):  # fmt: skip
     """One sample of the unified QP (61) in one call: build at s, reference eta_d, integral
     z, solve with DAQP's C routine and clip. Returns (code, exitflag, solve time s,
-    violation); ``build_only`` stops after the build (code 0)."""
-    n_obs = obs.shape[0]
-    m = 2 + n_obs
-    Hq, f, A, bu, bl, h, c, feas, aux, _, _, _, _, _, _ = buffer_views(w, 6, m, n_obs)
-    M, M_inv, D_l, thr, o = _model(cst, 10)
-    P1 = mat_view(cst[o : o + 36], 6, 6)
-    FP1 = mat_view(cst[o + 36 : o + 72], 6, 6)
-    P2 = mat_view(cst[o + 72 : o + 81], 3, 3)
-    FP2 = mat_view(cst[o + 81 : o + 90], 3, 3)
-    unified_qp_arrays(
-        s, eta_d, z, M, M_inv, D_l, thr, cst[0], obs, cst[1], cst[2], cst[5], est, rp, P1, FP1,
-        P2, FP2, cst[3], cst[4], cst[6:10], Hq, f, A, bu, bl, h, binding, c, feas, aux,
-    )  # fmt: skip
+    violation); ``build_only`` stops after the build (code 0). The core's ``cst`` is a
+    :class:`~safety_filter.core.UnifiedConstants`."""
+    _unified_build(core, s, eta_d, z)
     if build_only:
         return 0, 0, 0.0, 0.0
-    return _solve_built(w, 6, 2, n_obs, mem)
+    return _solve_built(core.w, 6, 2, core.obs.shape[0], core.mem)
 
 
 @njit(cache=True)
-def unified_finish(w, n_obs, mem):
+def unified_finish(core: FilterCore):
     """The solve half of :func:`unified_step` after Python added the robust margins."""
-    return _solve_built(w, 6, 2, n_obs, mem)
+    return _solve_built(core.w, 6, 2, core.obs.shape[0], core.mem)

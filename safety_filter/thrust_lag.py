@@ -41,14 +41,18 @@ subtracted from the row with the "full" robust term (docs, Section 9).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from asv_gym.params import ALPHA_RATE, L_X, L_Y, MU_MAX, MU_MIN, MU_RATE
+from safety_filter.mismatch_kernels import SampleBounds
 
 __all__ = [
     "K_TAU",
+    "LagConstants",
+    "lag_constants",
     "lag_norms",
     "lag_sample_margin",
     "lag_sample_margin_from",
@@ -70,8 +74,7 @@ def thrust_lag_terms(
     """(J a_tau, J_dot a_tau, a_b, a_b_dot) (m/s^2, m/s^3) for the barrier row
     J = (J0, J1, 0) and its time derivative J_dot = (Jd0, Jd1, 0), at the applied thrust
     (mu0 (N), alpha0 (rad)); ``thr`` is :meth:`asv_gym.params.ThrusterParams.array`."""
-    f0, f1, f2 = thrust_force(mu0, alpha0, thr)
-    return thrust_lag_terms_from(J0, J1, Jd0, Jd1, f0, f1, f2, M_inv, thr)
+    return thrust_lag_terms_from(J0, J1, Jd0, Jd1, thrust_force(mu0, alpha0, thr), M_inv, thr)
 
 
 @njit(cache=True, inline="always")
@@ -92,10 +95,12 @@ def thrust_force(
 
 @njit(cache=True, inline="always")
 def thrust_lag_terms_from(
-    J0: float, J1: float, Jd0: float, Jd1: float, f0: float, f1: float, f2: float,
+    J0: float, J1: float, Jd0: float, Jd1: float, f: tuple[float, float, float],
     M_inv: np.ndarray, thr: np.ndarray,
 ) -> tuple[float, float, float, float]:  # fmt: skip
-    """:func:`thrust_lag_terms` from the applied force (f0, f1, f2) of :func:`thrust_force`."""
+    """:func:`thrust_lag_terms` from the applied force f = (f0, f1, f2) of
+    :func:`thrust_force`."""
+    f0, f1, f2 = f
     Ja = 0.0
     Jda = 0.0
     for c in range(3):  # J a_tau = g . tau with g = M^-T J^T
@@ -134,18 +139,34 @@ def _norms_2x2(a: float, b: float, c: float, d: float) -> tuple[float, float]:
     return big, (det / big if big > 0.0 else 0.0)
 
 
+class LagConstants(NamedTuple):
+    """What :func:`lag_sample_margin_from` reads besides the row: vessel constants."""
+
+    M_inv: np.ndarray  # (3, 3) inverse inertia of the design model
+    thr: np.ndarray  # (9,) ThrusterParams.array()
+    big0: float  # largest singular value of W_1 (:func:`lag_norms`)
+    small0: float  # smallest singular value of W_1
+    big1: float  # largest singular value of W_2
+    small1: float  # smallest singular value of W_2
+
+
+@njit(cache=True, inline="always")
+def lag_constants(M_inv: np.ndarray, thr: np.ndarray) -> LagConstants:
+    """The record of :func:`lag_sample_margin_from` (the same for every row)."""
+    big0, small0, big1, small1 = lag_norms(M_inv, thr)
+    return LagConstants(M_inv, thr, big0, small0, big1, small1)
+
+
 @njit(cache=True)
 def lag_sample_margin(
-    k_tau: float, T: float, J0: float, J1: float, rho: float, V: float, rb: float, a_n: float,
-    rdot_b: float, M_inv: np.ndarray, thr: np.ndarray,
+    k_tau: float, T: float, J0: float, J1: float, rho: float, sb: SampleBounds,
+    M_inv: np.ndarray, thr: np.ndarray,
 ) -> float:  # fmt: skip
     """k_tau |e| / T (m/s): the sampled-data and linearisation error of the thrust-lag term
-    over one sample (module docstring). V, rb, a_n, rdot_b bound |p_dot|, |r|, |p_ddot|,
-    |r_dot| over the sample (:func:`safety_filter.mismatch_kernels.sample_bounds`); rho is
-    the distance to the obstacle centre (m) at the sample."""
-    n0, n1, n2, n3 = lag_norms(M_inv, thr)
-    return lag_sample_margin_from(k_tau, T, J0, J1, rho, V, rb, a_n, rdot_b, M_inv, thr, n0, n1,
-                                  n2, n3)  # fmt: skip
+    over one sample (module docstring). ``sb`` bounds |p_dot|, |r|, |p_ddot|, |r_dot| over
+    the sample (:func:`safety_filter.mismatch_kernels.sample_bounds`); rho is the distance
+    to the obstacle centre (m) at the sample."""
+    return lag_sample_margin_from(k_tau, T, J0, J1, rho, sb, lag_constants(M_inv, thr))
 
 
 @njit(cache=True, inline="always")
@@ -168,11 +189,12 @@ def _thruster_norms(M_inv: np.ndarray, thr: np.ndarray, i: int) -> tuple[float, 
 
 @njit(cache=True, inline="always")
 def lag_sample_margin_from(
-    k_tau: float, T: float, J0: float, J1: float, rho: float, V: float, rb: float, a_n: float,
-    rdot_b: float, M_inv: np.ndarray, thr: np.ndarray, big0: float, small0: float, big1: float,
-    small1: float,
+    k_tau: float, T: float, J0: float, J1: float, rho: float, sb: SampleBounds,
+    lag: LagConstants,
 ) -> float:  # fmt: skip
-    """:func:`lag_sample_margin` with the norms of :func:`lag_norms` computed once."""
+    """:func:`lag_sample_margin` with the constants of :func:`lag_constants` computed once."""
+    V, rb, a_n, rdot_b = sb.V, sb.rb, sb.a_n, sb.rdot_b
+    M_inv, thr = lag.M_inv, lag.thr
     if not (math.isfinite(V) and math.isfinite(a_n)):
         return math.inf
     mu_bar = max(abs(thr[MU_MIN]), abs(thr[MU_MAX]))
@@ -186,7 +208,7 @@ def lag_sample_margin_from(
         lx, ly = thr[L_X + i], thr[L_Y + i]
         W00, W01 = M_inv[0, 0] - ly * M_inv[0, 2], M_inv[1, 0] - ly * M_inv[1, 2]
         W10, W11 = M_inv[0, 1] + lx * M_inv[0, 2], M_inv[1, 1] + lx * M_inv[1, 2]
-        big, small = (big0, small0) if i == 0 else (big1, small1)
+        big, small = (lag.big0, lag.small0) if i == 0 else (lag.big1, lag.small1)
         w = math.hypot(W00 * J0 + W01 * J1, W10 * J0 + W11 * J1)
         lin += w * (0.5 * mu_bar * da * da + dmu * da)  # (18), as in (E2)
         da_tau += big * (dmu + mu_bar * da)

@@ -12,6 +12,7 @@ import numpy as np
 from asv_gym.params import ThrusterParams, VesselParams
 from safety_filter._config import check_T, obstacle_rows, resolve_robust
 from safety_filter.clf import IntegralCLF
+from safety_filter.core import COUNTERS, DEC_SIZE, FilterCore, new_filter_core
 from safety_filter.design_model import DesignModel
 from safety_filter.errors import ParameterError
 from safety_filter.params import CBFParams, CLFParams, QPWeights, RobustParams
@@ -23,7 +24,6 @@ from safety_filter.qp import (
     kernel_full_params,
     python_margin,
 )
-from safety_filter.qp_arrays import unified_qp_arrays
 from safety_filter.robust import RobustTerm
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
 from safety_filter.solve import (
@@ -33,6 +33,7 @@ from safety_filter.solve import (
     CODE_SOLVED,
     fallback_change,
     solve_arrays,
+    unified_build,
     unified_constants,
     unified_finish,
     unified_step,
@@ -47,6 +48,9 @@ from safety_filter.solvers.daqp_compiled import (
 )
 
 __all__ = ["UnifiedQP"]
+
+
+_NO_MEM = np.zeros(0, dtype=np.int64)  # DAQP's struct block of a core that only builds
 
 
 class UnifiedQP(RebindsOnUnpickle):
@@ -110,19 +114,31 @@ class UnifiedQP(RebindsOnUnpickle):
         self._bind()
 
     def _bind(self) -> None:
-        """Set up the compiled path (constants and DAQP structs) when it applies."""
+        """Set up the compiled path (constants and DAQP structs) when it applies; the QP is
+        built by the compiled kernel on every path (``_build_core``)."""
         self._daqp: DaqpBinding | None = None
         self._mem: np.ndarray | None = None
-        if type(self.backend) is not DaqpBackend or not compiled_available():
-            return
+        self._core: FilterCore | None = None
         b, m = self.buf, self.model
         self._cst = unified_constants(
             m, m.thr, self.T, self.cbf.k, self.cbf.phi, self.cbf.k_tau, self.clf1.gamma,
             self.clf2.gamma, self._wts, self.clf1.P, self.clf1.FP, self.clf2.P, self.clf2.FP,
         )  # fmt: skip
+        self._build_core = self._new_core(_NO_MEM)
+        if type(self.backend) is not DaqpBackend or not compiled_available():
+            return
         self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
                                  x=b.x, lam=b.lam)  # fmt: skip
         self._mem = self._daqp.mem
+        self._core = self._new_core(self._mem)
+
+    def _new_core(self, mem: np.ndarray) -> FilterCore:
+        """The records of the compiled steps over this controller's buffers (counters and
+        decision unused: the controller keeps its own)."""
+        b = self.buf
+        return new_filter_core(self._cst, self.obstacles, self._estimates, self._full, b.work,
+                               b.binding, mem, np.zeros(len(COUNTERS), dtype=np.int64),
+                               np.zeros(DEC_SIZE))  # fmt: skip
 
     @property
     def y(self) -> np.ndarray:
@@ -131,20 +147,16 @@ class UnifiedQP(RebindsOnUnpickle):
 
     def step(self, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Delta_u (4,) for plant state s (13,), reference eta_d (3, 3), integral z (3,)."""
-        mem = self._mem
-        if mem is None:
+        core = self._core
+        if core is None:
             return self._step_python(s, eta_d, z)
         b = self.buf
         if self._python_margin and b.n_obs:
-            unified_step(s, eta_d, z, self._cst, self.obstacles, self._estimates, self._full,
-                         b.work, b.binding, mem, True)  # fmt: skip
+            unified_step(core, s, eta_d, z, True)
             apply_python_margins(self.robust, s, b, self.obstacles)
-            code, flag, dt, viol = unified_finish(b.work, b.n_obs, mem)
+            code, flag, dt, viol = unified_finish(core)
         else:
-            code, flag, dt, viol = unified_step(
-                s, eta_d, z, self._cst, self.obstacles, self._estimates, self._full, b.work,
-                b.binding, mem, False,
-            )  # fmt: skip
+            code, flag, dt, viol = unified_step(core, s, eta_d, z, False)
         self.n_steps += 1
         if code == CODE_SOLVED:
             du = b.du.copy()
@@ -165,13 +177,7 @@ class UnifiedQP(RebindsOnUnpickle):
     def _step_python(self, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray) -> np.ndarray:
         """:meth:`step` through the backend's Python ``solve`` (any backend)."""
         b = self.buf
-        m = self.model
-        unified_qp_arrays(
-            s, eta_d, z, m.M, m.M_inv, m.D_l, m.thr, self.T, self.obstacles, self.cbf.k,
-            self.cbf.phi, self.cbf.k_tau, self._estimates, self._full, self.clf1.P, self.clf1.FP,
-            self.clf2.P, self.clf2.FP, self.clf1.gamma, self.clf2.gamma, self._wts, b.Hq, b.f,
-            b.A, b.bu, b.bl, b.h, b.binding, b.c, b.feas, b.aux,
-        )  # fmt: skip
+        unified_build(self._build_core, s, eta_d, z)
         if self._python_margin and b.n_obs:
             apply_python_margins(self.robust, s, b, self.obstacles)
         self.n_steps += 1

@@ -129,9 +129,9 @@ def test_one_sample_error_of_the_lag_term_is_bounded() -> None:
         eta_d = reference(br, coef, x[10:13])
         physics_step(x, cmd, V_c, T, M, M_INV, D_L, D, THA, br, coef, spd, eta_d, np.zeros(3))
         err = abs(_lag(x) - (Ja - a_b) - predicted)
-        V, rb, a_n, _, rd = sample_bounds(s[3:6], fb.U_c_hat, T, fb._p, M_INV, fb._tb)
+        sb = sample_bounds(s[3:6], fb.U_c_hat, T, fb._p, M_INV, fb._tb)
         rho = math.hypot(s[0], s[1])
-        bound = T * lag_sample_margin(1.0, T, J0, J1, rho, V, rb, a_n, rd, M_INV, THA)
+        bound = T * lag_sample_margin(1.0, T, J0, J1, rho, sb, M_INV, THA)
         assert err <= bound
         worst = max(worst, err / bound)
     assert worst > 0.01
