@@ -27,6 +27,8 @@ import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
+from asv_gym.reward import RewardTerms
+
 __all__ = [
     "AUX_SIZE",
     "COLLIDED",
@@ -78,7 +80,7 @@ class EnvConfig(NamedTuple):
     terminate_on_collision: bool
     path_length: float  # m, theta at the last waypoint
     obstacles: np.ndarray  # (n, 3) x_N (m), y_E (m), radius (m)
-    weights: np.ndarray  # (7,) RewardWeights.array()
+    weights: RewardTerms  # RewardWeights.terms()
     footprint: np.ndarray  # (2,) asv_gym.hull.Footprint.array(): half length, half beam (m)
     collision_hull: bool  # a collision is a hull clearance < 0 (else a point distance < 0)
 

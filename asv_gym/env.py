@@ -111,8 +111,8 @@ def evaluate(core: EnvCore) -> int:
     observe(s, eta_d, obstacles, dist, thr, cfg.path_length, buf.obs)
     e_p = math.hypot(s[0] - eta_d[0, 0], s[1] - eta_d[0, 1])
     e_psi = wrap_angle(s[2] - eta_d[0, 2])
-    aux[REWARD] = reward(cfg.weights, e_p, e_psi, v_t, cfg.U_r, s[6], s[7], thr[MU_MIN],
-                         thr[MU_MAX], collision)  # fmt: skip
+    aux[REWARD] = reward(cfg.weights, (e_p, e_psi), v_t, cfg.U_r, (s[6], s[7]),
+                         (thr[MU_MIN], thr[MU_MAX]), collision)  # fmt: skip
     if collision and cfg.terminate_on_collision:
         return 1
     if cross > cfg.max_cross_track:
@@ -446,7 +446,7 @@ class ASVFerryEnv(gym.Env):
             np.ascontiguousarray(x, dtype=np.float64) for x in (M, M_inv, D_l, d)
         )
         self._thr = np.ascontiguousarray(thrusters.array(), dtype=np.float64)
-        self._w = reward_weights.array()
+        self._w = reward_weights.terms()
         self._plant = Plant(self._M, self._M_inv, self._D_l, self._d, self._thr)
         self._obs = np.zeros(obs_size(self.n_obstacles_obs), dtype=np.float32)
         self._aux = np.zeros(AUX_SIZE)

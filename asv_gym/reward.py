@@ -21,13 +21,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
-import numpy as np
 from numba import njit
 
 from asv_gym.errors import ConfigError
 
-__all__ = ["RewardWeights", "reward"]
+__all__ = ["RewardTerms", "RewardWeights", "reward"]
+
+
+class RewardTerms(NamedTuple):
+    """The weights of :class:`RewardWeights` as the compiled :func:`reward` reads them."""
+
+    w_p: float  # position tracking weight (1)
+    w_psi: float  # heading tracking weight (1)
+    w_prog: float  # progress weight (1)
+    w_u: float  # effort weight (1)
+    w_col: float  # collision penalty per step (1)
+    l_p: float  # m, position error scale
+    l_psi: float  # rad, heading error scale
 
 
 @dataclass(frozen=True)
@@ -52,12 +64,11 @@ class RewardWeights:
                 f"reward scales l_p and l_psi must be positive, got {self.l_p}, {self.l_psi}"
             )
 
-    def array(self) -> np.ndarray:
-        """(w_p, w_psi, w_prog, w_u, w_col, l_p, l_psi) for the compiled kernel."""
-        return np.array(
-            [self.position, self.heading, self.progress, self.effort, self.collision,
-             self.l_p, self.l_psi]
-        )  # fmt: skip
+    def terms(self) -> RewardTerms:
+        """The weights as the record of the compiled :func:`reward`."""
+        return RewardTerms(*(float(x) for x in (self.position, self.heading, self.progress,
+                                                self.effort, self.collision, self.l_p,
+                                                self.l_psi)))  # fmt: skip
 
     def bounds(self) -> tuple[float, float]:
         """(lowest, highest) possible reward of one step."""
@@ -69,25 +80,26 @@ class RewardWeights:
 
 @njit(cache=True)
 def reward(
-    w: np.ndarray,
-    e_p: float,
-    e_psi: float,
+    w: RewardTerms,
+    err: tuple[float, float],
     v_t: float,
     U_r: float,
-    mu1: float,
-    mu2: float,
-    mu_min: float,
-    mu_max: float,
+    mu: tuple[float, float],
+    mu_lim: tuple[float, float],
     collision: bool,
 ) -> float:
-    """One step's reward from the errors (m, rad), the progress speed v_t (m/s), the reference
-    speed U_r (m/s) and the actual thruster forces (N); ``w`` from :meth:`RewardWeights.array`."""
-    r = w[0] * math.exp(-((e_p / w[5]) ** 2)) + w[1] * math.exp(-((e_psi / w[6]) ** 2))
+    """One step's reward from the errors err = (e_p m, e_psi rad), the progress speed v_t
+    (m/s), the reference speed U_r (m/s), the actual thruster forces mu (N) and their limits
+    mu_lim = (mu_min, mu_max) (N)."""
+    e_p, e_psi = err
+    mu1, mu2 = mu
+    mu_min, mu_max = mu_lim
+    r = w.w_p * math.exp(-((e_p / w.l_p) ** 2)) + w.w_psi * math.exp(-((e_psi / w.l_psi) ** 2))
     if U_r > 0.0:
-        r += w[2] * min(max(v_t / U_r, -1.0), 1.0)
+        r += w.w_prog * min(max(v_t / U_r, -1.0), 1.0)
     n1 = min(mu1 / mu_max if mu1 >= 0.0 else mu1 / mu_min, 1.0)
     n2 = min(mu2 / mu_max if mu2 >= 0.0 else mu2 / mu_min, 1.0)
-    r -= w[3] * 0.5 * (n1 * n1 + n2 * n2)
+    r -= w.w_u * 0.5 * (n1 * n1 + n2 * n2)
     if collision:
-        r -= w[4]
+        r -= w.w_col
     return r

@@ -11,6 +11,7 @@ u = (mu1, mu2, alpha1, alpha2). Controllers and the filter never see the true cu
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -18,7 +19,18 @@ from numba import njit
 from asv_gym.model import wrap_angle
 from asv_gym.params import L_X, L_Y
 
-__all__ = ["B_bar", "design_f", "design_nu_dot", "design_nu_dot_into", "error_dynamics"]
+__all__ = [
+    "B_bar", "DesignArrays", "design_f", "design_nu_dot", "design_nu_dot_into", "error_dynamics",
+]  # fmt: skip
+
+
+class DesignArrays(NamedTuple):
+    """The design model's matrices and the thruster array, as the kernels read them."""
+
+    M: np.ndarray  # (3, 3) inertia incl. added mass (kg, kg m)
+    M_inv: np.ndarray  # (3, 3)
+    D_l: np.ndarray  # (3, 3) linear damping (kg/s, ...)
+    thr: np.ndarray  # (9,) ThrusterParams.array()
 
 
 @njit(cache=True)
@@ -39,17 +51,12 @@ def B_bar(thr: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, inline="always")
 def design_nu_dot_into(
-    nu: np.ndarray,
-    mu0: np.ndarray,
-    alpha0: np.ndarray,
-    M: np.ndarray,
-    M_inv: np.ndarray,
-    D_l: np.ndarray,
-    thr: np.ndarray,
-    a: np.ndarray,
-    G: np.ndarray,
+    nu: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray, model, a: np.ndarray, G: np.ndarray
 ) -> None:
-    """:func:`design_nu_dot` written into a (3,) and G (3x4): loop code, no temporaries."""
+    """:func:`design_nu_dot` written into a (3,) and G (3x4): loop code, no temporaries.
+    ``model`` is a record with the fields M, M_inv, D_l and thr (a
+    :class:`DesignArrays` or the filter's constants, :mod:`safety_filter.core`)."""
+    M, M_inv, D_l, thr = model.M, model.M_inv, model.D_l, model.thr
     f0 = 0.0
     f1 = 0.0
     f2 = 0.0
@@ -96,7 +103,7 @@ def design_nu_dot(
     """
     a = np.empty(3)
     G = np.empty((3, 4))
-    design_nu_dot_into(nu, mu0, alpha0, M, M_inv, D_l, thr, a, G)
+    design_nu_dot_into(nu, mu0, alpha0, DesignArrays(M, M_inv, D_l, thr), a, G)
     return a, G
 
 

@@ -41,7 +41,7 @@ from safety_filter.mismatch_kernels import (
     subtract_extras,
     unpack_full,
 )
-from safety_filter.robust import estimates_margin_row
+from safety_filter.robust import estimates_margin_row, no_margin
 from safety_filter.thrust_lag import (
     lag_constants,
     lag_sample_margin_from,
@@ -90,11 +90,14 @@ class Barriers(NamedTuple):
     est: np.ndarray  # (P, 2) m/s, the paper's current estimates (empty: none)
     rp: np.ndarray  # the packed "full" term (pack_full_params; empty: none)
     geometry: object  # compiled obstacle kind: point(row, x, y) (asv_gym.geometry)
+    margin: object  # compiled robust term: margin(term, psi, nu, c, radius) (m/s)
+    term: tuple  # the record ``margin`` reads
 
 
-def barriers(obs: np.ndarray, est: np.ndarray, rp: np.ndarray, geometry=closest_point) -> Barriers:
-    """The record of obstacle rows obs, estimates est and packed "full" term rp."""
-    return Barriers(obs, est, rp, geometry)
+def barriers(obs: np.ndarray, est: np.ndarray, rp: np.ndarray) -> Barriers:
+    """The record of obstacle rows obs, estimates est and packed "full" term rp, for static
+    circles and no further robust term."""
+    return Barriers(obs, est, rp, closest_point, no_margin, ())
 
 
 @njit(cache=True, inline="always")
@@ -232,9 +235,10 @@ def _barrier_rows(s: np.ndarray, cst, bar: Barriers, a: np.ndarray, G: np.ndarra
     """Fill one (61d) row per obstacle (rows row0.. of qp.A): L_gh Delta_u >= -L_fh - phi h
     - m, with m = min_i k J phi_i over the estimates ``bar.est``, then (if ``bar.rp`` is not
     empty) the "full" margin of :func:`packed_full_margin` subtracted in the order of
-    :func:`safety_filter.qp.apply_python_margins`. The obstacle of each row is the point of
-    ``bar.geometry`` (:mod:`asv_gym.geometry`). With k_tau > 0 the row is the thrust-lag
-    barrier's (:mod:`safety_filter.thrust_lag`): h, L_fh and L_gh of h_tau. ``cst`` holds T,
+    :func:`safety_filter.qp.apply_python_margins`, then the margin of ``bar.margin`` on its
+    record ``bar.term`` (:func:`safety_filter.robust.no_margin`: none). The obstacle of each
+    row is the point of ``bar.geometry`` (:mod:`asv_gym.geometry`). With k_tau > 0 the row
+    is the thrust-lag barrier's (:mod:`safety_filter.thrust_lag`): h, L_fh and L_gh of h_tau. ``cst`` holds T,
     k, phi, k_tau and the design model (M, M_inv, D_l, thr); (a, G) is the design model's
     nu_dot = a + G Delta_u at s; the box is qp.bl[:4], qp.bu[:4]. ``du_nom`` (4,) is the
     shield's projected nominal change, for the certification of :func:`_full_row_margin`
@@ -296,6 +300,10 @@ def _barrier_rows(s: np.ndarray, cst, bar: Barriers, a: np.ndarray, G: np.ndarra
             bl[4 + row] += ml - mf
             qp.feas[j] += mf - ml
             qp.binding[j] = argf
+        mx = bar.margin(bar.term, eta[2], nu, c, b.r)  # a further robust term (0: none)
+        if mx != 0.0:
+            bl[4 + row] -= mx
+            qp.feas[j] += mx
 
 
 @njit(cache=True, inline="always")
@@ -312,7 +320,7 @@ def unified_qp_arrays(s: np.ndarray, eta_d: np.ndarray, z: np.ndarray, cst: Unif
     thr = cst.thr
     a = np.empty(3)
     G = np.empty((3, 4))
-    design_nu_dot_into(nu, mu0, alpha0, cst.M, cst.M_inv, cst.D_l, thr, a, G)
+    design_nu_dot_into(nu, mu0, alpha0, cst, a, G)
     y, y_dot, Ae, be = error_dynamics(eta, nu, eta_d, a, G)
     # (61a): Delta_u^T (H + Omega) Delta_u + 2 u0^T H Delta_u + delta^T W delta
     for i in range(6):
@@ -370,7 +378,7 @@ def shield_qp_arrays(s: np.ndarray, cmd_nom: np.ndarray, cst: FilterConstants, b
     thr, wdiag = cst.thr, cst.wdiag
     a = np.empty(3)
     G = np.empty((3, 4))
-    design_nu_dot_into(nu, mu0, alpha0, cst.M, cst.M_inv, cst.D_l, thr, a, G)
+    design_nu_dot_into(nu, mu0, alpha0, cst, a, G)
     lo = bl[0:4]
     hi = bu[0:4]
     actuator_box(mu0, thr, cst.T, lo, hi)

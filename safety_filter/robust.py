@@ -46,6 +46,7 @@ __all__ = [
     "estimates_margin",
     "estimates_margin_row",
     "make_robust",
+    "no_margin",
     "register_robust",
     "robust_names",
 ]
@@ -186,6 +187,13 @@ def estimates_margin_row(
         if val < best:
             best, arg = val, i
     return best, arg
+
+
+@njit(cache=True, inline="always")
+def no_margin(term: tuple, psi: float, nu: np.ndarray, c: np.ndarray, radius: float) -> float:
+    """The compiled margin of no further robust term: 0 (m/s). A compiled robust term is a
+    function of this signature and its record ``term`` (``docs/extending.md``)."""
+    return 0.0
 
 
 @njit(cache=True)

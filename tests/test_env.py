@@ -162,18 +162,19 @@ def test_no_obstacle_slots_and_no_obstacles():
 # ------------------------------------------------------------------ reward
 def test_reward_formula_and_bounds():
     w = RewardWeights(position=1.0, heading=0.5, progress=0.5, effort=0.1, collision=2.0)
-    arr = w.array()
-    assert reward(arr, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, -293.0, 500.0, False) == pytest.approx(2.0)
-    r = reward(arr, 5.0, 0.5, -3.0, 1.0, 500.0, -293.0, -293.0, 500.0, True)
+    arr = w.terms()
+    lim = (-293.0, 500.0)
+    assert reward(arr, (0.0, 0.0), 1.0, 1.0, (0.0, 0.0), lim, False) == pytest.approx(2.0)
+    r = reward(arr, (5.0, 0.5), -3.0, 1.0, (500.0, -293.0), lim, True)
     assert r == pytest.approx(math.exp(-1) + 0.5 * math.exp(-1) - 0.5 - 0.1 - 2.0)
-    assert reward(arr, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -293.0, 500.0, False) == pytest.approx(1.5)
+    assert reward(arr, (0.0, 0.0), 1.0, 0.0, (0.0, 0.0), lim, False) == pytest.approx(1.5)
     lo, hi = w.bounds()
     assert (lo, hi) == (-2.6, 2.0)
     rng = np.random.default_rng(0)
     for _ in range(500):
         args = rng.uniform(-50, 50, 3)
         mu = rng.uniform(-293, 500, 2)
-        v = reward(arr, abs(args[0]), args[1], args[2], 1.0, mu[0], mu[1], -293.0, 500.0, True)
+        v = reward(arr, (abs(args[0]), args[1]), args[2], 1.0, (mu[0], mu[1]), lim, True)
         assert lo <= v <= hi
 
 
