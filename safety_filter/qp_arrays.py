@@ -239,10 +239,11 @@ def _barrier_rows(s: np.ndarray, cst, bar: Barriers, a: np.ndarray, G: np.ndarra
     record ``bar.term`` (:func:`safety_filter.robust.no_margin`: none). The obstacle of each
     row is the point of ``bar.geometry`` (:mod:`asv_gym.geometry`). With k_tau > 0 the row
     is the thrust-lag barrier's (:mod:`safety_filter.thrust_lag`): h, L_fh and L_gh of h_tau.
-    ``cst`` holds T, k, phi, k_tau and the design model (M, M_inv, D_l, thr); (a, G) is the design model's
-    nu_dot = a + G Delta_u at s; the box is qp.bl[:4], qp.bu[:4]. ``du_nom`` (4,) is the
-    shield's projected nominal change, for the certification of :func:`_full_row_margin`
-    (empty: none)."""
+
+    ``cst`` holds T, k, phi, k_tau and the design model (M, M_inv, D_l, thr); (a, G) is the
+    design model's nu_dot = a + G Delta_u at s; the box is qp.bl[:4], qp.bu[:4]. ``du_nom``
+    (4,) is the shield's projected nominal change, for the certification of
+    :func:`_full_row_margin` (empty: none)."""
     eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
     obs, A, bl, bu = bar.obs, qp.A, qp.bl, qp.bu
     lo, hi = bl[0:4], bu[0:4]
