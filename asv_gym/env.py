@@ -559,6 +559,8 @@ class ASVFerryEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode (Gymnasium API): the scenario (drawn when randomised), the
+        first observation and info."""
         super().reset(seed=seed)
         self._setup_episode(self._episode_scenario(options))
         if self.render_mode == "human":
@@ -566,6 +568,8 @@ class ASVFerryEnv(gym.Env):
         return self._obs.copy(), self._info(0, False)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One decision of the agent (Gymnasium API): (obs, reward, terminated, truncated,
+        info)."""
         if self.episode_over:
             self._raise_over()
         a = action
@@ -677,6 +681,7 @@ class ASVFerryEnv(gym.Env):
         self._next_frame_t = self.t + 1.0 / self.metadata["render_fps"] - 1e-9
 
     def render(self) -> np.ndarray | None:
+        """The frame of the render mode (Gymnasium API), or None without one."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode=...")
             return None
@@ -686,6 +691,7 @@ class ASVFerryEnv(gym.Env):
         return None
 
     def close(self) -> None:
+        """Close the renderer, if any (Gymnasium API)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -57,6 +57,8 @@ class PlantState(NamedTuple):
 
     @classmethod
     def from_vector(cls, t: float, s: np.ndarray, eta_d: np.ndarray, tau: np.ndarray) -> PlantState:
+        """The snapshot at time t (s) of the state vector s with the reference rows eta_d
+        and the produced force tau (copies)."""
         return cls(
             t, s[ETA].copy(), s[NU].copy(), s[6:8].copy(), s[8:10].copy(),
             float(s[10]), float(s[11]), float(s[12]), eta_d.copy(), tau.copy(),

@@ -7,7 +7,8 @@
   weights;
 - :class:`FilterCore` (a numba structref, one pointer across the Python-numba boundary):
   those constants, the obstacle rows, the robust term's compiled parameters (the paper's
-  estimates ``est``, the packed "full" term ``rp``; either may be empty), the QP block ``w``
+  estimates ``est``, the packed "full" term ``rp``, either may be empty, and the record
+  ``term`` of a further term, () for none), the QP block ``w``
   (layout of :func:`safety_filter.qp_arrays.buffer_views`), the binding estimates, DAQP's
   struct block ``mem``, the counters and the decision record ``dec``.
 
@@ -144,17 +145,19 @@ class FilterCoreType(types.StructRef):
 
 
 class FilterCore(structref.StructRefProxy):
-    """cst, obs, est, rp, w, binding, mem, counts, dec (see the module docstring)."""
+    """cst, obs, est, rp, term, w, binding, mem, counts, dec (see the module docstring)."""
 
 
 structref.define_proxy(
-    FilterCore, FilterCoreType, ["cst", "obs", "est", "rp", "w", "binding", "mem", "counts", "dec"]
+    FilterCore,
+    FilterCoreType,
+    ["cst", "obs", "est", "rp", "term", "w", "binding", "mem", "counts", "dec"],
 )
 
 
 @njit(cache=True)
-def _new(cst, obs, est, rp, w, binding, mem, counts, dec):
-    return FilterCore(cst, obs, est, rp, w, binding, mem, counts, dec)
+def _new(cst, obs, est, rp, term, w, binding, mem, counts, dec):
+    return FilterCore(cst, obs, est, rp, term, w, binding, mem, counts, dec)
 
 
 def new_filter_core(
@@ -167,6 +170,8 @@ def new_filter_core(
     mem: np.ndarray,
     counts: np.ndarray,
     dec: np.ndarray,
+    term: tuple = (),
 ) -> FilterCore:
-    """The FilterCore over these arrays (shared, not copied)."""
-    return _new(cst, obs, est, rp, w, binding, mem, counts, dec)
+    """The FilterCore over these arrays (shared, not copied); ``term`` is a further robust
+    term's record (:func:`safety_filter.robust.term_margin`; (): none)."""
+    return _new(cst, obs, est, rp, term, w, binding, mem, counts, dec)

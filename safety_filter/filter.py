@@ -57,7 +57,7 @@ from safety_filter.qp import (
     kernel_full_params,
     python_margin,
 )
-from safety_filter.robust import RobustTerm
+from safety_filter.robust import RobustTerm, kernel_term
 from safety_filter.solution import (
     STATUS_FALLBACK,
     STATUS_INACTIVE,
@@ -164,6 +164,7 @@ class RobustCBFFilter(RebindsOnUnpickle):
         self.buf = QPBuffers(4, 0, self.obstacles.shape[0])
         self._estimates = kernel_estimates(self.robust)
         self._full = kernel_full_params(self.robust)
+        self._term = kernel_term(self.robust)
         self._python_margin = python_margin(self.robust)
         self.intervened, self.status, self.found, self.fallback = False, "none", False, False
         self.solve_time, self.violation = 0.0, 0.0
@@ -183,7 +184,7 @@ class RobustCBFFilter(RebindsOnUnpickle):
                                      self.params.certify)  # fmt: skip
         self._build_core = new_filter_core(self._cst, self.obstacles, self._estimates, self._full,
                                            b.work, b.binding, _NO_MEM, self._counts,
-                                           self._dec)  # fmt: skip
+                                           self._dec, self._term)  # fmt: skip
         if type(self.backend) is not DaqpBackend or not compiled_available():
             return
         self._daqp = DaqpBinding(b.Hq, b.f, b.A, b.bu, b.bl, self.backend.primal_tol,
@@ -191,7 +192,7 @@ class RobustCBFFilter(RebindsOnUnpickle):
         self._mem = self._daqp.mem
         self._core = new_filter_core(self._cst, self.obstacles, self._estimates, self._full,
                                      b.work, b.binding, self._mem, self._counts,
-                                     self._dec)  # fmt: skip
+                                     self._dec, self._term)  # fmt: skip
 
     def reset_counters(self) -> None:
         """Zero the counters (in place: the compiled step books into the same array)."""

@@ -24,7 +24,7 @@ from safety_filter.qp_arrays import (
     shield_qp_arrays,
     unified_qp_arrays,
 )
-from safety_filter.robust import RobustTerm
+from safety_filter.robust import RobustTerm, kernel_term
 from safety_filter.solvers.qpsolvers_backend import to_problem
 
 __all__ = [
@@ -76,6 +76,7 @@ class QPBuffers:
         self.binding[:] = state["binding"]
 
     def arrays(self) -> QPArrays:
+        """The arrays as the record the compiled builds write (views, no copies)."""
         return QPArrays(self.Hq, self.f, self.A, self.bu, self.bl, self.h, self.binding,
                         self.c, self.feas)  # fmt: skip
 
@@ -102,9 +103,11 @@ def kernel_full_params(robust: RobustTerm) -> np.ndarray:
 
 def python_margin(robust: RobustTerm) -> bool:
     """Whether the margins must be added in Python (:func:`apply_python_margins`): a strategy
-    with neither ``kernel_estimates`` nor ``kernel_full_params``."""
+    with neither ``kernel_estimates``, ``kernel_full_params`` nor ``kernel_term``."""
     return (
-        getattr(robust, "kernel_estimates", None) is None and kernel_full_params(robust).size == 0
+        getattr(robust, "kernel_estimates", None) is None
+        and kernel_full_params(robust).size == 0
+        and getattr(robust, "kernel_term", None) is None
     )
 
 
@@ -151,7 +154,7 @@ def unified_arrays(
     wts = np.array([weights.H1, weights.Omega_mu, weights.Omega_alpha, weights.W])
     cst = unified_constants(model, model.thr, T, cbf.k, cbf.phi, cbf.k_tau, clf1.gamma,
                             clf2.gamma, wts, clf1.P, clf1.FP, clf2.P, clf2.FP)  # fmt: skip
-    bar = barriers(obs, kernel_estimates(robust), kernel_full_params(robust))
+    bar = barriers(obs, kernel_estimates(robust), kernel_full_params(robust), kernel_term(robust))
     s = np.asarray(s, dtype=float)
     eta_d, z = np.asarray(eta_d, dtype=float), np.asarray(z, dtype=float)
     unified_qp_arrays(s, eta_d, z, cst, bar, buf.arrays(), buf.aux)
@@ -199,7 +202,7 @@ def filter_arrays(
     s = np.asarray(s, dtype=float)
     cst = filter_constants(model, model.thr, T, cbf.k, cbf.phi, cbf.k_tau,
                            np.asarray(wdiag, dtype=float), False, bool(certify))  # fmt: skip
-    bar = barriers(obs, kernel_estimates(robust), kernel_full_params(robust))
+    bar = barriers(obs, kernel_estimates(robust), kernel_full_params(robust), kernel_term(robust))
     shield_qp_arrays(s, np.asarray(cmd_nom, dtype=float), cst, bar, buf.arrays(), buf.du_nom)
     if python_margin(robust):
         apply_python_margins(robust, s, buf, obs)

@@ -41,7 +41,7 @@ from safety_filter.mismatch_kernels import (
     subtract_extras,
     unpack_full,
 )
-from safety_filter.robust import estimates_margin_row, no_margin
+from safety_filter.robust import DesignMatrices, estimates_margin_row, term_margin
 from safety_filter.thrust_lag import (
     lag_constants,
     lag_sample_margin_from,
@@ -90,14 +90,13 @@ class Barriers(NamedTuple):
     est: np.ndarray  # (P, 2) m/s, the paper's current estimates (empty: none)
     rp: np.ndarray  # the packed "full" term (pack_full_params; empty: none)
     geometry: object  # compiled obstacle kind: point(row, x, y) (asv_gym.geometry)
-    margin: object  # compiled robust term: margin(term, psi, nu, c, radius) (m/s)
-    term: tuple  # the record ``margin`` reads
+    term: tuple  # a further robust term's record (safety_filter.robust.term_margin; (): none)
 
 
-def barriers(obs: np.ndarray, est: np.ndarray, rp: np.ndarray) -> Barriers:
-    """The record of obstacle rows obs, estimates est and packed "full" term rp, for static
-    circles and no further robust term."""
-    return Barriers(obs, est, rp, closest_point, no_margin, ())
+def barriers(obs: np.ndarray, est: np.ndarray, rp: np.ndarray, term: tuple = ()) -> Barriers:
+    """The record of obstacle rows obs (static circles), estimates est, packed "full" term
+    rp and a further robust term's record."""
+    return Barriers(obs, est, rp, closest_point, term)
 
 
 @njit(cache=True, inline="always")
@@ -235,8 +234,8 @@ def _barrier_rows(s: np.ndarray, cst, bar: Barriers, a: np.ndarray, G: np.ndarra
     """Fill one (61d) row per obstacle (rows row0.. of qp.A): L_gh Delta_u >= -L_fh - phi h
     - m, with m = min_i k J phi_i over the estimates ``bar.est``, then (if ``bar.rp`` is not
     empty) the "full" margin of :func:`packed_full_margin` subtracted in the order of
-    :func:`safety_filter.qp.apply_python_margins`, then the margin of ``bar.margin`` on its
-    record ``bar.term`` (:func:`safety_filter.robust.no_margin`: none). The obstacle of each
+    :func:`safety_filter.qp.apply_python_margins`, then the margin of the record ``bar.term``
+    (:func:`safety_filter.robust.term_margin`; (): none). The obstacle of each
     row is the point of ``bar.geometry`` (:mod:`asv_gym.geometry`). With k_tau > 0 the row
     is the thrust-lag barrier's (:mod:`safety_filter.thrust_lag`): h, L_fh and L_gh of h_tau.
 
@@ -264,6 +263,7 @@ def _barrier_rows(s: np.ndarray, cst, bar: Barriers, a: np.ndarray, G: np.ndarra
     f = (0.0, 0.0, 0.0)
     if k_tau > 0.0:
         f = thrust_force(mu0, alpha0, cst.thr)
+    design = DesignMatrices(cst.M, cst.M_inv, cst.D_l)
     for j in range(obs.shape[0]):
         row = row0 + j
         Arow = A[row]
@@ -280,8 +280,7 @@ def _barrier_rows(s: np.ndarray, cst, bar: Barriers, a: np.ndarray, G: np.ndarra
                 Arow[col] *= scale
         c = qp.c[j]
         c[0], c[1], c[2] = k * b.J0, k * b.J1, k * 0.0  # c = dh/dnu = k J
-        m, arg = estimates_margin_row(eta[2], nu, c[0], c[1], c[2], bar.est, cst.M, cst.M_inv,
-                                      cst.D_l)  # fmt: skip
+        m, arg = estimates_margin_row(eta[2], nu, (c[0], c[1], c[2]), bar.est, design)
         for col in range(4, ncol):
             Arow[col] = 0.0
         best = 0.0
@@ -301,7 +300,7 @@ def _barrier_rows(s: np.ndarray, cst, bar: Barriers, a: np.ndarray, G: np.ndarra
             bl[4 + row] += ml - mf
             qp.feas[j] += mf - ml
             qp.binding[j] = argf
-        mx = bar.margin(bar.term, eta[2], nu, c, b.r)  # a further robust term (0: none)
+        mx = term_margin(bar.term, eta[2], nu, c, b.r)  # a further robust term (0: none)
         if mx != 0.0:
             bl[4 + row] -= mx
             qp.feas[j] += mx

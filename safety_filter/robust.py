@@ -12,6 +12,9 @@ and the barrier row (61d) adds -m to its right-hand side. A strategy is any obje
 - optionally ``kernel_full_params``: the packed arrays of the "full" bound
   (:class:`safety_filter.mismatch.FullMismatchBound`), which the compiled kernels evaluate
   with the same ``margin_kernel`` instead of calling ``margin`` from Python;
+- optionally ``kernel_term``: a record (NamedTuple) for which the term's module has
+  compiled :func:`term_margin`; the compiled barrier rows subtract that margin, no Python
+  call per row;
 - optionally ``margin_needs_radius = True``: the bound depends on the row's obstacle, and
   ``margin`` takes its radius (m) as the keyword ``radius`` (the "full" bound's sampled-data
   term, (S6) of ``docs/robust_barrier.md``); :func:`safety_filter.qp.apply_python_margins`
@@ -28,16 +31,18 @@ from __future__ import annotations
 import importlib
 import math
 from collections.abc import Callable
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from asv_gym.params import ThrusterParams, VesselParams
 from safety_filter.errors import ParameterError
 from safety_filter.params import RobustParams
 
 __all__ = [
+    "DesignMatrices",
     "NoRobust",
     "PaperEstimates",
     "RobustTerm",
@@ -45,10 +50,11 @@ __all__ = [
     "estimate_maps",
     "estimates_margin",
     "estimates_margin_row",
+    "kernel_term",
     "make_robust",
-    "no_margin",
     "register_robust",
     "robust_names",
+    "term_margin",
 ]
 
 
@@ -155,13 +161,24 @@ def estimate_maps(
     return out
 
 
+class DesignMatrices(NamedTuple):
+    """The design model's M, M^-1 and D_l (3, 3) as :func:`estimates_margin_row` reads them
+    (the filter's constants, :mod:`safety_filter.core`, have the same fields)."""
+
+    M: np.ndarray
+    M_inv: np.ndarray
+    D_l: np.ndarray
+
+
 @njit(cache=True)
 def estimates_margin_row(
-    psi: float, nu: np.ndarray, c0: float, c1: float, c2: float, V_hat: np.ndarray,
-    M: np.ndarray, M_inv: np.ndarray, D_l: np.ndarray,
-) -> tuple[float, int]:  # fmt: skip
+    psi: float, nu: np.ndarray, c: tuple[float, float, float], V_hat: np.ndarray, model
+) -> tuple[float, int]:
     """:func:`estimates_margin` for the row c = (c0, c1, c2) without temporaries: the maps
-    of :func:`estimate_maps` evaluated one estimate at a time, same operations."""
+    of :func:`estimate_maps` evaluated one estimate at a time, same operations. ``model``
+    has the fields M, M_inv, D_l (:class:`DesignMatrices`)."""
+    c0, c1, c2 = c
+    M, M_inv, D_l = model.M, model.M_inv, model.D_l
     n = V_hat.shape[0]
     if n == 0:
         return 0.0, -1
@@ -189,11 +206,32 @@ def estimates_margin_row(
     return best, arg
 
 
-@njit(cache=True, inline="always")
-def no_margin(term: tuple, psi: float, nu: np.ndarray, c: np.ndarray, radius: float) -> float:
-    """The compiled margin of no further robust term: 0 (m/s). A compiled robust term is a
-    function of this signature and its record ``term`` (``docs/extending.md``)."""
-    return 0.0
+def term_margin(term: tuple, psi: float, nu: np.ndarray, c: np.ndarray, radius: float) -> float:
+    """The compiled margin (m/s) of a robust term's record ``term`` for the barrier row
+    c = dh/dnu of an obstacle of this radius (m) at heading psi (rad) and velocity nu: a
+    lower bound of c . vartheta that the row subtracts. Compiled code only: each term adds
+    an implementation for its record type with ``numba.extending.overload(term_margin)``
+    (``docs/extending.md``); the empty record () is no term (margin 0)."""
+    raise NotImplementedError("term_margin is called from compiled code only")
+
+
+@overload(term_margin, jit_options={"cache": True})
+def _no_term_margin(term, psi, nu, c, radius):
+    """term_margin of the empty record (): no further robust term."""
+    if isinstance(term, types.BaseTuple) and not isinstance(term, types.BaseNamedTuple):
+        if len(term) == 0:
+
+            def impl(term, psi, nu, c, radius):
+                return 0.0
+
+            return impl
+    return None
+
+
+def kernel_term(robust: object) -> tuple:
+    """The record of a robust term with a compiled margin (:func:`term_margin`), or ()."""
+    term = getattr(robust, "kernel_term", None)
+    return () if term is None else term
 
 
 @njit(cache=True)
@@ -202,7 +240,7 @@ def estimates_margin(
     M_inv: np.ndarray, D_l: np.ndarray,
 ) -> tuple[float, int]:  # fmt: skip
     """(min_i c phi_i, argmin) over the estimates, (61d); (0.0, -1) without estimates."""
-    return estimates_margin_row(psi, nu, c[0], c[1], c[2], V_hat, M, M_inv, D_l)
+    return estimates_margin_row(psi, nu, (c[0], c[1], c[2]), V_hat, DesignMatrices(M, M_inv, D_l))
 
 
 class PaperEstimates:
@@ -224,6 +262,7 @@ class PaperEstimates:
                              self._M, self._M_inv, self._D_l)  # fmt: skip
 
     def margin(self, psi: float, nu: np.ndarray, c: np.ndarray) -> tuple[float, int]:
+        """(min_i c phi_i, argmin) over the estimates at heading psi (rad) and nu."""
         val, idx = estimates_margin(
             float(psi), np.asarray(nu, dtype=float), np.asarray(c, dtype=float),
             self.kernel_estimates, self._M, self._M_inv, self._D_l,
@@ -240,6 +279,7 @@ class NoRobust:
         self.kernel_estimates = np.zeros((0, 2))
 
     def margin(self, psi: float, nu: np.ndarray, c: np.ndarray) -> tuple[float, int]:
+        """(0.0, -1): no margin."""
         return 0.0, -1
 
 

@@ -43,7 +43,6 @@ from safety_filter.qp_arrays import (
     shield_qp_arrays,
     unified_qp_arrays,
 )
-from safety_filter.robust import no_margin
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
 from safety_filter.solvers.base import QPBackend
 from safety_filter.solvers.daqp_compiled import daqp_quadprog_bound
@@ -312,7 +311,7 @@ def _filter_finish(core: FilterCore, s: np.ndarray, safe: bool) -> int:
 @njit(cache=True, inline="always")
 def _barriers(core: FilterCore) -> Barriers:
     """The obstacles and robust terms of the core as the barrier rows read them."""
-    return Barriers(core.obs, core.est, core.rp, closest_point, no_margin, ())
+    return Barriers(core.obs, core.est, core.rp, closest_point, core.term)
 
 
 @njit(cache=True, inline="always")

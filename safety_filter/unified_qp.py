@@ -24,7 +24,7 @@ from safety_filter.qp import (
     kernel_full_params,
     python_margin,
 )
-from safety_filter.robust import RobustTerm
+from safety_filter.robust import RobustTerm, kernel_term
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
 from safety_filter.solve import (
     CODE_FAILED_APPLIED,
@@ -106,6 +106,7 @@ class UnifiedQP(RebindsOnUnpickle):
         self.buf = QPBuffers(6, N_CLF_ROWS, obs.shape[0])
         self._estimates = kernel_estimates(self.robust)
         self._full = kernel_full_params(self.robust)
+        self._term = kernel_term(self.robust)
         self._python_margin = python_margin(self.robust)
         self.Delta_u = np.zeros(4)
         self.slack = np.zeros(2)
@@ -138,7 +139,7 @@ class UnifiedQP(RebindsOnUnpickle):
         b = self.buf
         return new_filter_core(self._cst, self.obstacles, self._estimates, self._full, b.work,
                                b.binding, mem, np.zeros(len(COUNTERS), dtype=np.int64),
-                               np.zeros(DEC_SIZE))  # fmt: skip
+                               np.zeros(DEC_SIZE), self._term)  # fmt: skip
 
     @property
     def y(self) -> np.ndarray:
