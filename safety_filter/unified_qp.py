@@ -114,6 +114,12 @@ class UnifiedQP(RebindsOnUnpickle):
         self.solve_time, self.violation = 0.0, 0.0
         self._bind()
 
+    def __getstate__(self) -> dict:
+        """The state to pickle, without the compiled records (``_bind`` rebuilds them)."""
+        state = super().__getstate__()
+        state.pop("_build_core", None)
+        return state
+
     def _bind(self) -> None:
         """Set up the compiled path (constants and DAQP structs) when it applies; the QP is
         built by the compiled kernel on every path (``_build_core``)."""
