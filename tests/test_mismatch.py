@@ -388,6 +388,7 @@ def test_vectorised_cover_equals_the_one_loop_cover() -> None:
     ring, half = polar_cells(1.1, 72, 4)
     beta = 2.0 * math.pi * np.arange(72) / 72
     cos_b, sin_b = np.cos(beta), np.sin(beta)
+    full = strat._term._replace(cos_b=cos_b, sin_b=sin_b, ring=ring, half=half)
     kinks = 0
     for psi, nu, c in _random_states(rng, 300):
         nu = nu.copy()
@@ -395,15 +396,15 @@ def test_vectorised_cover_equals_the_one_loop_cover() -> None:
             nu[1] = rng.uniform(-1.1, 1.1)  # |v_r| small in some cells: the kink case (L6)
             kinks += 1
         co = c_vartheta_coefficients(nu, c, p, M_inv)
-        got = cover_bound(co, psi, nu, cos_b, sin_b, ring, half)
+        got = cover_bound(co, psi, nu, full)
         assert got == _cover_one_loop(co, psi, nu, cos_b, sin_b, ring, half)
         co[8] = -co[8]  # s_v of the other sign
-        got = cover_bound(co, psi, nu, cos_b, sin_b, ring, half)
+        got = cover_bound(co, psi, nu, full)
         assert got == _cover_one_loop(co, psi, nu, cos_b, sin_b, ring, half)
     assert kinks > 50
     nan = np.array([math.nan, 0.1, 0.0])
     co = c_vartheta_coefficients(nan, np.array([K_GAIN, 0.0, 0.0]), p, M_inv)
-    got = cover_bound(co, 0.3, nan, cos_b, sin_b, ring, half)
+    got = cover_bound(co, 0.3, nan, full)
     ref = _cover_one_loop(co, 0.3, nan, cos_b, sin_b, ring, half)
     assert (math.isnan(got[0]) or got[0] == ref[0]) and str(got) == str(ref)
 
