@@ -196,7 +196,7 @@ def test_uniform_bound_term_rides_in_the_filter_core_without_python_margins():
     call per row), and the core's build is the rows above."""
     obs = np.array([[0.0, 0.0, 13.0]])
     f = RobustCBFFilter(V, TH, obstacles=obs, robust=UniformTerm(0.05), T=T)
-    assert not f._python_margin and f._build_core.term == UniformBound(0.05)
+    assert not f._python_margin and f._term == UniformBound(0.05)
     rng = np.random.default_rng(3)
     for _ in range(10):
         s = _state(rng)
