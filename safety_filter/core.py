@@ -155,9 +155,15 @@ structref.define_proxy(
 )
 
 
-@njit(cache=True)
-def _new(cst, obs, est, rp, term, w, binding, mem, counts, dec):
+def _construct(cst, obs, est, rp, term, w, binding, mem, counts, dec):
     return FilterCore(cst, obs, est, rp, term, w, binding, mem, counts, dec)
+
+
+_new = njit(cache=True)(_construct)
+#: the constructor of a core with a further robust term: compiled in the process, never
+#: cached, because a cached signature names the module of the term's record type and every
+#: later process would have to import it to read the cache index
+_new_with_term = njit(_construct)
 
 
 def new_filter_core(
@@ -174,4 +180,5 @@ def new_filter_core(
 ) -> FilterCore:
     """The FilterCore over these arrays (shared, not copied); ``term`` is a further robust
     term's record (:func:`safety_filter.robust.term_margin`; (): none)."""
-    return _new(cst, obs, est, rp, term, w, binding, mem, counts, dec)
+    ctor = _new if len(term) == 0 else _new_with_term
+    return ctor(cst, obs, est, rp, term, w, binding, mem, counts, dec)
