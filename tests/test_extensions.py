@@ -6,11 +6,20 @@ a record plus its ``term_margin`` implementation (:mod:`safety_filter.robust`). 
 rows of the filter QP are built by the same compiled kernel as the shield's
 (:func:`safety_filter.qp_arrays.shield_qp_arrays`), with the toy in the
 :class:`~safety_filter.qp_arrays.Barriers` record.
+
+The checks run in one subprocess with a kernel cache of its own: a cached kernel compiled
+for a record type of this file would name this module in its cache index, and a later
+process without ``tests`` on its path could not read that index.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -76,7 +85,7 @@ def _h(eta: np.ndarray, nu: np.ndarray, q: np.ndarray, q_dot: np.ndarray, r: flo
     return rho - r + CBF.k * float(rel @ (p_dot - q_dot)) / rho
 
 
-def test_moving_circle_at_rest_builds_the_static_circle_rows_bit_for_bit():
+def check_moving_circle_at_rest_builds_the_static_circle_rows_bit_for_bit():
     rng = np.random.default_rng(0)
     for _ in range(50):
         s = _state(rng)
@@ -91,7 +100,7 @@ def test_moving_circle_at_rest_builds_the_static_circle_rows_bit_for_bit():
         np.testing.assert_array_equal(got.du_nom, du_want)
 
 
-def test_moving_circle_row_is_the_time_derivative_of_its_barrier():
+def check_moving_circle_row_is_the_time_derivative_of_its_barrier():
     """(59)-(60) for a moving obstacle: L_fh + L_gh Delta_u = dh/dt along the design model
     nu_dot = a + G Delta_u (no current) with the obstacle moving at q_dot, and h = d + k d_dot
     with d_dot measured relative to the obstacle (58)."""
@@ -173,7 +182,7 @@ def _build_term(s: np.ndarray, cmd: np.ndarray, obs: np.ndarray, term: tuple) ->
     return buf
 
 
-def test_uniform_bound_term_shifts_each_row_by_its_margin_in_the_compiled_build():
+def check_uniform_bound_term_shifts_each_row_by_its_margin_in_the_compiled_build():
     """(61d) with a further robust term m(c) = -w |c|_1: each row's bound rises by w |c|_1
     (bl - m) and its box slack feas by m; h, A and the cost are those of the plain rows."""
     rng = np.random.default_rng(2)
@@ -191,7 +200,7 @@ def test_uniform_bound_term_shifts_each_row_by_its_margin_in_the_compiled_build(
             np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
 
 
-def test_uniform_bound_term_rides_in_the_filter_core_without_python_margins():
+def check_uniform_bound_term_rides_in_the_filter_core_without_python_margins():
     """RobustCBFFilter carries the term's record into its compiled core (no Python margin
     call per row), and the core's build is the rows above."""
     obs = np.array([[0.0, 0.0, 13.0]])
@@ -209,3 +218,43 @@ def test_uniform_bound_term_rides_in_the_filter_core_without_python_margins():
         np.testing.assert_array_equal(f.buf.bl, want.bl)
         np.testing.assert_array_equal(f.buf.A, want.A)
         assert f.buf.feas[0] == want.feas[0]
+
+
+# ---------------------------------------------------------------- the tests
+CHECKS = (
+    "check_moving_circle_at_rest_builds_the_static_circle_rows_bit_for_bit",
+    "check_moving_circle_row_is_the_time_derivative_of_its_barrier",
+    "check_uniform_bound_term_shifts_each_row_by_its_margin_in_the_compiled_build",
+    "check_uniform_bound_term_rides_in_the_filter_core_without_python_margins",
+)
+_SCRIPT = """
+import json, sys, traceback
+sys.path.insert(0, {tests!r})
+import test_extensions as t
+res = {{}}
+for name in t.CHECKS:
+    try:
+        getattr(t, name)()
+        res[name] = "ok"
+    except Exception:
+        res[name] = traceback.format_exc()
+print(json.dumps(res))
+"""
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    root = Path(__file__).resolve().parent.parent
+    env = dict(os.environ, PYTHONPATH=str(root),
+               NUMBA_CACHE_DIR=str(tmp_path_factory.mktemp("numba")))  # fmt: skip
+    script = _SCRIPT.format(tests=str(root / "tests"))
+    out = subprocess.run([sys.executable, "-c", script], env=env, cwd=root, check=True,
+                         capture_output=True, text=True)  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", CHECKS)
+def test_toy_extension(results: dict[str, str], name: str) -> None:
+    """Each check of this file passes (run in the subprocess of ``results``)."""
+    assert results[name] == "ok", results[name]
