@@ -121,6 +121,7 @@ class InvariantCommandFilter:
 
     @property
     def counters(self) -> dict[str, int]:
+        """A copy of the cumulative counters (the Shield's keys: steps, interventions, ...)."""
         return dict(self._counts)
 
     def filter(self, s: np.ndarray, nominal: np.ndarray) -> np.ndarray:
