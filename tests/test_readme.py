@@ -44,7 +44,7 @@ NOT_RUN = {
     "python3 -m venv .venv": "quick-start install: checked against .ci/run (test below)",
     ". .venv/bin/activate": "quick-start install: checked against .ci/run (test below)",
     "pip install -c constraints.txt -e .[all]": "quick-start install: checked against .ci/run",
-    "python -m pytest -q": "the test suite itself (CI runs it)",
+    "python -m pytest -q -n 2 --dist loadfile": "the test suite itself (CI runs it)",
     "python -m pytest -q -m not slow": "the test suite itself, its quick part",
     "bash .ci/run": "CI itself: a clean install into a new virtual environment (minutes)",
     "tensorboard --logdir runs/": "a server that runs until it is stopped",
@@ -87,6 +87,9 @@ BUDGETS: dict[str, Budget] = {
         ("--shield-duration", ["1"]), ("--workers", ["2"]),
     ],
     "benchmarks.bench_env": [("--steps", ["200"]), ("--rounds", ["1"])],
+    "benchmarks.mc_vector": [
+        ("--episodes", ["2"]), ("--seconds", ["0.3"]), ("--workers", ["1"]), ("--n-envs", ["2"]),
+    ],
     "benchmarks.bench_filter": [("--steps", ["200"]), ("--rounds", ["1"])],
     "benchmarks.bench_vector": [
         ("--num-envs", ["2"]), ("--action-repeat", ["2"]), ("--steps", ["2"]),
