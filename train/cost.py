@@ -1,8 +1,10 @@
 """The collision cost in the reward with a fixed weight (the unconstrained safe-RL baseline).
 
 :class:`CostPenalty` subtracts ``weight * info["cost"]`` from every agent step's reward.
-``info["cost"]`` of an agent step is the number of its physics steps (0.01 s) with some
-obstacle distance d_j < 0 (the env's cost, summed by the action repeat), so the weight is
+``info["cost"]`` of an agent step is the number of its physics steps (0.01 s) in collision
+by the env's rule (the env's cost, summed by the action repeat): by default
+(``collision="hull"``) the hull footprint overlapping an obstacle, with
+``collision="point"`` some obstacle distance d_j < 0 (57). So the weight is
 the reward lost per physics step in collision, in the agent-step reward's units. It is
 training-only shaping and sits outside SB3's ``Monitor``, so the logged episode return is
 the env's (shaped) reward without the penalty, comparable with the other methods.
