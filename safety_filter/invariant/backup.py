@@ -29,7 +29,7 @@ from numba import njit
 from asv_gym.model import wrap_angle
 from asv_gym.params import ALPHA_RATE, L_X, MU_MAX, MU_MIN, MU_RATE
 
-__all__ = ["backup_along", "backup_command", "nearest_obstacle"]
+__all__ = ["backup_along", "backup_command", "escape_direction", "nearest_obstacle"]
 
 
 @njit(cache=True)
@@ -41,6 +41,18 @@ def nearest_obstacle(x: float, y: float, obstacles: np.ndarray) -> int:
         if g < best:
             best, j_best = g, j
     return j_best
+
+
+@njit(cache=True)
+def escape_direction(z: np.ndarray, obstacles: np.ndarray) -> tuple[float, float]:
+    """The unit vector e (NED) from the nearest obstacle's centre to the ferry at z; (1, 0)
+    at the centre itself."""
+    j = nearest_obstacle(z[0], z[1], obstacles)
+    ex, ey = z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]
+    n = math.hypot(ex, ey)
+    if n > 0.0:
+        return ex / n, ey / n
+    return 1.0, 0.0
 
 
 @njit(cache=True)
@@ -57,13 +69,7 @@ def backup_command(
     k_r (N m s/rad): yaw damping gain of N_d = -k_r r; yaw_share: |N_d| is capped at this
     fraction of the largest moment mu_max (l_x1 - l_x2), leaving the rest for translation.
     """
-    j = nearest_obstacle(z[0], z[1], obstacles)
-    ex, ey = z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]
-    n = math.hypot(ex, ey)
-    if n > 0.0:
-        ex, ey = ex / n, ey / n
-    else:
-        ex, ey = 1.0, 0.0
+    ex, ey = escape_direction(z, obstacles)
     backup_along(z, ex, ey, thr, k_r, yaw_share, cmd)
 
 

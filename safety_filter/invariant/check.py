@@ -242,18 +242,11 @@ def candidate_margin(
     terminal set within prm[P_NMAX] backup samples. Stops at the first rollout whose value
     is < stop_below (:func:`rollout_value`).
     """
-    z = np.empty(10)
-    cmd = np.empty(4)
-    worst = math.inf
-    for jv in range(covers.shape[0]):
-        m = rollout_value(
-            z0, cmd_hold, n_hold, covers[jv], obstacles, M, M_inv, D_l, d, thr, prm, far,
-            stop_below, z, cmd,
-        )  # fmt: skip
-        if m < stop_below:
-            return m
-        worst = min(worst, m)
-    return worst
+    order = np.arange(covers.shape[0])  # the cover's own order (the reordering is dropped)
+    return ordered_margin(
+        z0, cmd_hold, n_hold, covers, order, obstacles, M, M_inv, D_l, d, thr, prm, far,
+        stop_below, np.empty(10), np.empty(4),
+    )  # fmt: skip
 
 
 @njit(cache=True)

@@ -28,7 +28,7 @@ import math
 import numpy as np
 from numba import njit
 
-from safety_filter.invariant.backup import backup_command, nearest_obstacle
+from safety_filter.invariant.backup import backup_command, escape_direction
 from safety_filter.invariant.check import P_KR, P_YAW, far_certificate, ordered_margin
 
 __all__ = [
@@ -56,13 +56,7 @@ def tangential(
 ) -> None:  # fmt: skip
     """Write into out (4,) u with each thruster's force component towards the nearest
     obstacle removed (keep: and the rest scaled to max(|mu_i|, slide_force) N)."""
-    j = nearest_obstacle(z[0], z[1], obstacles)
-    ex, ey = z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]
-    n = math.hypot(ex, ey)
-    if n > 0.0:
-        ex, ey = ex / n, ey / n
-    else:
-        ex, ey = 1.0, 0.0
+    ex, ey = escape_direction(z, obstacles)
     c, s = math.cos(z[2]), math.sin(z[2])
     eb0, eb1 = c * ex + s * ey, -s * ex + c * ey  # e in the body frame
     for k in range(4):
