@@ -39,7 +39,7 @@ from asv_gym.errors import ActionError, ConfigError, EpisodeOverError
 from asv_gym.hull import Footprint, hull_clearance
 from asv_gym.model import tau_thrusters, wrap_angle
 from asv_gym.observation import obs_size, observation_space, observe, track_projection
-from asv_gym.obstacles import Circle, distances, obstacle_array
+from asv_gym.obstacles import Circle, obstacle_array
 from asv_gym.params import MU_MAX, MU_MIN, ThrusterParams, VesselParams, vessel_preset
 from asv_gym.path import path_eval, reference
 from asv_gym.reward import RewardWeights, reward
@@ -159,11 +159,9 @@ def _parse_waypoints(value: object) -> np.ndarray:
 
 def _check_clear_start(scenario: Scenario) -> None:
     """ConfigError when the start position lies inside an obstacle (some d_j < 0, eq. (57))."""
-    if not scenario.obstacles:
-        return
-    p = np.ascontiguousarray(scenario.initial_eta()[0:2])
-    d = distances(obstacle_array(scenario.obstacles), p)
-    if float(d.min()) < 0.0:
+    d = scenario.start_distances()
+    if d.size and float(d.min()) < 0.0:
+        p = scenario.initial_eta()[0:2]
         j = int(np.argmin(d))
         o = scenario.obstacles[j]
         raise ConfigError(

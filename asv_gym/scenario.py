@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from asv_gym.errors import ConfigError
-from asv_gym.obstacles import Circle
+from asv_gym.obstacles import Circle, distances, obstacle_array
 from asv_gym.path import Path, SpeedProfile
 from asv_gym.validate import real_array, real_number, real_vector
 
@@ -107,6 +107,19 @@ class Scenario:
         """A validated copy with some fields changed."""
         return replace(self, **changes)
 
+    def start_distances(self) -> np.ndarray:
+        """d_j (57) of the start position to every obstacle (m; empty without obstacles).
+
+        The start is clear when every d_j >= 0 (the env refuses another start)."""
+        if not self.obstacles:
+            return np.empty(0)
+        p = np.ascontiguousarray(self.initial_eta()[0:2])
+        return distances(obstacle_array(self.obstacles), p)
+
+
+#: Draws of the obstacles and the start before :meth:`Randomization.sample` gives up.
+MAX_DRAWS = 1000
+
 
 @dataclass(frozen=True)
 class Randomization:
@@ -119,6 +132,12 @@ class Randomization:
       obstacle_offset: (low, high) lateral offset, positive to starboard.
     - start_position: max |offset| of the start position in North and East (m);
       start_heading: max |offset| of the start heading (rad).
+
+    The obstacles and the start are drawn together until the start is clear of every
+    obstacle (:meth:`Scenario.start_distances` >= 0): uniform draws conditioned on a clear
+    start, by rejection. A draw that is clear at once (every draw of ranges that keep the
+    obstacles away from the start) uses the generator exactly as one draw does; after
+    :data:`MAX_DRAWS` draws with the start inside an obstacle, ConfigError names the ranges.
     """
 
     beta_c: tuple[float, float] | None = None
@@ -147,7 +166,14 @@ class Randomization:
             object.__setattr__(self, name, v)
 
     def check(self, base: Scenario) -> None:
-        """ConfigError when a range does not fit ``base`` (obstacle_s beyond its path)."""
+        """ConfigError when the ranges do not fit ``base``: obstacle_s beyond its path, or no
+        clear start in :data:`MAX_DRAWS` draws (a fixed generator, so the answer is the same
+        on every call; :meth:`sample` then cannot give a scenario either)."""
+        self._check_path(base)
+        self.sample(base, np.random.default_rng(0))
+
+    def _check_path(self, base: Scenario) -> None:
+        """ConfigError when obstacle_s reaches beyond the path of ``base``."""
         if self.obstacle_s is not None and base.obstacles:
             L = base.path.length
             if self.obstacle_s[1] > L:
@@ -157,13 +183,30 @@ class Randomization:
                 )
 
     def sample(self, base: Scenario, rng: np.random.Generator) -> Scenario:
-        """A scenario drawn around ``base`` with ``rng`` (the env's ``np_random``)."""
-        self.check(base)
+        """A scenario drawn around ``base`` with ``rng`` (the env's ``np_random``), its start
+        clear of every obstacle (see the class docstring)."""
+        self._check_path(base)
         changes: dict[str, object] = {}
         if self.beta_c is not None:
             changes["beta_c"] = float(rng.uniform(*self.beta_c))
         if self.U_c is not None:
             changes["U_c"] = float(rng.uniform(*self.U_c))
+        for _ in range(MAX_DRAWS):
+            drawn = self._placement(base, rng)
+            scenario = base.replace(**changes, **drawn) if changes or drawn else base
+            d = scenario.start_distances()
+            if not drawn or d.size == 0 or float(d.min()) >= 0.0:
+                return scenario
+        raise ConfigError(
+            f"randomization obstacle_s = {self.obstacle_s} m, obstacle_offset = "
+            f"{self.obstacle_offset} m and start_position = {self.start_position} m put the "
+            f"start inside an obstacle in {MAX_DRAWS} draws out of {MAX_DRAWS}; expected "
+            "ranges that keep the obstacles away from the start"
+        )
+
+    def _placement(self, base: Scenario, rng: np.random.Generator) -> dict[str, object]:
+        """One draw of the obstacles' places and the start (the scenario fields changed)."""
+        changes: dict[str, object] = {}
         if base.obstacles and (self.obstacle_s is not None or self.obstacle_offset is not None):
             obs = []
             for o in base.obstacles:
@@ -181,7 +224,7 @@ class Randomization:
             dpsi = rng.uniform(-self.start_heading, self.start_heading)
             eta = (float(eta0[0] + dp[0]), float(eta0[1] + dp[1]), float(eta0[2] + dpsi))
             changes["start"] = replace(base.start, eta=eta)
-        return base.replace(**changes) if changes else base
+        return changes
 
 
 #: Waypoints of the benchmark scenario (x_N, y_E) in m: a straight leg heading -60 deg.

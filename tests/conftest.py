@@ -8,6 +8,8 @@ skips the training commands); everything else runs.
 from __future__ import annotations
 
 import importlib.util
+import signal
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -39,6 +41,35 @@ def pytest_report_header(config: pytest.Config) -> str | None:
             f"{', '.join(RL_TEST_MODULES)}"
         )
     return None
+
+
+def _sigint_ignored() -> bool:
+    """Whether SIGINT is ignored at the OS level (a library can set that behind Python's back;
+    a child process inherits it)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("SigIgn:"):
+                    return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+    except OSError:
+        pass
+    return signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+
+
+@pytest.fixture(autouse=True)
+def _sigint_is_python_s(request: pytest.FixtureRequest) -> None:
+    """Every test starts with Python's own SIGINT handler (the SIGINT tests of the training
+    CLI need it); a test that leaves another one behind is named in a warning, and the
+    handler is put back, so no test depends on which tests ran before it in its process."""
+    yield
+    if _sigint_ignored() or signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        warnings.warn(
+            f"{request.node.nodeid} left SIGINT handled by "
+            f"{'SIG_IGN' if _sigint_ignored() else signal.getsignal(signal.SIGINT)!r}; "
+            "restored Python's default handler",
+            stacklevel=1,
+        )
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture

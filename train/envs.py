@@ -248,7 +248,13 @@ class EnvSettings:
             raise ConfigError(
                 f"shield_report must be true or false, got {show(self.shield_report)}"
             )
-        parse_randomization(self.randomization)  # validate now, not in a subprocess
+        # validate now, not in a subprocess: the ranges, and that they fit the base scenario
+        scenario, randomization = episode_setup(self)
+        if randomization is not None:
+            try:
+                randomization.check(scenario)
+            except asv_gym.ConfigError as exc:
+                raise ConfigError(str(exc)) from None
 
     @property
     def shielded(self) -> bool:
