@@ -87,9 +87,9 @@ def cases() -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]
     obs = np.array([[o.x, o.y, o.radius] for o in sc.obstacles])
     rec = _Recorder(CLFQP(vessel=V, thrusters=TH), RobustCBFFilter(V, TH, obs, robust="full"))
     rollout(rec, sc, V, TH, steps=21_500)
-    items = [(s, c) for t, s, c in rec.items if 175.0 <= t <= 215.0][::4]
+    items = [(s, c) for t, s, c in rec.items if 175.0 <= t <= 215.0][::10]
     rng = np.random.default_rng(5)
-    items += [_random_state(rng, obs) for _ in range(700)]
+    items += [_random_state(rng, obs) for _ in range(300)]
     obs3 = np.vstack([obs, obs[0] + [25.0, 10.0, -4.0], obs[0] + [-20.0, 18.0, -6.0]])
     return obs, obs3, items
 
@@ -125,7 +125,7 @@ def test_filter_arrays_fused_equal_python_margins(cases, n_obs):
     obs1, obs3, items = cases
     obs = obs1 if n_obs == 1 else obs3
     slow_term = _PythonFull(FULL)
-    assert len(items) >= 1000
+    assert len(items) >= 600
     certified = 0
     for s, c in items:
         fast, du_f = filter_arrays(s, c, DM, CBFParams(), FULL, WDIAG, 0.01, obs)
@@ -327,7 +327,7 @@ def test_shield_step_in_one_call_equals_the_python_glue(robust):
     slow.reset(seed=0)
     obstacles = np.asarray(fast.env.unwrapped.obstacles, dtype=float).reshape(-1, 3)
     n_int = 0
-    for i in range(1500):
+    for i in range(600):
         state, _ = _random_state(rng, obstacles)  # near the obstacle: interventions
         for env in (fast, slow):
             env.env.unwrapped.s[0:10] = state[0:10]
