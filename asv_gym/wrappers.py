@@ -35,10 +35,11 @@ class ActionRepeat(gym.Wrapper):
 
     Delegation protocol: when the env directly inside defines ``repeat_step(action, n)``
     (:class:`train.wrappers.SafetyInfo`, which runs the substeps in one compiled loop when
-    the chain below allows it), it is called first; a result other than None is returned as
-    is, and must be exactly what the loop here would return (trajectory, summed reward,
-    termination and truncation at the same substep, the returned info). None means nothing
-    was done, and the loop here runs.
+    it was given the stack below as a :class:`safety_filter.repeat.FusedChain`, as
+    :func:`train.decision.make_decision_env` builds it), it is called first; a result other
+    than None is returned as is, and must be exactly what the loop here would return
+    (trajectory, summed reward, termination and truncation at the same substep, the returned
+    info). None means nothing was done, and the loop here runs.
     """
 
     def __init__(self, env: gym.Env, repeat: int) -> None:

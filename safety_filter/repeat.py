@@ -1,16 +1,16 @@
 """Fused action repeat: all physics substeps of one agent decision in one compiled call.
 
 Under :class:`asv_gym.wrappers.ActionRepeat`, the training stack
-``ActionRepeat(SafetyInfo([Shield](TimeLimit(OrderEnforcing(ASVFerryEnv)))), k)`` spends most
-of an agent step's shield overhead in Python: k calls through every wrapper, each building
+``ActionRepeat(SafetyInfo([Shield](OrderEnforcing(ASVFerryEnv))), k)`` spends most of an agent
+step's shield overhead in Python: k calls through every wrapper, each building
 info dicts that ActionRepeat discards. :class:`FusedChain` runs those substeps in one numba
 loop (:func:`shield_decision`, :func:`plain_decision`) that calls the same compiled kernels the
 step-by-step path calls, :func:`safety_filter.solve.shield_step` (the shield) and
 :func:`asv_gym.env.advance` (the env's physics step), and does in the loop the per-substep
 bookkeeping of the Python layers:
 
-- the env's step counter and episode end (``step_count >= n_steps``), the TimeLimit's
-  elapsed steps and its truncation, the reward (0 after a non-finite state);
+- the env's step counter and episode end (``step_count >= n_steps``, its truncation), the
+  reward (0 after a non-finite state);
 - ActionRepeat's sums over the decision (reward, cost, min d, collision, substeps);
 - :class:`train.wrappers.SafetyInfo`'s episode statistics (steps, collisions, min d, min h).
 
@@ -32,11 +32,17 @@ The loop stops at the substep that terminates or truncates, as the step-by-step 
 the returned info of the decision is rebuilt from the env's buffers after the loop
 (:meth:`FusedChain.last_info`), with the shield's full report of the last substep.
 
-The chain is fused only when it is exactly the stack above (no other wrapper, no render
-mode, a compiled DAQP filter without Python margins, the env reset; a PassiveEnvChecker is
-allowed once it has checked the first two steps); otherwise
-:meth:`FusedChain.find` or :meth:`FusedChain.ready` say no and the caller steps substep by
-substep. Cached like every kernel (:mod:`asv_gym._numba_cache` keys the cache on the sources
+The stack is declared, not discovered: whoever builds it hands its parts (the base env, the
+OrderEnforcing around it, the Shield) to :class:`FusedChain`, which checks at construction
+that the loop can run exactly them (else a :class:`~safety_filter.errors.ParameterError`
+naming the part), and the chain to :class:`train.wrappers.SafetyInfo`;
+:func:`train.decision.make_decision_env` is the public way to get the fused stack, and
+:func:`train.envs.make_env` builds the training stack with it. No TimeLimit is part of it:
+``ASVFerry-v0`` registers none and ends its episodes itself at the scenario's duration, which
+the loop counts (``episode_steps``). A decision the loop cannot run at that moment
+(:meth:`FusedChain.ready`: before the first reset, after the episode's end, a filter without
+the compiled DAQP core or with Python margins) runs substep by substep, with the same result.
+Cached like every kernel (:mod:`asv_gym._numba_cache` keys the cache on the sources
 of all kernel modules, so a change to an inlined kernel of another file recompiles these).
 """
 
@@ -47,12 +53,13 @@ from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+from gymnasium.wrappers import OrderEnforcing
 from numba import njit
 
 from asv_gym.core import COLLIDED, D_MIN, REWARD, EnvCore
 from asv_gym.env import ASVFerryEnv, advance
 from safety_filter.core import INTERVENED, FilterCore
+from safety_filter.errors import ParameterError
 from safety_filter.qp_arrays import buffer_views
 from safety_filter.shield import Shield
 from safety_filter.solve import (
@@ -80,7 +87,8 @@ T_REWARD, T_COST, T_DMIN, T_COLLISION, T_SUBSTEPS = 0, 1, 2, 3, 4
 T_STEPS, T_COLLISIONS, T_MIN_D, T_MIN_H, T_INTERVENTIONS, T_PENALTY = 5, 6, 7, 8, 9, 10
 TALLY_SIZE = 11
 
-# clock: the env's step count and episode length, the TimeLimit's elapsed and maximum steps
+# clock: the env's step count and episode length, and a second limit of the caller's (steps
+# run and their maximum; 1 << 62: none, as FusedChain and the vector env run)
 C_STEP, C_N_STEPS, C_ELAPSED, C_MAX_STEPS = 0, 1, 2, 3
 
 # stop reasons of the kernels
@@ -234,77 +242,88 @@ class RunResult(NamedTuple):
     substeps: int  # substeps run (each with its env step)
     stop: int  # STOP_DONE, STOP_SHIELD or STOP_ACTION
     termination: int  # the env's termination code of the last substep run
-    env_truncated: bool  # the env's own time limit after the last substep
-    truncated: bool  # the env's or the TimeLimit's
+    truncated: bool  # the env's own time limit after the last substep
     code: int  # shield_step's code of the stopping (or last) substep; 0 unshielded
     penalty: float  # the intervention penalty of that substep
 
 
-class FusedChain:
-    """The env chain below SafetyInfo that the fused loop can run (see the module docstring).
+def _stack(env: object) -> str:
+    return f"{type(env).__name__} {env}"
 
-    ``shield`` is the :class:`~safety_filter.shield.Shield` (or None), ``time_limit`` the
-    TimeLimit (or None), ``order`` the OrderEnforcing (or None), ``base`` the ASVFerryEnv and
-    ``checker`` gymnasium's PassiveEnvChecker (or None; a pass-through once it has checked).
+
+class FusedChain:
+    """The env stack below SafetyInfo that the fused loop runs, declared by its builder.
+
+    The parts are given, not looked for: ``base`` the :class:`~asv_gym.env.ASVFerryEnv`,
+    ``order`` gymnasium's :class:`~gymnasium.wrappers.OrderEnforcing` directly around it (or
+    None: the base itself), ``shield`` the :class:`~safety_filter.shield.Shield` directly
+    around that (or None: unshielded). :attr:`top` is the outermost part, the env a
+    :class:`train.wrappers.SafetyInfo` given this chain must wrap. This is the stack
+    ``gymnasium.make("ASVFerry-v0", disable_env_checker=True)`` (with a Shield) builds;
+    :func:`train.decision.make_decision_env` declares it.
+
+    The construction checks, on public attributes only, that the parts are linked as declared
+    and that the loop can run them, and raises
+    :class:`~safety_filter.errors.ParameterError` naming the part otherwise: a subclass that
+    overrides a part's step, any other wrapper in between (a TimeLimit, whose count the loop
+    could not keep: the env ends its episodes at its own duration; the PassiveEnvChecker), a
+    render mode (``step`` draws the substeps' frames), another shield (the invariant one).
+    What the loop cannot run at a given decision, :meth:`ready` says: before the first reset
+    (OrderEnforcing raises then), after the episode's end (the env raises), a filter
+    without the compiled core (another solver, a robust term with Python margins, no native
+    DAQP); that decision then runs substep by substep, with the same result.
     """
 
     def __init__(
-        self, shield: Shield | None, time_limit: TimeLimit | None, order: OrderEnforcing | None,
-        base: ASVFerryEnv, checker: PassiveEnvChecker | None = None,
-    ) -> None:  # fmt: skip
-        self.shield, self.time_limit, self.order, self.base = shield, time_limit, order, base
-        self.checker = checker
+        self,
+        base: ASVFerryEnv,
+        shield: Shield | None = None,
+        order: OrderEnforcing | None = None,
+    ) -> None:
+        if not isinstance(base, ASVFerryEnv):
+            raise ParameterError(f"FusedChain: base must be an ASVFerryEnv, got {_stack(base)}")
+        t = type(base)
+        if t.step is not ASVFerryEnv.step or t.step_result is not ASVFerryEnv.step_result:
+            raise ParameterError(
+                f"FusedChain: {t.__name__} overrides ASVFerryEnv.step or step_result, which "
+                "the fused loop replaces; build it with fused=False"
+            )
+        if base.render_mode is not None:
+            raise ParameterError(
+                f"FusedChain: render_mode {base.render_mode!r}: the fused loop draws no "
+                "substep's frame; build the rendering env with fused=False"
+            )
+        inner: gym.Env = base
+        if order is not None:
+            if type(order) is not OrderEnforcing or order.env is not base:
+                raise ParameterError(
+                    "FusedChain: order must be gymnasium's OrderEnforcing directly around "
+                    f"base (gymnasium.make(..., disable_env_checker=True)), got {_stack(order)}"
+                )
+            inner = order
+        if shield is not None and (type(shield) is not Shield or shield.env is not inner):
+            raise ParameterError(
+                "FusedChain: shield must be a safety_filter.shield.Shield directly around "
+                f"{inner} (the fused loop runs its CBF-QP), got {_stack(shield)}"
+            )
+        self.shield, self.order, self.base = shield, order, base
+        self.top: gym.Env = inner if shield is None else shield
         # the nominal action and command buffers of the last shielded run, and the applied
         # command of its last substep when it intervened (see run)
         self._a, self._cmd, self._applied = np.empty(4), np.empty(4), np.empty(4)
         self._act = np.empty(4)  # the kernel's mapped-back applied action (scratch)
         self._clock = np.zeros(4, dtype=np.int64)  # see C_STEP
-
-    @classmethod
-    def find(cls, env: gym.Env, info_key: str = "shield") -> FusedChain | None:
-        """The chain below a SafetyInfo whose inner env is ``env``, or None if not fusable.
-
-        Fusable: an optional Shield (with ``info_key``), then at most one TimeLimit, one
-        OrderEnforcing and one PassiveEnvChecker (any order), then an ASVFerryEnv whose
-        ``step`` and ``_info`` are the class's own; nothing else in between.
-        """
-        shield = time_limit = order = checker = None
-        e: Any = env
-        if type(e) is Shield:
-            if e.info_key != info_key:
-                return None
-            shield, e = e, e.env
-        while True:
-            t = type(e)
-            if t is TimeLimit and time_limit is None:
-                time_limit, e = e, e.env
-            elif t is OrderEnforcing and order is None:
-                order, e = e, e.env
-            elif t is PassiveEnvChecker and checker is None:
-                checker, e = e, e.env
-            else:
-                break
-        if not isinstance(e, ASVFerryEnv):
-            return None
-        t = type(e)
-        if t.step is not ASVFerryEnv.step or t.step_result is not ASVFerryEnv.step_result:
-            return None
-        return cls(shield, time_limit, order, e, checker)
+        self._clock[C_MAX_STEPS] = 1 << 62  # no second step limit: the env's own only
 
     def ready(self) -> bool:
-        """Whether the loop may run now (reset done, no rendering, a compiled filter)."""
+        """Whether the loop may run the next decision (reset done, the episode not over, a
+        compiled filter); else that decision runs substep by substep."""
         if self.order is not None and not self.order.has_reset:
             return False
-        if self.base.render_mode is not None or self.base.episode_over:
-            return False  # rendering, or a step after the end (the env's own step raises)
-        c = self.checker
-        if c is not None and not (c.checked_step and c.checked_data_reuse):
-            return False  # its checks of the first two steps run in the Python path
+        if self.base.episode_over:
+            return False  # a step after the end (the env's own step raises)
         sh = self.shield
-        if sh is not None:
-            if sh.filter.core is None or sh.unwrapped is not self.base:
-                return False
-        return True
+        return sh is None or sh.filter.core is not None
 
     def run(self, src: np.ndarray, n: int, tally: np.ndarray, lam: float = 0.0) -> RunResult:
         """Up to ``n`` substeps with the float action ``src`` (4,); syncs the Python state.
@@ -314,13 +333,10 @@ class FusedChain:
         stopped substep is finished by :meth:`finish_shield`, after STOP_DONE
         :meth:`last_info` gives the last substep's result.
         """
-        base, tl = self.base, self.time_limit
+        base = self.base
         clock = self._clock
         clock[C_STEP], clock[C_N_STEPS] = base.step_count, base.episode_steps
-        if tl is not None:
-            clock[C_ELAPSED], clock[C_MAX_STEPS] = tl._elapsed_steps, tl._max_episode_steps
-        else:
-            clock[C_ELAPSED], clock[C_MAX_STEPS] = 0, 1 << 62
+        clock[C_ELAPSED] = 0
         sh = self.shield
         if sh is None:
             k, stop, tc = plain_decision(n, src, base.core, clock, tally)
@@ -337,14 +353,10 @@ class FusedChain:
                 if stop == STOP_DONE and code != CODE_INACTIVE:
                     self._applied = f.note(base.s, cmd, code)
                 else:
-                    f._note_inactive()
+                    f.note(base.s, cmd, CODE_INACTIVE)
         if k:
             base.count_steps(k)
-            if tl is not None:
-                tl._elapsed_steps = int(clock[C_ELAPSED])
-        env_trunc = bool(clock[C_STEP] >= clock[C_N_STEPS])
-        trunc = env_trunc or bool(clock[C_ELAPSED] >= clock[C_MAX_STEPS])
-        return RunResult(k, stop, tc, env_trunc, trunc, code, pen)
+        return RunResult(k, stop, tc, bool(clock[C_STEP] >= clock[C_N_STEPS]), code, pen)
 
     def finish_shield(self, action: Any, out: RunResult) -> tuple:
         """Finish the substep the shielded loop stopped at (STOP_SHIELD) as Shield.substep.

@@ -10,13 +10,16 @@
     ActionRepeat(k)        one agent decision per k physics steps (asv_gym.wrappers)
     SafetyInfo             every physics step: info["safety"], intervention penalty
     Shield(robust)         every physics step: the robust CBF-QP filter (omitted: no shield)
-    ASVFerry-v0            gymnasium.make, scenario / randomisation / episode length
+    ASVFerry-v0            gymnasium.make, scenario / randomisation / episode length (the env
+                           ends itself at the scenario's duration; no TimeLimit)
 
 The shield is inside the action repeat, so it filters every 0.01 s physics step even though
-the agent decides every k steps. ActionRepeat hands each decision to SafetyInfo, which runs
-the k substeps (shield, physics, bookkeeping) in one compiled loop
+the agent decides every k steps. :func:`train.decision.make_safety_env` builds the three
+inner layers and declares them to the fused loop: ActionRepeat hands each decision to
+SafetyInfo, which runs the k substeps (shield, physics, bookkeeping) in one compiled loop
 (:mod:`safety_filter.repeat`) with the same results as stepping the wrappers substep by
-substep (``fused=False``). The same stack, without the training-only parts (reward
+substep (``fused=False``; a ``render_mode`` steps substep by substep too, so every frame is
+drawn). The same stack, without the training-only parts (reward
 scale, tracking bonus, penalty, randomisation, episode length, cross-track limit), is what
 :func:`train.agent.make_agent_env` rebuilds for evaluation from an agent's metadata.
 """
@@ -37,13 +40,9 @@ from asv_gym.residual import ResidualActions
 from asv_gym.scenario import Randomization, Scenario, benchmark_scenario
 from asv_gym.validate import real_number
 from asv_gym.wrappers import ActionRepeat
-from safety_filter.named import barrier_config
-from safety_filter.shield import Shield
+from train.decision import make_safety_env
 from train.errors import ConfigError, show
-from train.wrappers import RewardScale, SafetyInfo, TrackingBonus
-
-#: Physics sample of the env as built here (s): ASVFerry-v0's default, the paper's T.
-PHYSICS_DT = 0.01
+from train.wrappers import RewardScale, TrackingBonus
 
 __all__ = [
     "ACTION_KINDS",
@@ -165,7 +164,9 @@ class EnvSettings:
       (:class:`asv_gym.residual.ResidualActions` with ``detour=True``).
     - ``fused``: run each agent decision's physics substeps in one compiled loop
       (:mod:`safety_filter.repeat`; the same results as substep by substep, faster); False
-      steps through the Python wrappers substep by substep (for comparison).
+      steps through the Python wrappers substep by substep (for comparison). An env built
+      with a ``render_mode`` steps substep by substep whatever this says; with another
+      ``env_id`` whose stack the loop cannot run, true is a ParameterError at construction.
     - ``shield_report``: (training only) False leaves the shield's per-step report
       (``info["shield"]``) out of the training infos; ``info["safety"]``, which the training
       callbacks log, is unchanged (:class:`train.wrappers.SafetyInfo`). Evaluation
@@ -312,23 +313,18 @@ def make_env(
     elif overrides:
         settings = settings.replace(**overrides)
     scenario, randomization = episode_setup(settings, scenario, training)
-    # The env ends itself at scenario.duration; the registered 42,000-step TimeLimit (420 s at
-    # 0.01 s) must not cut a longer scenario short, so the limit follows the duration.
-    env = gym.make(
-        settings.env_id,
+    # No TimeLimit: the env ends itself at scenario.duration (ASVFerry-v0 registers no
+    # max_episode_steps), so a scenario longer than 420 s runs to its end.
+    env: gym.Env = make_safety_env(
+        barrier=settings.robust,
+        intervention_penalty=settings.intervention_penalty if training else 0.0,
+        shield_report=bool(settings.shield_report) or not training,
+        fused=bool(settings.fused) and render_mode is None,
+        env_id=settings.env_id,
         scenario=scenario,
         randomization=randomization,
         render_mode=render_mode,
-        max_episode_steps=math.ceil(scenario.duration / PHYSICS_DT) + 1,
-        disable_env_checker=True,
     )
-    if settings.shielded:
-        robust, cbf = barrier_config(settings.robust)
-        env = Shield(env, robust=robust, cbf=cbf)
-    env = SafetyInfo(
-        env, settings.intervention_penalty if training else 0.0, fused=bool(settings.fused),
-        shield_report=bool(settings.shield_report) or not training,
-    )  # fmt: skip
     if settings.action_repeat > 1:
         env = ActionRepeat(env, settings.action_repeat)
     scale = settings.effective_reward_scale if training else 1.0

@@ -194,6 +194,12 @@ class SafetyInfo(gym.Wrapper):
     (``info[info_key]``, read here first): ``info["safety"]`` still carries the episode's
     counts. A training option: stable-baselines3's DummyVecEnv deep-copies every agent step's
     info, and nothing in training reads the report.
+
+    ``chain`` is the declared stack below, a :class:`safety_filter.repeat.FusedChain` whose
+    :attr:`~safety_filter.repeat.FusedChain.top` is ``env``: with it, the decisions of an
+    :class:`~asv_gym.wrappers.ActionRepeat` around this wrapper run in the fused loop
+    (:meth:`repeat_step`); None (the default) steps substep by substep.
+    :func:`train.decision.make_decision_env` builds the stack with its chain.
     """
 
     def __init__(
@@ -201,22 +207,38 @@ class SafetyInfo(gym.Wrapper):
         env: gym.Env,
         intervention_penalty: float = 0.0,
         info_key: str = "shield",
-        fused: bool = True,
+        chain: FusedChain | None = None,
         shield_report: bool = True,
     ) -> None:
         super().__init__(env)
         self.intervention_penalty = _check_nonneg("intervention_penalty", intervention_penalty)
         self.info_key = info_key
-        if not isinstance(fused, (bool, np.bool_)):
-            raise ConfigError(f"fused must be a bool, got {fused!r}")
         if not isinstance(shield_report, (bool, np.bool_)):
             raise ConfigError(f"shield_report must be a bool, got {shield_report!r}")
-        self.fused = bool(fused)
+        if chain is not None:
+            if not isinstance(chain, FusedChain):
+                raise ConfigError(
+                    f"chain must be a safety_filter.repeat.FusedChain or None, got {chain!r}"
+                )
+            if chain.top is not env:
+                raise ConfigError(
+                    f"chain must be the stack SafetyInfo wraps: its top is {chain.top}, "
+                    f"the env is {env}"
+                )
+            if chain.shield is not None and chain.shield.info_key != info_key:
+                raise ConfigError(
+                    f"the chain's shield reports under {chain.shield.info_key!r}, "
+                    f"SafetyInfo reads info_key {info_key!r}"
+                )
+        self.chain = chain
         self.shield_report = bool(shield_report)
-        self._chain: FusedChain | None = None  # found on the first fused decision
-        self._chain_checked = False
         self._stats: dict[str, float] = {}
         self._clear()
+
+    @property
+    def fused(self) -> bool:
+        """Whether decisions run in the fused loop (a declared chain; see :meth:`repeat_step`)."""
+        return self.chain is not None
 
     def _clear(self) -> None:
         self._stats = episode_stats({})
@@ -278,25 +300,16 @@ class SafetyInfo(gym.Wrapper):
 
         The delegation protocol of :class:`asv_gym.wrappers.ActionRepeat`: the result is
         what ActionRepeat's own loop over :meth:`substep` returns (the same trajectory,
-        rewards, episode end, statistics and returned info), computed by
-        :class:`safety_filter.repeat.FusedChain` (see that module). None (nothing done) when
-        ``fused`` is off, the chain below is not the fusable stack, or the action is not a
-        float array of shape (4,); ActionRepeat then steps substep by substep.
+        rewards, episode end, statistics and returned info), computed by the declared
+        :class:`safety_filter.repeat.FusedChain` (see that module). None (nothing done)
+        without a chain, when the chain is not :meth:`~safety_filter.repeat.FusedChain.ready`
+        or the action is not a float array of shape (4,); ActionRepeat then steps substep by
+        substep.
         """
-        if not self.fused:
+        chain = self.chain
+        if chain is None or not chain.ready():
             return None
-        chain = self._chain
-        if chain is None:
-            if self._chain_checked:
-                return None
-            self._chain_checked = True
-            chain = self._chain = FusedChain.find(self.env, self.info_key)
-            if chain is None:
-                return None
-        if (
-            not (type(action) is np.ndarray and action.shape == (4,) and action.dtype.char in "fd")
-            or not chain.ready()
-        ):
+        if not (type(action) is np.ndarray and action.shape == (4,) and action.dtype.char in "fd"):
             return None
         st = self._stats
         tally = new_tally()
