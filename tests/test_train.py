@@ -425,11 +425,12 @@ def test_agent_step_infos_deepcopy_independently():
 
 
 def test_step_limit_follows_the_scenario_duration() -> None:
-    """A 440 s scenario runs past the registered 42,000-step TimeLimit (420 s at 0.01 s):
-    the env itself truncates at the duration, reason "time_limit" (the reference reaches
-    the end of the 450 m path only at about 457 s)."""
+    """A 440 s scenario runs past the default 420 s (42,000 steps at 0.01 s): the stack has
+    no TimeLimit, the env itself truncates at the duration, reason "time_limit" (the
+    reference reaches the end of the 450 m path only at about 457 s)."""
     settings = EnvSettings(action_repeat=50, robust=None)
     env = make_env(settings, scenario=benchmark_scenario(duration=440.0))
+    assert "TimeLimit" not in str(env) and env.spec.max_episode_steps is None
     env.reset(seed=0)
     steps, truncated, terminated, info = 0, False, False, {}
     while not (truncated or terminated):
