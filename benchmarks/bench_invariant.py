@@ -93,7 +93,7 @@ def regression(seconds: float) -> None:
                 m_min = min(m_min, f.margin(z, V))
             u = f.command(z, nominal(z, k * f.dt))
             backup += f.in_backup
-            plant_step(z, u, V, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
+            plant_step(z, u, V, f.dt, f.plant)
             clr = min(clr, f.clearance(z))
             r_max = max(r_max, abs(z[5]))
         print(f"{name}: start margin of S {m0:.2f} m; {seconds:.0f} s: min hull clearance "
@@ -136,7 +136,7 @@ def monte_carlo(episodes: int, seconds: float, seed: int) -> None:
                 u = np.concatenate([rng.uniform(-293, 500, 2), rng.uniform(-math.pi, math.pi, 2)])
             cmd = f.command(z, u)
             backup += f.in_backup
-            plant_step(z, cmd, V, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
+            plant_step(z, cmd, V, f.dt, f.plant)
             c = f.clearance(z)
             clr_min = min(clr_min, c)
             hit = hit or c < 0.0
@@ -184,7 +184,7 @@ def spin_sweep(episodes: int, seconds: float, seed: int) -> None:
             if k % 100 == 0:
                 m_min = min(m_min, f.margin(z, V))
             cmd = f.command(z, nominal(z, k * f.dt))
-            plant_step(z, cmd, V, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
+            plant_step(z, cmd, V, f.dt, f.plant)
             c = f.clearance(z)
             clr_min, r_max = min(clr_min, c), max(r_max, abs(z[5]))
             hit = hit or c < 0.0

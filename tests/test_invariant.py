@@ -19,9 +19,10 @@ from asv_gym.state import physics_step
 from safety_filter.errors import CommandError, ParameterError, StateError
 from safety_filter.invariant import InvariantFilter, InvariantParams
 from safety_filter.invariant.backup import backup_command
-from safety_filter.invariant.check import P_NMAX, is_terminal
+from safety_filter.invariant.check import is_terminal
 from safety_filter.invariant.farfield import FAR_TABLE_A, measure_closing
 from safety_filter.invariant.plant import plant_step
+from safety_filter.invariant.records import new_core, plant_of
 from safety_filter.invariant.wrapper import InvariantShield
 
 OBS = np.array([[0.0, 0.0, 13.0]])
@@ -52,7 +53,7 @@ def run(f: InvariantFilter, z0, V, nominal, n: int, check_every: int = 100):
         if k % check_every == 0:
             min_m = min(min_m, f.margin(z, V))
         u = f.command(z, nominal(z, k * f.dt))
-        plant_step(z, u, V, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
+        plant_step(z, u, V, f.dt, f.plant)
         min_clr = min(min_clr, f.clearance(z))
         max_r = max(max_r, abs(z[5]))
     return min_clr, min_m, max_r
@@ -63,6 +64,7 @@ def test_plant_twin_is_the_env_physics_bit_for_bit():
     ves, th = PRESETS["A-cubic"], ThrusterParams()
     M, M_inv, D_l, d = ves.arrays()
     thr = th.array()
+    plant = plant_of(ves, th)
     rng = np.random.default_rng(3)
     s = np.zeros(13)
     s[3:6] = (1.0, -0.3, 0.2)
@@ -75,7 +77,7 @@ def test_plant_twin_is_the_env_physics_bit_for_bit():
             cmd = np.concatenate([rng.uniform(-400, 600, 2), rng.uniform(-4, 4, 2)])
             V = rng.uniform(-0.8, 0.8, 2)
         physics_step(s, cmd, V, 0.01, M, M_inv, D_l, d, thr, breaks, coef, spd, eta_d, tau)
-        plant_step(z, cmd, V, 0.01, M, M_inv, D_l, d, thr)
+        plant_step(z, cmd, V, 0.01, plant)
     np.testing.assert_array_equal(z, s[:10])
 
 
@@ -131,7 +133,7 @@ def test_chosen_input_keeps_sampled_states_in_S():
         nominal = np.concatenate([rng.uniform(-293, 500, 2), rng.uniform(-math.pi, math.pi, 2)])
         for _ in range(f.params.hold):
             u = f.command(z, nominal)
-            plant_step(z, u, V, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
+            plant_step(z, u, V, f.dt, f.plant)
         assert f.margin(z, V) >= 0.0
         checked += 1
     assert checked >= 20
@@ -151,22 +153,22 @@ def test_backup_terminal_set_keeps_moving_away():
         bc = b + math.pi + rng.uniform(-1.0, 1.0)  # the current pushes towards the obstacle
         V = 1.1 * np.array([math.cos(bc), math.sin(bc)])
         for _ in range(4000):
-            if is_terminal(z, f.obstacles, f.thr, f.prm):
+            if is_terminal(z, f.rollout):
                 break
             backup_command(z, f.obstacles, f.thr, f.params.k_r, f.params.yaw_share, cmd)
-            plant_step(z, cmd, V, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
-        assert is_terminal(z, f.obstacles, f.thr, f.prm), trial
+            plant_step(z, cmd, V, f.dt, f.plant)
+        assert is_terminal(z, f.rollout), trial
         rho = math.hypot(z[0], z[1])
         outside = 0
         for _ in range(6000):
             backup_command(z, f.obstacles, f.thr, f.params.k_r, f.params.yaw_share, cmd)
-            plant_step(z, cmd, V, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
+            plant_step(z, cmd, V, f.dt, f.plant)
             rho_new = math.hypot(z[0], z[1])
             assert rho_new >= rho - 1e-9
             rho = rho_new
             # a rollout started here must reach T again within the horizon
-            outside = 0 if is_terminal(z, f.obstacles, f.thr, f.prm) else outside + 1
-            assert outside < f.prm[P_NMAX]
+            outside = 0 if is_terminal(z, f.rollout) else outside + 1
+            assert outside < f.rollout.n_max
 
 
 def test_far_field_table_bounds_fresh_samples():
@@ -338,7 +340,6 @@ def test_compiled_decision_matches_its_python_twin():
     from safety_filter.invariant.decide import BACKUP, decide
 
     f = InvariantFilter(PRESETS["A"], ThrusterParams(), OBS)
-    p = f.params
     seen: dict[int, list] = {}
     z = S0.copy()
     for _ in range(900):  # the shield's own decisions along the closed loop
@@ -348,7 +349,7 @@ def test_compiled_decision_matches_its_python_twin():
         cmd = f.command(z, u)
         if f.decisions > n:
             seen.setdefault(f.code, []).append((z_before, u, cmd))
-        plant_step(z, cmd, V0, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
+        plant_step(z, cmd, V0, f.dt, f.plant)
     assert {0, BACKUP} <= set(seen), sorted(seen)
     assert len(seen) >= 4, sorted(seen)
     for code, cases in seen.items():
@@ -358,6 +359,7 @@ def test_compiled_decision_matches_its_python_twin():
             np.testing.assert_array_equal(cmd_k, ref_cmd)
     rng = np.random.default_rng(21)
     order = np.arange(f.covers.shape[0], dtype=np.int64)
+    core = new_core(f.rollout, f.decision, np.zeros(2, dtype=np.int64), np.zeros(4), order)
     out = np.empty(4)
     for k in range(10):
         rho = 13.0 + f.r_hull + rng.uniform(0.5, 12.0)
@@ -368,10 +370,7 @@ def test_compiled_decision_matches_its_python_twin():
              *rng.uniform(-293, 500, 2), *rng.uniform(-math.pi, math.pi, 2)]
         )  # fmt: skip
         u = at_obstacle(z)
-        code = decide(
-            z, u, p.hold, f.covers, order, f._blends, p.slide_force, p.delta_gap, p.far_exit,
-            f.obstacles, f.M, f.M_inv, f.D_l, f.d, f.thr, f.prm, f.far, out,
-        )  # fmt: skip
+        code = decide(z, u, core, out)
         ref_code, ref_cmd = f.decide_reference(z, u)
         assert code == ref_code, k
         np.testing.assert_array_equal(out, ref_cmd)
@@ -453,7 +452,7 @@ def test_deciding_every_sample_keeps_the_committed_plan_safe():
             if every == 1 and k % 5 == 0 and f.in_backup:  # the plan at z: the backup alone
                 assert f.margin(z, V0) >= 0.0
                 checked += 1
-            plant_step(z, cmd, V0, f.dt, f.M, f.M_inv, f.D_l, f.d, f.thr)
+            plant_step(z, cmd, V0, f.dt, f.plant)
             assert f.clearance(z) > 0.0
         fresh[every] = unheld
         assert every is None or checked >= 3

@@ -15,7 +15,8 @@ bound (:func:`far_closing`, table of :mod:`safety_filter.invariant.farfield`, (A
 the value clearance - Delta enters the minimum as the bound on the rest of the trajectory.
 It returns ``-inf`` if a rollout reaches neither within the horizon, and stops early
 (returning the first value below ``stop_below``) once a rollout is worse than the caller
-needs.
+needs. The kernels read the plant, obstacles, far-field table and settings from the record
+:class:`~safety_filter.invariant.records.Rollout`.
 
 Clearance of the hull at a sample: min_j |p - c_j| - r_j - R_hull, the hull taken as its
 circumscribed disc of radius R_hull about the reference point (eq. (57) with the footprint).
@@ -32,6 +33,7 @@ from numba import njit
 from asv_gym.params import MU_MAX, MU_MIN
 from safety_filter.invariant.backup import backup_along, nearest_obstacle
 from safety_filter.invariant.plant import plant_step
+from safety_filter.invariant.records import Rollout, Scratch
 
 __all__ = [
     "A_BAR", "R_DOT_BAR", "candidate_margin", "far_certificate", "far_closing", "hull_clearance",
@@ -44,19 +46,17 @@ __all__ = [
 A_BAR = 9.5
 R_DOT_BAR = 2.5
 
-# indices into the packed parameter vector `prm` (see InvariantParams.array)
-P_RHULL, P_KR, P_RT, P_MUT, P_COST, P_VT, P_NMAX, P_DT, P_VBIN, P_RBIN, P_FAREXIT, P_YAW = range(12)
-
 
 @njit(cache=True)
-def far_closing(z: np.ndarray, far: np.ndarray, prm: np.ndarray) -> float:
+def far_closing(z: np.ndarray, roll: Rollout) -> float:
     """Delta(z) (m): the far-field table's bound on how much the backup can close in (A-F).
 
-    far[i, j] bounds the closing for ground speed <= (i + 1) v_bin and |r| <= (j + 1) r_bin;
-    inf outside the table.
+    roll.far[i, j] bounds the closing for ground speed <= (i + 1) v_bin and |r| <= (j + 1)
+    r_bin; inf outside the table.
     """
-    i = int(math.hypot(z[3], z[4]) / prm[P_VBIN])
-    j = int(abs(z[5]) / prm[P_RBIN])
+    far = roll.far
+    i = int(math.hypot(z[3], z[4]) / roll.v_bin)
+    j = int(abs(z[5]) / roll.r_bin)
     if i >= far.shape[0] or j >= far.shape[1]:
         return math.inf
     return far[i, j]
@@ -73,9 +73,7 @@ def hull_clearance(z: np.ndarray, obstacles: np.ndarray, r_hull: float) -> float
 
 
 @njit(cache=True)
-def far_certificate(
-    z: np.ndarray, n_hold: int, obstacles: np.ndarray, far: np.ndarray, prm: np.ndarray
-) -> float:
+def far_certificate(z: np.ndarray, n_hold: int, roll: Rollout) -> float:
     """Lower bound (m) of every candidate's value at z from the far field alone, or -inf.
 
     Over the hold t_h = n_hold T the ground speed grows by at most A_BAR t_h and |r| by at
@@ -84,22 +82,23 @@ def far_certificate(
     for any command and current, the state lies in bins <= (i + k_v, j + k_r) of the table
     (which is monotone), and its clearance less Delta is at least the value returned.
     """
+    far = roll.far
     if far.size == 0:
         return -math.inf
-    t_h = n_hold * prm[P_DT]
-    k_v = math.ceil(A_BAR * t_h / prm[P_VBIN])
-    k_r = math.ceil(R_DOT_BAR * t_h / prm[P_RBIN])
+    t_h = n_hold * roll.dt
+    k_v = math.ceil(A_BAR * t_h / roll.v_bin)
+    k_r = math.ceil(R_DOT_BAR * t_h / roll.r_bin)
     speed = math.hypot(z[3], z[4])
-    i = int(speed / prm[P_VBIN]) + k_v
-    j = int(abs(z[5]) / prm[P_RBIN]) + k_r
+    i = int(speed / roll.v_bin) + k_v
+    j = int(abs(z[5]) / roll.r_bin) + k_r
     if i >= far.shape[0] or j >= far.shape[1]:
         return -math.inf
     move = t_h * (speed + 0.5 * A_BAR * t_h)
-    return hull_clearance(z, obstacles, prm[P_RHULL]) - move - far[i, j]
+    return hull_clearance(z, roll.obstacles, roll.r_hull) - move - far[i, j]
 
 
 @njit(cache=True)
-def is_terminal(z: np.ndarray, obstacles: np.ndarray, thr: np.ndarray, prm: np.ndarray) -> bool:
+def is_terminal(z: np.ndarray, roll: Rollout) -> bool:
     """The terminal condition T of the backup (docs/invariance.md, (T)).
 
     |r| <= r_T; each thruster's force vector mu_i (cos alpha_i, sin alpha_i) has a component
@@ -107,32 +106,34 @@ def is_terminal(z: np.ndarray, obstacles: np.ndarray, thr: np.ndarray, prm: np.n
     lies within acos(cos_T) of it (forward or reverse thrust); the ground speed along e is
     >= v_T.
     """
-    if abs(z[5]) > prm[P_RT]:
+    if abs(z[5]) > roll.r_T:
         return False
+    obstacles = roll.obstacles
     j = nearest_obstacle(z[0], z[1], obstacles)
     ex, ey = z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]
     n = math.hypot(ex, ey)
     if n <= 0.0:
         return False
-    return _terminal_along(z, ex / n, ey / n, thr, prm)
+    return _terminal_along(z, ex / n, ey / n, roll)
 
 
 @njit(cache=True, inline="always")
-def _terminal_along(z: np.ndarray, ex: float, ey: float, thr: np.ndarray, prm: np.ndarray) -> bool:
+def _terminal_along(z: np.ndarray, ex: float, ey: float, roll: Rollout) -> bool:
     """The rest of :func:`is_terminal` for |r| <= r_T and the unit direction (ex, ey) from
     the nearest obstacle's centre to the ferry."""
+    thr = roll.plant.thr
     c, s = math.cos(z[2]), math.sin(z[2])
     eb0 = c * ex + s * ey
     eb1 = -s * ex + c * ey
-    f_min = prm[P_MUT] * min(thr[MU_MAX], -thr[MU_MIN])
+    f_min = roll.mu_T * min(thr[MU_MAX], -thr[MU_MIN])
     for i in range(2):
         mu = z[6 + i]
         along = mu * (math.cos(z[8 + i]) * eb0 + math.sin(z[8 + i]) * eb1)
-        if along < f_min or along < prm[P_COST] * abs(mu):
+        if along < f_min or along < roll.cos_T * abs(mu):
             return False
     vx = c * z[3] - s * z[4]
     vy = s * z[3] + c * z[4]
-    return ex * vx + ey * vy >= prm[P_VT]
+    return ex * vx + ey * vy >= roll.v_T
 
 
 @njit(cache=True, inline="always")
@@ -150,9 +151,9 @@ def _nearest(z: np.ndarray, obstacles: np.ndarray) -> tuple[float, float, float,
 
 
 @njit(cache=True, inline="always")
-def _inter(z: np.ndarray, prm: np.ndarray) -> float:
+def _inter(z: np.ndarray, roll: Rollout) -> float:
     """Bound (m) on the hull's motion between two samples: 1.1 T (|v_g| + |r| R_hull)."""
-    return 1.1 * prm[P_DT] * (math.hypot(z[3], z[4]) + abs(z[5]) * prm[P_RHULL])
+    return 1.1 * roll.dt * (math.hypot(z[3], z[4]) + abs(z[5]) * roll.r_hull)
 
 
 @njit(cache=True)
@@ -161,42 +162,38 @@ def rollout_value(
     cmd_hold: np.ndarray,
     n_hold: int,
     V: np.ndarray,
-    obstacles: np.ndarray,
-    M: np.ndarray,
-    M_inv: np.ndarray,
-    D_l: np.ndarray,
-    d: np.ndarray,
-    thr: np.ndarray,
-    prm: np.ndarray,
-    far: np.ndarray,
+    roll: Rollout,
     stop_below: float,
-    z: np.ndarray,
-    cmd: np.ndarray,
+    work: Scratch,
 ) -> float:
     """The value (m) of one rollout under the current V (2,): ``n_hold`` samples of cmd_hold,
     then pi_b until T or T_far; its smallest sampled clearance, with clearance - Delta at the
-    exit into T_far; -inf if neither is reached within prm[P_NMAX] backup samples.
+    exit into T_far; -inf if neither is reached within roll.n_max backup samples.
 
     Returns the first value < stop_below as soon as the running minimum drops below it (the
-    caller rejects then). z (10,) and cmd (4,) are scratch arrays. The hull clearance of each
-    sample is computed once and serves both the sampled margin and the T_far test.
+    caller rejects then). ``work`` holds the scratch arrays (z (10,), cmd (4,)). The hull
+    clearance of each sample is computed once and serves both the sampled margin and the
+    T_far test.
     """
-    dt = prm[P_DT]
-    r_hull = prm[P_RHULL]
-    n_max = int(prm[P_NMAX])
+    z, cmd = work.z, work.cmd
+    plant, obstacles = roll.plant, roll.obstacles
+    thr = plant.thr
+    dt = roll.dt
+    r_hull = roll.r_hull
+    n_max = roll.n_max
     for k in range(10):
         z[k] = z0[k]
-    exit_far = max(stop_below, prm[P_FAREXIT])
-    r_T = prm[P_RT]
+    exit_far = max(stop_below, roll.far_exit)
+    r_T = roll.r_T
     c = hull_clearance(z, obstacles, r_hull)
-    m = c - _inter(z, prm)
+    m = c - _inter(z, roll)
     for _ in range(n_hold):
-        plant_step(z, cmd_hold, V, dt, M, M_inv, D_l, d, thr)
+        plant_step(z, cmd_hold, V, dt, plant)
         c = hull_clearance(z, obstacles, r_hull)
-        m = min(m, c - _inter(z, prm))
+        m = min(m, c - _inter(z, roll))
     if m < stop_below:
         return m
-    if is_terminal(z, obstacles, thr, prm):
+    if is_terminal(z, roll):
         return m
     # each backup sample: the nearest obstacle once, for the clearance, the T_far test, the
     # escape direction of pi_b and the terminal test (the same values as hull_clearance,
@@ -204,18 +201,18 @@ def rollout_value(
     g_min, ex, ey, n = _nearest(z, obstacles)
     for _ in range(n_max):
         c = g_min - r_hull
-        if c - far_closing(z, far, prm) >= exit_far:  # T_far: the future stays >= (A-F)
-            return min(m, c - far_closing(z, far, prm))
+        if c - far_closing(z, roll) >= exit_far:  # T_far: the future stays >= (A-F)
+            return min(m, c - far_closing(z, roll))
         if n > 0.0:
-            backup_along(z, ex / n, ey / n, thr, prm[P_KR], prm[P_YAW], cmd)
+            backup_along(z, ex / n, ey / n, thr, roll.k_r, roll.yaw_share, cmd)
         else:
-            backup_along(z, 1.0, 0.0, thr, prm[P_KR], prm[P_YAW], cmd)
-        plant_step(z, cmd, V, dt, M, M_inv, D_l, d, thr)
+            backup_along(z, 1.0, 0.0, thr, roll.k_r, roll.yaw_share, cmd)
+        plant_step(z, cmd, V, dt, plant)
         g_min, ex, ey, n = _nearest(z, obstacles)
-        m = min(m, (g_min - r_hull) - _inter(z, prm))
+        m = min(m, (g_min - r_hull) - _inter(z, roll))
         if m < stop_below:
             return m
-        if abs(z[5]) <= r_T and n > 0.0 and _terminal_along(z, ex / n, ey / n, thr, prm):
+        if abs(z[5]) <= r_T and n > 0.0 and _terminal_along(z, ex / n, ey / n, roll):
             return m
     return -math.inf
 
@@ -226,27 +223,18 @@ def candidate_margin(
     cmd_hold: np.ndarray,
     n_hold: int,
     covers: np.ndarray,
-    obstacles: np.ndarray,
-    M: np.ndarray,
-    M_inv: np.ndarray,
-    D_l: np.ndarray,
-    d: np.ndarray,
-    thr: np.ndarray,
-    prm: np.ndarray,
-    far: np.ndarray,
+    roll: Rollout,
     stop_below: float,
 ) -> float:
     """min over the cover's currents of the smallest sampled clearance (m) of the candidate.
 
     covers (K, 2): NED currents (m/s), tried in their order. -inf if a rollout misses the
-    terminal set within prm[P_NMAX] backup samples. Stops at the first rollout whose value
+    terminal set within roll.n_max backup samples. Stops at the first rollout whose value
     is < stop_below (:func:`rollout_value`).
     """
     order = np.arange(covers.shape[0])  # the cover's own order (the reordering is dropped)
-    return ordered_margin(
-        z0, cmd_hold, n_hold, covers, order, obstacles, M, M_inv, D_l, d, thr, prm, far,
-        stop_below, np.empty(10), np.empty(4),
-    )  # fmt: skip
+    work = Scratch(np.empty(10), np.empty(4))
+    return ordered_margin(z0, cmd_hold, n_hold, covers, order, roll, stop_below, work)
 
 
 @njit(cache=True)
@@ -256,17 +244,9 @@ def ordered_margin(
     n_hold: int,
     covers: np.ndarray,
     order: np.ndarray,
-    obstacles: np.ndarray,
-    M: np.ndarray,
-    M_inv: np.ndarray,
-    D_l: np.ndarray,
-    d: np.ndarray,
-    thr: np.ndarray,
-    prm: np.ndarray,
-    far: np.ndarray,
+    roll: Rollout,
     stop_below: float,
-    z: np.ndarray,
-    cmd: np.ndarray,
+    work: Scratch,
 ) -> float:
     """:func:`candidate_margin` with the cover tried in the order ``order`` (K,) (indices
     into covers), which it updates: the current that failed, else the one with the smallest
@@ -278,10 +258,7 @@ def ordered_margin(
     worst = math.inf
     i_worst = 0
     for i in range(order.shape[0]):
-        m = rollout_value(
-            z0, cmd_hold, n_hold, covers[order[i]], obstacles, M, M_inv, D_l, d, thr, prm,
-            far, stop_below, z, cmd,
-        )  # fmt: skip
+        m = rollout_value(z0, cmd_hold, n_hold, covers[order[i]], roll, stop_below, work)
         if m < worst:
             worst, i_worst = m, i
         if m < stop_below:

@@ -29,7 +29,8 @@ import numpy as np
 from numba import njit
 
 from safety_filter.invariant.backup import backup_command, escape_direction
-from safety_filter.invariant.check import P_KR, P_YAW, far_certificate, ordered_margin
+from safety_filter.invariant.check import far_certificate, ordered_margin
+from safety_filter.invariant.records import Decision, InvariantCore, Rollout, Scratch
 
 __all__ = [
     "BACKUP", "FAR", "S_BACKUP", "S_BAD", "S_DECIDE", "S_FAR", "S_HELD", "blend", "decide",
@@ -84,50 +85,31 @@ def blend(u: np.ndarray, b: np.ndarray, lam: float, out: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def decide(
-    z: np.ndarray,
-    u: np.ndarray,
-    n_hold: int,
-    covers: np.ndarray,
-    order: np.ndarray,
-    blends: np.ndarray,
-    slide_force: float,
-    delta_gap: float,
-    far_exit: float,
-    obstacles: np.ndarray,
-    M: np.ndarray,
-    M_inv: np.ndarray,
-    D_l: np.ndarray,
-    d: np.ndarray,
-    thr: np.ndarray,
-    prm: np.ndarray,
-    far: np.ndarray,
-    out: np.ndarray,
-) -> int:
+def decide(z: np.ndarray, u: np.ndarray, core: InvariantCore, out: np.ndarray) -> int:
     """One decision at z (10,) for the nominal u (4,): the code of the accepted candidate
     (0, 1, 2, 3 + i, see the module docstring; :data:`FAR` if (I2) accepted u), its command
-    written into out (4,), or :data:`BACKUP` (out = pi_b(z)). Updates ``order`` (K,)."""
+    written into out (4,), or :data:`BACKUP` (out = pi_b(z)). Updates ``core.order`` (K,)."""
+    roll, dec, order = core.roll, core.dec, core.order
     for k in range(4):
         out[k] = u[k]
-    if far_certificate(z, n_hold, obstacles, far, prm) >= far_exit + delta_gap:
+    if far_certificate(z, dec.n_hold, roll) >= roll.far_exit + dec.delta_gap:
         return FAR
-    zs = np.empty(10)
-    cs = np.empty(4)
-    args = (n_hold, covers, order, obstacles, M, M_inv, D_l, d, thr, prm, far, delta_gap, zs, cs)
-    if _passes(z, out, args):
+    work = Scratch(np.empty(10), np.empty(4))
+    if _passes(z, out, roll, dec, order, work):
         return 0
     t = np.empty(4)
     for code in range(1, 3):
-        tangential(z, u, code == 1, slide_force, obstacles, t)
-        if _passes(z, t, args):
+        tangential(z, u, code == 1, dec.slide_force, roll.obstacles, t)
+        if _passes(z, t, roll, dec, order, work):
             for k in range(4):
                 out[k] = t[k]
             return code
     b = np.empty(4)
-    backup_command(z, obstacles, thr, prm[P_KR], prm[P_YAW], b)
+    backup_command(z, roll.obstacles, roll.plant.thr, roll.k_r, roll.yaw_share, b)
+    blends = dec.blends
     for i in range(blends.shape[0]):
         blend(t, b, blends[i], out)
-        if _passes(z, out, args):
+        if _passes(z, out, roll, dec, order, work):
             return 3 + i
     for k in range(4):
         out[k] = b[k]
@@ -135,36 +117,23 @@ def decide(
 
 
 @njit(cache=True, inline="always")
-def _passes(z: np.ndarray, c: np.ndarray, args: tuple) -> bool:
+def _passes(
+    z: np.ndarray, c: np.ndarray, roll: Rollout, dec: Decision, order: np.ndarray, work: Scratch
+) -> bool:
     """(I1): every cover current's rollout of "c held, then pi_b" has value >= delta_gap."""
-    n_hold, covers, order, obstacles, M, M_inv, D_l, d, thr, prm, far, gap, zs, cs = args
-    m = ordered_margin(
-        z, c, n_hold, covers, order, obstacles, M, M_inv, D_l, d, thr, prm, far, gap, zs, cs
-    )
-    return m >= gap
+    gap = dec.delta_gap
+    return ordered_margin(z, c, dec.n_hold, dec.covers, order, roll, gap, work) >= gap
 
 
 @njit(cache=True)
-def sample(
-    z: np.ndarray,
-    u: np.ndarray,
-    st: np.ndarray,
-    held: np.ndarray,
-    delta_gap: float,
-    far_exit: float,
-    obstacles: np.ndarray,
-    thr: np.ndarray,
-    prm: np.ndarray,
-    far: np.ndarray,
-    out: np.ndarray,
-) -> int:
+def sample(z: np.ndarray, u: np.ndarray, core: InvariantCore, out: np.ndarray) -> int:
     """One sample of the shield up to a decision: the code (S_*) and the command in out (4,).
 
-    The committed plan is "``held`` for st[0] more samples, then pi_b" (st int64 (2,);
-    st[1]: samples until the next decision). If the one-sample far certificate (I2) holds,
-    u is applied, the plan becomes pi_b and the next sample decides (Lemma 3); else, before
-    a decision is due, the plan's next command (``held`` or pi_b(z)); else S_DECIDE (out
-    untouched, st unchanged).
+    The committed plan is "``core.held`` for core.plan[0] more samples, then pi_b" (plan
+    int64 (2,); plan[1]: samples until the next decision). If the one-sample far certificate
+    (I2) holds, u is applied, the plan becomes pi_b and the next sample decides (Lemma 3);
+    else, before a decision is due, the plan's next command (``held`` or pi_b(z)); else
+    S_DECIDE (out untouched, the plan unchanged).
     """
     for k in range(10):
         if not math.isfinite(z[k]):
@@ -172,7 +141,8 @@ def sample(
     for k in range(4):
         if not math.isfinite(u[k]):
             return S_BAD
-    if far_certificate(z, 1, obstacles, far, prm) >= far_exit + delta_gap:
+    roll, st, held = core.roll, core.plan, core.held
+    if far_certificate(z, 1, roll) >= roll.far_exit + core.dec.delta_gap:
         st[0] = 0
         st[1] = 0
         for k in range(4):
@@ -182,20 +152,20 @@ def sample(
     if st[1] == 0:
         return S_DECIDE
     st[1] -= 1
-    return follow_plan(z, st, held, obstacles, thr, prm, out)
+    return follow_plan(z, core, out)
 
 
 @njit(cache=True)
-def follow_plan(
-    z: np.ndarray, st: np.ndarray, held: np.ndarray, obstacles: np.ndarray, thr: np.ndarray,
-    prm: np.ndarray, out: np.ndarray,
-) -> int:  # fmt: skip
-    """The committed plan's command at z into out: ``held`` while st[0] > 0 (counted down),
-    then pi_b(z); S_HELD or S_BACKUP."""
+def follow_plan(z: np.ndarray, core: InvariantCore, out: np.ndarray) -> int:
+    """The committed plan's command at z into out: ``core.held`` while core.plan[0] > 0
+    (counted down), then pi_b(z); S_HELD or S_BACKUP."""
+    st = core.plan
     if st[0] > 0:
         st[0] -= 1
+        held = core.held
         for k in range(4):
             out[k] = held[k]
         return S_HELD
-    backup_command(z, obstacles, thr, prm[P_KR], prm[P_YAW], out)
+    roll = core.roll
+    backup_command(z, roll.obstacles, roll.plant.thr, roll.k_r, roll.yaw_share, out)
     return S_BACKUP

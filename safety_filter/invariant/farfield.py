@@ -24,13 +24,13 @@ import numpy as np
 from numba import njit
 
 from asv_gym.params import MU_MAX, MU_MIN, PRESETS, ThrusterParams, VesselParams
-from safety_filter.invariant.check import P_RHULL, candidate_margin
+from safety_filter.invariant.check import candidate_margin
 from safety_filter.invariant.params import InvariantParams
+from safety_filter.invariant.records import R_BIN, V_BIN, Rollout, plant_of, rollout_of
 
 __all__ = ["FAR_TABLE_A", "R_BIN", "V_BIN", "far_table", "far_table_for", "measure_closing"]
 
-V_BIN = 0.5  # m/s, ground-speed bin width of the table
-R_BIN = 0.25  # rad/s, yaw-rate bin width of the table
+# the bins of the table: V_BIN (m/s) ground speed, R_BIN (rad/s) yaw rate (records.py)
 N_V, N_R = 8, 7  # bins: ground speed up to 4 m/s, |r| up to 1.75 rad/s
 
 #: Delta(v, r) (m) for Set A, Table I thrusters and InvariantParams() (rows: speed bins of
@@ -53,22 +53,24 @@ FAR_TABLE_A = np.array(
 
 @njit(cache=True)
 def _closing_samples(
-    n: int, i_v: int, j_r: int, seed: int, M: np.ndarray, M_inv: np.ndarray, D_l: np.ndarray,
-    d: np.ndarray, thr: np.ndarray, prm: np.ndarray, U_c_hat: float,
-) -> tuple[float, int]:  # fmt: skip
+    n: int, i_v: int, j_r: int, seed: int, roll: Rollout, U_c_hat: float
+) -> tuple[float, int]:
+    """(largest closing (m), rollouts missing T) of n sampled starts in the bin (i_v, j_r);
+    roll.obstacles (1, 3) is overwritten with each start's obstacle, roll.far is empty;
+    U_c_hat (m/s) bounds the current."""
     np.random.seed(seed)
-    far = np.empty((0, 0))
+    thr = roll.plant.thr
     cmd = np.zeros(4)
     V = np.empty((1, 2))
     z = np.empty(10)
-    obs = np.empty((1, 3))
+    obs = roll.obstacles
     worst = 0.0
     misses = 0
     for k in range(n):
         r_o = np.random.uniform(1.0, 30.0)
         c0 = np.random.uniform(5.0, 60.0)
         bearing = np.random.uniform(-math.pi, math.pi)
-        rho = r_o + prm[P_RHULL] + c0
+        rho = r_o + roll.r_hull + c0
         obs[0, 0], obs[0, 1], obs[0, 2] = 0.0, 0.0, r_o
         z[0], z[1] = rho * math.cos(bearing), rho * math.sin(bearing)
         inward = bearing + math.pi
@@ -76,12 +78,13 @@ def _closing_samples(
         aligned = family != 2
         psi = inward if family == 0 else np.random.uniform(-math.pi, math.pi)
         z[2] = psi
-        sp = np.random.uniform(i_v * 0.5, (i_v + 1) * 0.5)
+        sp = np.random.uniform(i_v * roll.v_bin, (i_v + 1) * roll.v_bin)
         dirv = inward if aligned else np.random.uniform(-math.pi, math.pi)
         vx, vy = sp * math.cos(dirv), sp * math.sin(dirv)
         c, s = math.cos(psi), math.sin(psi)
         z[3], z[4] = c * vx + s * vy, -s * vx + c * vy
-        z[5] = np.random.uniform(j_r * 0.25, (j_r + 1) * 0.25) * (1.0 if k % 2 == 0 else -1.0)
+        r_abs = np.random.uniform(j_r * roll.r_bin, (j_r + 1) * roll.r_bin)
+        z[5] = r_abs * (1.0 if k % 2 == 0 else -1.0)
         if family == 0:
             z[6], z[7] = thr[MU_MAX], thr[MU_MAX]
             z[8], z[9] = 0.0, 0.0
@@ -103,7 +106,7 @@ def _closing_samples(
             bc = np.random.uniform(-math.pi, math.pi)
             uc = U_c_hat * math.sqrt(np.random.uniform(0.0, 1.0))
         V[0, 0], V[0, 1] = uc * math.cos(bc), uc * math.sin(bc)
-        m = candidate_margin(z, cmd, 0, V, obs, M, M_inv, D_l, d, thr, prm, far, -math.inf)
+        m = candidate_margin(z, cmd, 0, V, roll, -math.inf)
         if m == -math.inf:
             misses += 1
             continue
@@ -122,16 +125,14 @@ def measure_closing(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(largest closing (m), rollouts missing the terminal set) per (speed, |r|) bin."""
     p = params if params is not None else InvariantParams()
-    prm = p.array(p.hull_radius(vessel.length, vessel.beam), dt)
-    M, M_inv, D_l, d = (np.ascontiguousarray(a, dtype=np.float64) for a in vessel.arrays())
-    thr = np.ascontiguousarray(thrusters.array(), dtype=np.float64)
+    obs = np.empty((1, 3))  # each sampled start's obstacle (written by _closing_samples)
+    r_hull = p.hull_radius(vessel.length, vessel.beam)
+    roll = rollout_of(plant_of(vessel, thrusters), obs, np.empty((0, 0)), p, r_hull, dt)
     worst = np.zeros((N_V, N_R))
     misses = np.zeros((N_V, N_R), dtype=np.int64)
     for i in range(N_V):
         for j in range(N_R):
-            w, k = _closing_samples(
-                n_per_bin, i, j, seed + 1000 * i + j, M, M_inv, D_l, d, thr, prm, p.U_c_hat
-            )
+            w, k = _closing_samples(n_per_bin, i, j, seed + 1000 * i + j, roll, p.U_c_hat)
             worst[i, j], misses[i, j] = w, k
     return worst, misses
 

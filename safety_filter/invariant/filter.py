@@ -23,6 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from asv_gym.core import Plant
 from asv_gym.params import ThrusterParams, VesselParams
 from safety_filter.errors import CommandError, ParameterError, StateError
 from safety_filter.invariant.backup import backup_command
@@ -48,6 +49,7 @@ from safety_filter.invariant.decide import (
 )
 from safety_filter.invariant.farfield import far_table_for
 from safety_filter.invariant.params import InvariantParams, current_cover
+from safety_filter.invariant.records import Decision, new_core, plant_of, rollout_of
 
 __all__ = ["A_BAR", "R_DOT_BAR", "InvariantFilter"]
 
@@ -71,22 +73,60 @@ class InvariantFilter:
             raise ParameterError(f"obstacle radii must be > 0 m, got {obs[:, 2].tolist()}")
         if not (math.isfinite(dt) and dt > 0.0):
             raise ParameterError(f"dt must be finite and > 0 s, got {dt!r}")
-        self.obstacles = obs
-        self.dt = float(dt)
-        self.M, self.M_inv, self.D_l, self.d = (
-            np.ascontiguousarray(a, dtype=np.float64) for a in vessel.arrays()
+        p = self.params
+        r_hull = p.hull_radius(vessel.length, vessel.beam)
+        far = far_table_for(vessel, thrusters, p, float(dt))
+        #: what every rollout reads (the plant, obstacles, far-field table, backup settings)
+        self.rollout = rollout_of(plant_of(vessel, thrusters), obs, far, p, r_hull, float(dt))
+        #: what a decision adds (hold, cover of the current disc, blends, gap)
+        self.decision = Decision(
+            n_hold=p.hold,
+            covers=current_cover(p),
+            blends=np.array(p.blends, dtype=np.float64),
+            slide_force=float(p.slide_force),
+            delta_gap=float(p.delta_gap),
         )
-        self.thr = np.ascontiguousarray(thrusters.array(), dtype=np.float64)
-        self.r_hull = self.params.hull_radius(vessel.length, vessel.beam)
-        self.prm = self.params.array(self.r_hull, self.dt)
-        self.covers = current_cover(self.params)
-        self.far = far_table_for(vessel, thrusters, self.params, self.dt)
         self._cmd = np.empty(4)
         self._out = np.empty(4)
-        self._blends = np.array(self.params.blends, dtype=np.float64)
         #: samples between two decisions (<= hold: a rejected decision continues the plan)
-        self.decide_every = self.params.decide_period()
+        self.decide_every = p.decide_period()
+        # the committed plan: _held for _st[0] more samples, then pi_b; _st[1]: samples
+        # until the next decision; _order: the cover's order for the compiled check
+        self._st = np.zeros(2, dtype=np.int64)
+        self._held = np.zeros(4)
+        self._order = np.arange(self.covers.shape[0], dtype=np.int64)
+        self._core = new_core(self.rollout, self.decision, self._st, self._held, self._order)
         self.reset()
+
+    @property
+    def plant(self) -> Plant:
+        """The plant record (M, M_inv, D_l, d, thruster array) the rollouts simulate."""
+        return self.rollout.plant
+
+    @property
+    def thr(self) -> np.ndarray:
+        """The thruster array (:meth:`asv_gym.params.ThrusterParams.array`)."""
+        return self.rollout.plant.thr
+
+    @property
+    def obstacles(self) -> np.ndarray:
+        """(n, 3) obstacle rows: x_N (m), y_E (m), radius (m)."""
+        return self.rollout.obstacles
+
+    @property
+    def dt(self) -> float:
+        """Sample time (s)."""
+        return self.rollout.dt
+
+    @property
+    def r_hull(self) -> float:
+        """Hull footprint radius R_hull (m)."""
+        return self.rollout.r_hull
+
+    @property
+    def covers(self) -> np.ndarray:
+        """(K, 2) NED currents (m/s) of the cover of the current disc."""
+        return self.decision.covers
 
     # ----------------------------------------------------------------- the safe set S
     def _covers_for(self, V_c: np.ndarray | None) -> np.ndarray:
@@ -99,10 +139,7 @@ class InvariantFilter:
         """Robust margin of S at z (m); for one current V_c if given (no delta_gap then)."""
         z = self._state(z)
         gap = self.params.delta_gap if V_c is None else 0.0
-        m = candidate_margin(
-            z, self._cmd, 0, self._covers_for(V_c), self.obstacles, self.M, self.M_inv,
-            self.D_l, self.d, self.thr, self.prm, self.far, -math.inf,
-        )  # fmt: skip
+        m = candidate_margin(z, self._cmd, 0, self._covers_for(V_c), self.rollout, -math.inf)
         return m - gap
 
     def contains(self, z: np.ndarray, V_c: np.ndarray | None = None) -> bool:
@@ -111,15 +148,14 @@ class InvariantFilter:
 
     def clearance(self, z: np.ndarray) -> float:
         """Hull clearance (m) at z: min_j |p - c_j| - r_j - R_hull."""
-        return float(hull_clearance(self._state(z), self.obstacles, self.r_hull))
+        roll = self.rollout
+        return float(hull_clearance(self._state(z), roll.obstacles, roll.r_hull))
 
     # ----------------------------------------------------------------- the shield
     def reset(self) -> None:
         """Start a new run: the next call of :meth:`command` decides."""
-        # the committed plan: self._held for _st[0] more samples, then pi_b; _st[1]: samples
-        # until the next decision
-        self._st = np.zeros(2, dtype=np.int64)
-        self._held = np.zeros(4)
+        self._st[:] = 0  # the plan: pi_b, and the next sample decides
+        self._held[:] = 0.0
         self.blend = 0.0
         self.refined = False
         self.modified = False  # the command held is not the decision sample's raw nominal
@@ -128,7 +164,7 @@ class InvariantFilter:
         self.rejections = 0
         self.code = BACKUP  # the last decision's outcome (safety_filter.invariant.decide)
         self.sample_code = S_BACKUP  # the last sample's: S_FAR, S_HELD or S_BACKUP
-        self._order: np.ndarray | None = None  # the cover's order for the compiled check
+        self._ordered = False  # the cover's order is set at the first decision
 
     @property
     def in_backup(self) -> bool:
@@ -138,7 +174,7 @@ class InvariantFilter:
     def far_certificate(self, z: np.ndarray, n_hold: int) -> float:
         """Lower bound (m) of every candidate's value at z from the far field alone (I2),
         or -inf (:func:`safety_filter.invariant.check.far_certificate`)."""
-        return far_certificate(z, n_hold, self.obstacles, self.far, self.prm)
+        return far_certificate(z, n_hold, self.rollout)
 
     def verify(self, z: np.ndarray, cmd: np.ndarray, n_hold: int) -> float:
         """Clearance margin (m) of "hold cmd for n_hold samples, then backup" over the cover."""
@@ -146,11 +182,8 @@ class InvariantFilter:
         g = self.far_certificate(z, n_hold)
         if g >= self.params.far_exit + gap:
             return g - gap
-        m = candidate_margin(
-            z, cmd, n_hold, self.covers, self.obstacles, self.M, self.M_inv, self.D_l, self.d,
-            self.thr, self.prm, self.far, self.params.delta_gap,
-        )  # fmt: skip
-        return m - self.params.delta_gap
+        m = candidate_margin(z, cmd, n_hold, self.covers, self.rollout, gap)
+        return m - gap
 
     def command(
         self,
@@ -175,10 +208,7 @@ class InvariantFilter:
         zz = np.ascontiguousarray(zz[:10])
         u = np.ascontiguousarray(u)
         out = np.empty(4)
-        code = sample(
-            zz, u, self._st, self._held, p.delta_gap, p.far_exit, self.obstacles, self.thr,
-            self.prm, self.far, out,
-        )  # fmt: skip
+        code = sample(zz, u, self._core, out)
         if code == S_FAR:
             # far field: any command for one sample ends in T_far (I2), so this sample's
             # nominal is applied as it is and the next sample decides afresh
@@ -189,10 +219,10 @@ class InvariantFilter:
             self._decide(zz, u, refine)
             self._st[1] = self.decide_every - 1
             if self.code != BACKUP:  # the new plan: the accepted command for hold samples
-                self._held = self._out.copy()
+                self._held[:] = self._out
                 self._st[0] = p.hold
             # else the plan committed before continues (its held command, then pi_b)
-            code = follow_plan(zz, self._st, self._held, self.obstacles, self.thr, self.prm, out)
+            code = follow_plan(zz, self._core, out)
         elif code == S_BAD:
             if not np.isfinite(zz).all():
                 raise StateError(f"state must be a finite array of >= 10 entries, got {z!r}")
@@ -213,15 +243,10 @@ class InvariantFilter:
                 raise CommandError(f"refine must return a finite (4,) command, got {q!r}")
             self.refined = bool(np.abs(q - u).max() > 1e-9)
             u = np.ascontiguousarray(q)
-        if self._order is None:
-            self._order = self._initial_order(z)
-        p = self.params
-        code = decide(
-            z, u, p.hold, self.covers, self._order, self._blends, p.slide_force, p.delta_gap,
-            p.far_exit, self.obstacles, self.M, self.M_inv, self.D_l, self.d, self.thr,
-            self.prm, self.far, self._out,
-        )  # fmt: skip
-        self._note(code)
+        if not self._ordered:
+            self._order[:] = self._initial_order(z)
+            self._ordered = True
+        self._note(decide(z, u, self._core, self._out))
 
     def _note(self, code: int) -> None:
         """The bookkeeping of one decision's outcome (one place for the compiled decision
@@ -251,7 +276,8 @@ class InvariantFilter:
             if self.verify(z, t, n) >= 0.0:
                 return code, t
         b = np.empty(4)
-        backup_command(z, self.obstacles, self.thr, p.k_r, p.yaw_share, b)
+        roll = self.rollout
+        backup_command(z, roll.obstacles, roll.plant.thr, roll.k_r, roll.yaw_share, b)
         c = np.empty(4)
         for i, lam in enumerate(p.blends):
             blend(t, b, lam, c)

@@ -88,14 +88,6 @@ class InvariantParams:
         """R_hull (m): the given value or half the diagonal of the length x beam box."""
         return self.r_hull if self.r_hull is not None else 0.5 * math.hypot(length, beam)
 
-    def array(self, r_hull: float, dt: float) -> np.ndarray:
-        """The packed vector the kernels read (layout: safety_filter.invariant.check.P_*)."""
-        n_max = math.ceil(self.horizon / dt)
-        return np.array(
-            [r_hull, self.k_r, self.r_T, self.mu_T, math.cos(self.angle_T), self.v_T, n_max, dt,
-             0.5, 0.25, self.far_exit, self.yaw_share]
-        )  # fmt: skip
-
 
 def current_cover(p: InvariantParams) -> np.ndarray:
     """(K, 2) NED currents (m/s): n_outer on the rim, n_inner at half radius, and 0."""

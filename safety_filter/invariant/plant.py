@@ -16,22 +16,37 @@ of :mod:`asv_gym.state`).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from asv_gym.core import Plant
 from asv_gym.model import wrap_angle
 from asv_gym.params import ALPHA_RATE, DEADBAND, L_X, L_Y, MU_MAX, MU_MIN, MU_RATE
 
-__all__ = ["plant_step"]
+__all__ = ["Rates", "plant_step"]
+
+
+class Rates(NamedTuple):
+    """(eta_dot, nu_dot) of (13a)-(13b) at one state (SI units)."""
+
+    x_dot: float  # m/s, north
+    y_dot: float  # m/s, east
+    psi_dot: float  # rad/s
+    u_dot: float  # m/s^2
+    v_dot: float  # m/s^2
+    r_dot: float  # rad/s^2
 
 
 @njit(cache=True, inline="always")
-def _deriv(
-    psi: float, u: float, v: float, r: float, t0: float, t1: float, t2: float,
-    V0: float, V1: float, M: np.ndarray, Mi: np.ndarray, Dl: np.ndarray, d: np.ndarray,
-) -> tuple[float, float, float, float, float, float]:  # fmt: skip
-    """(eta_dot, nu_dot) of (13a)-(13b) with tau = (t0, t1, t2) held; as asv_gym.model."""
+def _deriv(psi: float, u: float, v: float, r: float, tau: tuple, V_c: tuple, plant: Plant) -> Rates:
+    """(eta_dot, nu_dot) of (13a)-(13b) at (psi, u, v, r) (rad, m/s, m/s, rad/s) with the
+    force tau = (t0, t1, t2) (N, N, N m) held and the current V_c = (V0, V1) (m/s, NED); the
+    arithmetic of asv_gym.model."""
+    t0, t1, t2 = tau
+    V0, V1 = V_c
+    M, Mi, Dl, d = plant.M, plant.M_inv, plant.D_l, plant.d
     c, s = math.cos(psi), math.sin(psi)
     e0 = c * u - s * v
     e1 = s * u + c * v
@@ -55,22 +70,14 @@ def _deriv(
     n0 = r * v_c + Mi[0, 0] * f0 + Mi[0, 1] * f1 + Mi[0, 2] * f2
     n1 = -r * u_c + Mi[1, 0] * f0 + Mi[1, 1] * f1 + Mi[1, 2] * f2
     n2 = Mi[2, 0] * f0 + Mi[2, 1] * f1 + Mi[2, 2] * f2
-    return e0, e1, r, n0, n1, n2
+    return Rates(e0, e1, r, n0, n1, n2)
 
 
 @njit(cache=True)
-def plant_step(
-    z: np.ndarray,
-    cmd: np.ndarray,
-    V_c: np.ndarray,
-    dt: float,
-    M: np.ndarray,
-    M_inv: np.ndarray,
-    D_l: np.ndarray,
-    d: np.ndarray,
-    thr: np.ndarray,
-) -> None:
-    """Advance z (10,) by one sample dt in place under cmd = (mu1, mu2, alpha1, alpha2)."""
+def plant_step(z: np.ndarray, cmd: np.ndarray, V_c: np.ndarray, dt: float, plant: Plant) -> None:
+    """Advance z (10,) by one sample dt (s) in place under cmd = (mu1, mu2, alpha1, alpha2)
+    and the current V_c (2,) (m/s, NED)."""
+    thr = plant.thr
     mu_min, mu_max, mu_rate, alpha_rate, db = (
         thr[MU_MIN],
         thr[MU_MAX],
@@ -88,32 +95,32 @@ def plant_step(
         m = min(max(z[6 + i] + step, mu_min), mu_max)
         da = wrap_angle(cmd[2 + i] - z[8 + i])
         da = min(max(da, -dal_max), dal_max)
-        a = wrap_angle(z[8 + i] + da)
+        al = wrap_angle(z[8 + i] + da)
         z[6 + i] = m
-        z[8 + i] = a
+        z[8 + i] = al
         f = m if abs(m) >= db else 0.0
-        ca, sa = math.cos(a), math.sin(a)
+        ca, sa = math.cos(al), math.sin(al)
         t0 += ca * f
         t1 += sa * f
         t2 += (-thr[L_Y + i] * ca + thr[L_X + i] * sa) * f
-    V0, V1 = V_c[0], V_c[1]
+    tau = (t0, t1, t2)
+    V = (V_c[0], V_c[1])
     x0, x1, x2, x3, x4, x5 = z[0], z[1], z[2], z[3], z[4], z[5]
-    a0, a1, a2, a3, a4, a5 = _deriv(x2, x3, x4, x5, t0, t1, t2, V0, V1, M, M_inv, D_l, d)
+    a = _deriv(x2, x3, x4, x5, tau, V, plant)  # the RK4 stages k1 ... k4
     h = 0.5 * dt
-    b0, b1, b2, b3, b4, b5 = _deriv(
-        x2 + h * a2, x3 + h * a3, x4 + h * a4, x5 + h * a5, t0, t1, t2, V0, V1, M, M_inv, D_l, d
+    b = _deriv(
+        x2 + h * a.psi_dot, x3 + h * a.u_dot, x4 + h * a.v_dot, x5 + h * a.r_dot, tau, V, plant
     )
-    c0, c1, c2, c3, c4, c5 = _deriv(
-        x2 + h * b2, x3 + h * b3, x4 + h * b4, x5 + h * b5, t0, t1, t2, V0, V1, M, M_inv, D_l, d
+    c = _deriv(
+        x2 + h * b.psi_dot, x3 + h * b.u_dot, x4 + h * b.v_dot, x5 + h * b.r_dot, tau, V, plant
     )
-    g0, g1, g2, g3, g4, g5 = _deriv(
-        x2 + dt * c2, x3 + dt * c3, x4 + dt * c4, x5 + dt * c5,
-        t0, t1, t2, V0, V1, M, M_inv, D_l, d,
-    )  # fmt: skip
+    g = _deriv(
+        x2 + dt * c.psi_dot, x3 + dt * c.u_dot, x4 + dt * c.v_dot, x5 + dt * c.r_dot, tau, V, plant
+    )
     w = dt / 6.0
-    z[0] = x0 + w * (a0 + 2.0 * b0 + 2.0 * c0 + g0)
-    z[1] = x1 + w * (a1 + 2.0 * b1 + 2.0 * c1 + g1)
-    z[2] = wrap_angle(x2 + w * (a2 + 2.0 * b2 + 2.0 * c2 + g2))
-    z[3] = x3 + w * (a3 + 2.0 * b3 + 2.0 * c3 + g3)
-    z[4] = x4 + w * (a4 + 2.0 * b4 + 2.0 * c4 + g4)
-    z[5] = x5 + w * (a5 + 2.0 * b5 + 2.0 * c5 + g5)
+    z[0] = x0 + w * (a.x_dot + 2.0 * b.x_dot + 2.0 * c.x_dot + g.x_dot)
+    z[1] = x1 + w * (a.y_dot + 2.0 * b.y_dot + 2.0 * c.y_dot + g.y_dot)
+    z[2] = wrap_angle(x2 + w * (a.psi_dot + 2.0 * b.psi_dot + 2.0 * c.psi_dot + g.psi_dot))
+    z[3] = x3 + w * (a.u_dot + 2.0 * b.u_dot + 2.0 * c.u_dot + g.u_dot)
+    z[4] = x4 + w * (a.v_dot + 2.0 * b.v_dot + 2.0 * c.v_dot + g.v_dot)
+    z[5] = x5 + w * (a.r_dot + 2.0 * b.r_dot + 2.0 * c.r_dot + g.r_dot)
