@@ -34,7 +34,7 @@ from safety_filter.invariant.records import Decision, InvariantCore, Rollout, Sc
 
 __all__ = [
     "BACKUP", "FAR", "S_BACKUP", "S_BAD", "S_DECIDE", "S_FAR", "S_HELD", "blend", "decide",
-    "follow_plan", "sample", "tangential",
+    "decide_sample", "follow_plan", "sample", "tangential",
 ]  # fmt: skip
 
 #: code of :func:`decide` when no candidate passed: the backup pi_b runs
@@ -114,6 +114,25 @@ def decide(z: np.ndarray, u: np.ndarray, core: InvariantCore, out: np.ndarray) -
     for k in range(4):
         out[k] = b[k]
     return BACKUP
+
+
+@njit(cache=True)
+def decide_sample(
+    z: np.ndarray, u: np.ndarray, core: InvariantCore, cand: np.ndarray, out: np.ndarray
+) -> tuple[int, int]:
+    """The sample of a decision: :func:`decide` (its command into cand (4,)), the plan it
+    commits (accepted: cand for ``n_hold`` samples; rejected: the plan committed before
+    continues, its held command, then pi_b; the next decision in ``decide_every`` samples)
+    and the plan's command at z into out (4,). Returns (decision code, S_HELD or S_BACKUP)."""
+    code = decide(z, u, core, cand)
+    st = core.plan
+    st[1] = core.dec.decide_every - 1
+    if code != BACKUP:
+        held = core.held
+        for k in range(4):
+            held[k] = cand[k]
+        st[0] = core.dec.n_hold
+    return code, follow_plan(z, core, out)
 
 
 @njit(cache=True, inline="always")

@@ -42,8 +42,7 @@ from safety_filter.invariant.decide import (
     S_DECIDE,
     S_FAR,
     blend,
-    decide,
-    follow_plan,
+    decide_sample,
     sample,
     tangential,
 )
@@ -85,11 +84,10 @@ class InvariantFilter:
             blends=np.array(p.blends, dtype=np.float64),
             slide_force=float(p.slide_force),
             delta_gap=float(p.delta_gap),
+            decide_every=p.decide_period(),
         )
         self._cmd = np.empty(4)
         self._out = np.empty(4)
-        #: samples between two decisions (<= hold: a rejected decision continues the plan)
-        self.decide_every = p.decide_period()
         # the committed plan: _held for _st[0] more samples, then pi_b; _st[1]: samples
         # until the next decision; _order: the cover's order for the compiled check
         self._st = np.zeros(2, dtype=np.int64)
@@ -122,6 +120,11 @@ class InvariantFilter:
     def r_hull(self) -> float:
         """Hull footprint radius R_hull (m)."""
         return self.rollout.r_hull
+
+    @property
+    def decide_every(self) -> int:
+        """Samples between two decisions (<= hold: a rejected decision continues the plan)."""
+        return self.decision.decide_every
 
     @property
     def covers(self) -> np.ndarray:
@@ -198,7 +201,6 @@ class InvariantFilter:
         passes the ``refine`` barrier of :class:`InvariantParams`). Its output is verified
         like any other candidate, so it shapes tracking, never the guarantee.
         """
-        p = self.params
         zz = np.asarray(z, dtype=np.float64)
         u = np.asarray(nominal, dtype=np.float64)
         if zz.ndim != 1 or zz.shape[0] < 10:
@@ -216,13 +218,7 @@ class InvariantFilter:
             self.blend, self.refined, self.modified = 1.0, False, False
         elif code == S_DECIDE:
             self.decisions += 1
-            self._decide(zz, u, refine)
-            self._st[1] = self.decide_every - 1
-            if self.code != BACKUP:  # the new plan: the accepted command for hold samples
-                self._held[:] = self._out
-                self._st[0] = p.hold
-            # else the plan committed before continues (its held command, then pi_b)
-            code = follow_plan(zz, self._core, out)
+            code = self._decide(zz, u, refine, out)
         elif code == S_BAD:
             if not np.isfinite(zz).all():
                 raise StateError(f"state must be a finite array of >= 10 entries, got {z!r}")
@@ -231,11 +227,15 @@ class InvariantFilter:
         return out
 
     def _decide(
-        self, z: np.ndarray, u: np.ndarray, refine: Callable[[np.ndarray], np.ndarray] | None
-    ) -> None:
-        """Refine the nominal (if ``refine`` is given), then accept the first verified of the
-        candidate chain (:func:`safety_filter.invariant.decide.decide`, one compiled call),
-        else run the backup."""
+        self,
+        z: np.ndarray,
+        u: np.ndarray,
+        refine: Callable[[np.ndarray], np.ndarray] | None,
+        out: np.ndarray,
+    ) -> int:
+        """Refine the nominal (if ``refine`` is given), then decide, commit the plan and write
+        its command into out (:func:`safety_filter.invariant.decide.decide_sample`, one
+        compiled call); the sample's code (S_HELD or S_BACKUP)."""
         self.refined = False
         if refine is not None:
             q = np.asarray(refine(u), dtype=np.float64)
@@ -246,7 +246,9 @@ class InvariantFilter:
         if not self._ordered:
             self._order[:] = self._initial_order(z)
             self._ordered = True
-        self._note(decide(z, u, self._core, self._out))
+        code, sample_code = decide_sample(z, u, self._core, self._out, out)
+        self._note(code)
+        return sample_code
 
     def _note(self, code: int) -> None:
         """The bookkeeping of one decision's outcome (one place for the compiled decision

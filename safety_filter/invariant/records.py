@@ -6,7 +6,7 @@
   obstacles, the far-field table (A-F) with its bins, and the backup's and terminal set's
   settings (:class:`~safety_filter.invariant.params.InvariantParams`, in SI units);
 - :class:`Decision`: what a decision adds: the hold, the cover of the current disc, the
-  blends, the slide force and the clearance gap delta_gap;
+  blends, the slide force, the clearance gap delta_gap and the decision period;
 - :class:`Scratch`: the two work arrays one rollout writes;
 - :class:`InvariantCore` (a numba structref, one pointer across the Python-numba boundary,
   as :class:`asv_gym.core.EnvCore`): the two records and the shield's mutable plan
@@ -75,6 +75,7 @@ class Decision(NamedTuple):
     blends: np.ndarray  # (B,) nominal weights of the blended candidates
     slide_force: float  # N, least force of the tangential candidate
     delta_gap: float  # m, clearance kept for currents between cover points
+    decide_every: int  # samples between two decisions (InvariantParams.decide_period)
 
 
 class Scratch(NamedTuple):
