@@ -102,6 +102,16 @@ class InvariantFilter:
         return self.rollout.plant
 
     @property
+    def M(self) -> np.ndarray:
+        """(3, 3) inertia matrix of the plant the rollouts simulate (the shield's model)."""
+        return self.rollout.plant.M
+
+    @property
+    def far(self) -> np.ndarray:
+        """The far-field table Delta (m) in use, (0, 0) for none (A-F)."""
+        return self.rollout.far
+
+    @property
     def thr(self) -> np.ndarray:
         """The thruster array (:meth:`asv_gym.params.ThrusterParams.array`)."""
         return self.rollout.plant.thr
