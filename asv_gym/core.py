@@ -17,6 +17,9 @@ numba structref: one pointer to unbox, where the same fields as separate argumen
 60 % more per call, and NamedTuples at the boundary twice as much). The records inside are
 NamedTuples, free to pass between kernels. :func:`new_core` builds one (compiled and
 cached, so a new process does not recompile the structref's constructor).
+
+:class:`PlantCore` holds a Plant and a Reference alone, for Python loops that step the plant
+without an env (:func:`asv_gym.state.step_plant_core`); :func:`new_plant_core` builds one.
 """
 
 from __future__ import annotations
@@ -41,8 +44,10 @@ __all__ = [
     "EnvConfig",
     "EnvCore",
     "Plant",
+    "PlantCore",
     "Reference",
     "new_core",
+    "new_plant_core",
 ]
 
 #: indices of EnvBuffers.aux: theta_p (m), reward, d_min (m), cross-track distance (m),
@@ -117,3 +122,26 @@ def _new_core(plant, ref, cfg, buf):
 def new_core(plant: Plant, ref: Reference, cfg: EnvConfig, buf: EnvBuffers) -> EnvCore:
     """The EnvCore of these records (the arrays are shared, not copied)."""
     return _new_core(plant, ref, cfg, buf)
+
+
+@structref.register
+class PlantCoreType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(t)) for name, t in fields)
+
+
+class PlantCore(structref.StructRefProxy):
+    """plant, ref: the records of the physics step alone (see the module docstring)."""
+
+
+structref.define_proxy(PlantCore, PlantCoreType, ["plant", "ref"])
+
+
+@njit(cache=True)
+def _new_plant_core(plant, ref):
+    return PlantCore(plant, ref)
+
+
+def new_plant_core(plant: Plant, ref: Reference) -> PlantCore:
+    """The PlantCore of these records (the arrays are shared, not copied)."""
+    return _new_plant_core(plant, ref)

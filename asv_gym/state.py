@@ -13,7 +13,10 @@ s[10:13]     ref      theta (m), u_d (m/s), u_d_dot (m/s^2)
 ===========  =======  ===============================================
 
 :func:`step_plant` advances it by one sample T in place: thrusters (rate and magnitude
-limits), plant RK4 with the produced tau held, then the reference (37)-(38).
+limits), plant RK4 with the produced tau held, then the reference (37)-(38). A Python loop
+that steps the plant without an env calls :func:`step_plant_core` on a
+:class:`asv_gym.core.PlantCore` built once (one pointer to unbox; the Plant and Reference
+NamedTuples cost more at the Python-numba boundary than the step itself).
 """
 
 from __future__ import annotations
@@ -23,17 +26,23 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from asv_gym.core import Plant, Reference
+from asv_gym.core import Plant, PlantCore, Reference, new_plant_core
 from asv_gym.integrator import rk4_step
 from asv_gym.model import tau_thrusters
 from asv_gym.path import reference, reference_step
 from asv_gym.thrusters import thruster_step
 
 __all__ = [
-    "ALPHA", "ETA", "MU", "NU", "REF", "STATE_SIZE", "PlantState", "physics_step", "step_plant",
+    "ALPHA", "ETA", "ETA_NU", "MU", "NU", "PLANT", "PSI", "REF", "STATE_SIZE", "THETA", "U_D",
+    "U_D_DOT", "PlantState", "physics_step", "step_plant",
+    "step_plant_core",
 ]  # fmt: skip
 
 ETA, NU, MU, ALPHA, REF = slice(0, 3), slice(3, 6), slice(6, 8), slice(8, 10), slice(10, 13)
+#: eta and nu together (the rigid-body state of (13)); the plant's part (eta, nu, mu, alpha)
+ETA_NU, PLANT = slice(0, 6), slice(0, 10)
+#: single entries: the heading psi (rad) of eta; theta (m), u_d (m/s), u_d_dot (m/s^2) of ref
+PSI, THETA, U_D, U_D_DOT = 2, 10, 11, 12
 STATE_SIZE = 13
 
 
@@ -60,8 +69,8 @@ class PlantState(NamedTuple):
         """The snapshot at time t (s) of the state vector s with the reference rows eta_d
         and the produced force tau (copies)."""
         return cls(
-            t, s[ETA].copy(), s[NU].copy(), s[6:8].copy(), s[8:10].copy(),
-            float(s[10]), float(s[11]), float(s[12]), eta_d.copy(), tau.copy(),
+            t, s[ETA].copy(), s[NU].copy(), s[MU].copy(), s[ALPHA].copy(),
+            float(s[THETA]), float(s[U_D]), float(s[U_D_DOT]), eta_d.copy(), tau.copy(),
         )  # fmt: skip
 
 
@@ -81,17 +90,35 @@ def step_plant(
     Writes the new reference rows into ``eta_d`` and the produced force into ``tau``.
     """
     thr = plant.thr
-    mu, alpha = thruster_step(s[6:8], s[8:10], cmd[0:2], cmd[2:4], thr, dt)
-    s[6:8] = mu
-    s[8:10] = alpha
+    mu, alpha = thruster_step(s[MU], s[ALPHA], cmd[0:2], cmd[2:4], thr, dt)
+    s[MU] = mu
+    s[ALPHA] = alpha
     tau[:] = tau_thrusters(thr, mu, alpha)
-    s[0:6] = rk4_step(s[0:6], tau, V_c, dt, plant.M, plant.M_inv, plant.D_l, plant.d)
-    s[10:13] = reference_step(ref.breaks, ref.coef, s[10:13], ref.spd, dt)
-    eta_d[:, :] = reference(ref.breaks, ref.coef, s[10:13])
+    s[ETA_NU] = rk4_step(s[ETA_NU], tau, V_c, dt, plant.M, plant.M_inv, plant.D_l, plant.d)
+    s[REF] = reference_step(ref.breaks, ref.coef, s[REF], ref.spd, dt)
+    eta_d[:, :] = reference(ref.breaks, ref.coef, s[REF])
 
 
 @njit(cache=True)
-def physics_step(s, cmd, V_c, dt, M, M_inv, D_l, d, thr, breaks, coef, spd, eta_d, tau):
-    """:func:`step_plant` on the records' fields (for callers that hold the arrays)."""
-    step_plant(Plant(M, M_inv, D_l, d, thr), Reference(breaks, coef, spd), V_c, dt, s, cmd,
-               eta_d, tau)  # fmt: skip
+def step_plant_core(
+    core: PlantCore,
+    V_c: np.ndarray,
+    dt: float,
+    s: np.ndarray,
+    cmd: np.ndarray,
+    eta_d: np.ndarray,
+    tau: np.ndarray,
+) -> None:
+    """:func:`step_plant` on the records of ``core`` (for Python loops without an env)."""
+    step_plant(core.plant, core.ref, V_c, dt, s, cmd, eta_d, tau)
+
+
+def physics_step(
+    s: np.ndarray, cmd: np.ndarray, V_c: np.ndarray, dt: float, M: np.ndarray,
+    M_inv: np.ndarray, D_l: np.ndarray, d: np.ndarray, thr: np.ndarray, breaks: np.ndarray,
+    coef: np.ndarray, spd: np.ndarray, eta_d: np.ndarray, tau: np.ndarray,
+) -> None:  # fmt: skip
+    """:func:`step_plant` on the records' fields, built anew on every call (slow: a loop
+    builds a :class:`PlantCore` once and calls :func:`step_plant_core`)."""
+    core = new_plant_core(Plant(M, M_inv, D_l, d, thr), Reference(breaks, coef, spd))
+    step_plant_core(core, V_c, dt, s, cmd, eta_d, tau)

@@ -59,6 +59,10 @@ from asv_gym.vector_kernel import (
     RES_STOP,
     RES_SUBSTEPS,
     RES_TERMINATION,
+    BatchRows,
+    Gathered,
+    ShieldRows,
+    new_batch,
     plain_batch,
     shield_batch,
 )
@@ -201,6 +205,7 @@ class ASVFerryVectorEnv(VectorEnv):
         #: a layer above (train.vec_env) sets them
         self._lam = 0.0
         self.shield_report = True
+        self._rows = BatchRows(self._acts, self._clocks, self._tallies, self._res)
         self._layout()
         for i in range(n):
             self._bind(i)
@@ -209,7 +214,8 @@ class ASVFerryVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ batch plumbing
     def _layout(self) -> None:
         """The batch arrays of the per-obstacle quantities: (N, n) when every env has n
-        obstacles, else (N, 0) and the rows are gathered in Python (object arrays)."""
+        obstacles, else (N, 0) and the rows are gathered in Python (object arrays); and the
+        kernels' record of all batch arrays (built here, once per layout)."""
         counts = {b.obstacles.shape[0] for b in self.base_envs}
         self._n_obs = counts.pop() if len(counts) == 1 else -1
         width = max(self._n_obs, 0)
@@ -217,6 +223,14 @@ class ASVFerryVectorEnv(VectorEnv):
         self._dist = np.zeros((n, width))
         self._h = np.zeros((n, width))
         self._binding = np.zeros((n, width), dtype=np.int64)
+        out = Gathered(self._obs, self._s, self._eta_d, self._dist)
+        shield = (
+            ShieldRows(self._a, self._cmd, self._act, self._pens, self._h, self._binding,
+                       self._counts)
+            if self.shields
+            else None
+        )  # fmt: skip
+        self._batch = new_batch(self._envs, self._filts, self._rows, out, shield)
 
     def _bind(self, i: int) -> None:
         """Point row i at env i's records (after its construction or a reset)."""
@@ -230,13 +244,9 @@ class ASVFerryVectorEnv(VectorEnv):
     def _kernel(self, run: np.ndarray, gather: np.ndarray) -> None:
         """The one compiled call: env i runs run[i] substeps; rows in gather are copied."""
         if self.shields:
-            shield_batch(self._acts, self._envs, self._filts, run, self._clocks, self._tallies,
-                         self._res, gather, self._obs, self._s, self._eta_d, self._dist,
-                         self._a, self._cmd, self._act, self._h, self._binding,
-                         self._counts, self._lam, self._pens)  # fmt: skip
+            shield_batch(self._batch, run, gather, self._lam)
         else:
-            plain_batch(self._acts, self._envs, run, self._clocks, self._tallies, self._res,
-                        gather, self._obs, self._s, self._eta_d, self._dist)  # fmt: skip
+            plain_batch(self._batch, run, gather)
 
     def _gather_rows(self, mask: np.ndarray) -> None:
         self._run[:] = 0

@@ -9,11 +9,22 @@ books the filter's counters) and per-substep bookkeeping (the clock, ActionRepea
 the tally) as one env under ``ActionRepeat(Shield(env), k)``. Nothing of the physics, the
 filter or the bookkeeping is written here; the kernels only route the batch's rows and copy
 each env's buffers into the batch arrays (``gather``) for the batched observation and info.
+
+The kernels take one record, :class:`BatchCore` (a numba structref, one pointer to unbox like
+:class:`asv_gym.core.EnvCore`), built once by the vector env and rebuilt only when its batch
+arrays are reallocated: the env records and the batch arrays, grouped as :class:`BatchRows`
+(the decision loop's per-env rows), :class:`Gathered` (the rows copied from each env's
+buffers) and, shielded, :class:`ShieldRows` (the shield's rows of each env's last substep).
 """
 
 from __future__ import annotations
 
-from numba import njit
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, types
+from numba.experimental import structref
+from numba.typed import List
 
 from safety_filter.qp_arrays import buffer_views
 from safety_filter.repeat import plain_decision, shield_decision
@@ -24,6 +35,11 @@ __all__ = [
     "RES_STOP",
     "RES_SUBSTEPS",
     "RES_TERMINATION",
+    "BatchCore",
+    "BatchRows",
+    "Gathered",
+    "ShieldRows",
+    "new_batch",
     "plain_batch",
     "shield_batch",
 ]
@@ -35,22 +51,82 @@ RES_SUBSTEPS, RES_STOP, RES_TERMINATION, RES_CODE = 0, 1, 2, 3
 RES_SIZE = 4
 
 
+class BatchRows(NamedTuple):
+    """The per-env rows the decision loop reads and writes (row i: env i)."""
+
+    actions: np.ndarray  # (N, 4) the decision's action of each env
+    clocks: np.ndarray  # (N, 4) int64, safety_filter.repeat's clock (C_STEP ...)
+    tallies: np.ndarray  # (N, TALLY_SIZE) safety_filter.repeat's tally (T_REWARD ...)
+    res: np.ndarray  # (N, RES_SIZE) int64, the results RES_SUBSTEPS ... of the decision
+
+
+class Gathered(NamedTuple):
+    """The rows copied from each env's buffers (asv_gym.core.EnvBuffers) after a decision."""
+
+    obs: np.ndarray  # (N, obs size) float32 observations
+    s: np.ndarray  # (N, 13) states, layout in asv_gym.state
+    eta_d: np.ndarray  # (N, 3, 3) reference rows eta_d, eta_d_dot, eta_d_ddot
+    dist: np.ndarray  # (N, n) d_j of eq. (57) (m); (N, 0) when the envs' n differ
+
+
+class ShieldRows(NamedTuple):
+    """The shield's rows of each env's last substep (the decision loop's outputs) and the
+    rows copied from each filter's buffers."""
+
+    a: np.ndarray  # (N, 4) the clipped action
+    cmd: np.ndarray  # (N, 4) the nominal command (N, N, rad, rad)
+    act: np.ndarray  # (N, 4) the applied command mapped back to an action
+    pens: np.ndarray  # (N,) the intervention penalty
+    h: np.ndarray  # (N, n) h of eq. (58) (m); (N, 0) when the envs' n differ
+    binding: np.ndarray  # (N, n) int64, the binding estimates
+    counts: np.ndarray  # (N, len(safety_filter.core.COUNTERS)) int64, the filter's counters
+
+
+@structref.register
+class BatchCoreType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(t)) for name, t in fields)
+
+
+class BatchCore(structref.StructRefProxy):
+    """envs, filts, rows, out, shield: a typed List of the N envs' EnvCore, one of their
+    FilterCore (None unshielded), the BatchRows, the Gathered rows and the ShieldRows (None
+    unshielded). The Lists are shared: binding env i anew is ``envs[i] = core``."""
+
+
+structref.define_proxy(BatchCore, BatchCoreType, ["envs", "filts", "rows", "out", "shield"])
+
+
 @njit(cache=True)
-def _gather_env(env, i, obs, s, eta_d, dist):
+def _new_batch(envs, filts, rows, out, shield):
+    return BatchCore(envs, filts, rows, out, shield)
+
+
+def new_batch(
+    envs: List, filts: List | None, rows: BatchRows, out: Gathered, shield: ShieldRows | None
+) -> BatchCore:
+    """The BatchCore of these records (the Lists and arrays are shared, not copied)."""
+    return _new_batch(envs, filts, rows, out, shield)
+
+
+@njit(cache=True)
+def _gather_env(env, i, out):
     """Copy env i's observation, state, reference and distances into the batch rows."""
     buf = env.buf
-    obs[i, :] = buf.obs
-    s[i, :] = buf.s
-    eta_d[i, :, :] = buf.eta_d
+    out.obs[i, :] = buf.obs
+    out.s[i, :] = buf.s
+    out.eta_d[i, :, :] = buf.eta_d
     d = buf.dist
-    if dist.shape[1] == d.shape[0]:  # the batch's obstacle count (else Python gathers)
-        dist[i, :] = d
+    if out.dist.shape[1] == d.shape[0]:  # the batch's obstacle count (else Python gathers)
+        out.dist[i, :] = d
 
 
 @njit(cache=True)
-def plain_batch(actions, envs, run, clocks, tallies, res, gather, obs, s, eta_d, dist):
+def plain_batch(batch, run, gather):
     """Env i runs up to ``run[i]`` substeps (0: none) with the action row i; rows with
     ``gather[i]`` are copied into the batch arrays afterwards."""
+    envs, rows, out = batch.envs, batch.rows, batch.out
+    actions, clocks, tallies, res = rows.actions, rows.clocks, rows.tallies, rows.res
     for i in range(len(envs)):
         env = envs[i]
         if run[i] > 0:
@@ -60,20 +136,19 @@ def plain_batch(actions, envs, run, clocks, tallies, res, gather, obs, s, eta_d,
             res[i, RES_TERMINATION] = tc
             res[i, RES_CODE] = 0
         if gather[i]:
-            _gather_env(env, i, obs, s, eta_d, dist)
+            _gather_env(env, i, out)
 
 
 @njit(cache=True)
-def shield_batch(
-    actions, envs, filts, run, clocks, tallies, res, gather, obs, s, eta_d, dist, a, cmd, act,
-    h, binding, counts, lam, pens,
-):  # fmt: skip
-    """:func:`plain_batch` with the shield of filter i on every substep of env i; ``a``,
-    ``cmd``, ``act`` (N, 4) are the decision loop's clipped action, nominal command and
-    mapped-back applied action of each env's last substep; ``lam`` is the intervention
-    penalty's weight (the decision loop's, 0: none) and ``pens[i]`` the penalty of env i's
-    last substep. Gathered rows also copy the filter's h (58), binding estimates and
-    counters."""
+def shield_batch(batch, run, gather, lam):
+    """:func:`plain_batch` with the shield of filter i on every substep of env i; the
+    ShieldRows' a, cmd, act take the decision loop's clipped action, nominal command and
+    mapped-back applied action of each env's last substep and ``pens[i]`` its intervention
+    penalty of weight ``lam`` (the decision loop's, 0: none). Gathered rows also copy the
+    filter's h (58), binding estimates and counters."""
+    envs, filts, rows, out, sh = batch.envs, batch.filts, batch.rows, batch.out, batch.shield
+    actions, clocks, tallies, res = rows.actions, rows.clocks, rows.tallies, rows.res
+    a, cmd, act, pens = sh.a, sh.cmd, sh.act, sh.pens
     for i in range(len(envs)):
         env = envs[i]
         filt = filts[i]
@@ -87,9 +162,10 @@ def shield_batch(
             res[i, RES_TERMINATION] = tc
             res[i, RES_CODE] = code
         if gather[i]:
-            _gather_env(env, i, obs, s, eta_d, dist)
+            _gather_env(env, i, out)
             n_obs = filt.obs.shape[0]
-            if h.shape[1] == n_obs:
-                h[i, :] = buffer_views(filt.w, 4, n_obs, n_obs)[5]
-                binding[i, :] = filt.binding
-            counts[i, :] = filt.counts
+            if sh.h.shape[1] == n_obs:
+                _, _, _, _, _, h, _, _, _, _, _, _, _, _, _ = buffer_views(filt.w, 4, n_obs, n_obs)
+                sh.h[i, :] = h
+                sh.binding[i, :] = filt.binding
+            sh.counts[i, :] = filt.counts

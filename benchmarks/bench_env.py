@@ -20,7 +20,8 @@ import gymnasium as gym
 import numpy as np
 
 import asv_gym  # registers ASVFerry-v0
-from asv_gym.state import physics_step
+from asv_gym.core import Reference, new_plant_core
+from asv_gym.state import step_plant_core
 
 
 def time_steps(env: gym.Env, actions: np.ndarray, n_steps: int, block: int) -> list[float]:
@@ -47,18 +48,17 @@ def time_steps(env: gym.Env, actions: np.ndarray, n_steps: int, block: int) -> l
 
 
 def time_physics(n_steps: int) -> float:
-    """Mean time (us) of a bare :func:`asv_gym.state.physics_step` call."""
+    """Mean time (us) of a bare :func:`asv_gym.state.step_plant_core` call (the physics step
+    on the env's plant and reference records)."""
     env = gym.make("ASVFerry-v0").unwrapped
     env.reset(seed=0)
     cmd = np.array([100.0, 100.0, 0.0, 0.0])
-    args = (
-        env.s, cmd, env._V_c, env.dt, env._M, env._M_inv, env._D_l, env._d, env._thr,
-        env._breaks, env._coef, env._spd, env.eta_d, env.tau,
-    )  # fmt: skip
-    physics_step(*args)
+    core = new_plant_core(env._plant, Reference(env._breaks, env._coef, env._spd))
+    args = (core, env._V_c, env.dt, env.s, cmd, env.eta_d, env.tau)
+    step_plant_core(*args)
     t0 = time.perf_counter_ns()
     for _ in range(n_steps):
-        physics_step(*args)
+        step_plant_core(*args)
     return (time.perf_counter_ns() - t0) / n_steps / 1e3
 
 
@@ -98,7 +98,7 @@ def main() -> None:
         f"{args.rounds} rounds x {args.steps} steps per env, blocks of {args.block}, "
         f"cpu={args.cpu}, gymnasium {gym.__version__}, {asv_gym.__name__} env ASVFerry-v0"
     )
-    print(f"physics_step alone          : {phys:6.2f} us")
+    print(f"physics step alone          : {phys:6.2f} us")
     print(f"ASVFerry-v0 unwrapped step  : {med['asv_unwrapped']:6.2f} us (median)")
     print(f"ASVFerry-v0 gym.make step   : {med['asv']:6.2f} us (median)")
     print(f"Pendulum-v1 gym.make step   : {med['pendulum']:6.2f} us (median)")

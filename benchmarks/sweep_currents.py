@@ -49,11 +49,12 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from asv_gym.core import Plant, Reference, new_plant_core
 from asv_gym.obstacles import obstacle_array
 from asv_gym.params import ThrusterParams, VesselParams
 from asv_gym.path import reference
 from asv_gym.scenario import benchmark_scenario
-from asv_gym.state import STATE_SIZE, physics_step
+from asv_gym.state import MU, NU, REF, STATE_SIZE, step_plant_core
 from asv_gym.tracking import position_error
 from benchmarks.backend import Backend, run_all
 from benchmarks.cli_args import (
@@ -212,9 +213,9 @@ def braking_table(vessel: VesselParams, thr: ThrusterParams) -> tuple[str, dict]
 # ----------------------------------------------------------------------------- shield
 def _start_state(V0: float, d0: float, mu0: float) -> np.ndarray:
     s = np.zeros(STATE_SIZE)
-    s[0] = -(R_OBS + d0)
-    s[3] = V0
-    s[6:8] = mu0
+    s[0] = -(R_OBS + d0)  # x_N (m)
+    s[NU] = (V0, 0.0, 0.0)  # u (m/s), v, r
+    s[MU] = mu0
     return s
 
 
@@ -240,8 +241,6 @@ def run_shield(job: tuple) -> dict[str, float | str]:
     duration = float(rest[0]) if rest else SHIELD_DURATION
     robust, _, cbf = parse_name(name)
     vessel, thr = VesselParams(), ThrusterParams()
-    M, M_inv, D_l, dd = vessel.arrays()
-    tha = thr.array()
     obs = np.array([[0.0, 0.0, R_OBS]])
     filt = RobustCBFFilter(vessel, thr, obs, T=0.01, robust=robust, cbf=cbf)
     d0 = boundary_distance(filt, V0, thr.mu_max)
@@ -253,7 +252,8 @@ def run_shield(job: tuple) -> dict[str, float | str]:
     # the benchmark path only advances the reference state (unused by the filter)
     sc = benchmark_scenario()
     br, coef, spd = sc.path.breaks, sc.path.coef, sc.speed.array()
-    eta_d = reference(br, coef, s[10:13])
+    plant = new_plant_core(Plant(*vessel.arrays(), thr.array()), Reference(br, coef, spd))
+    eta_d = reference(br, coef, s[REF])
     tau = np.zeros(3)
     nom = np.array([thr.mu_max, thr.mu_max, 0.0, 0.0])
     min_d, min_h = math.inf, math.inf
@@ -263,7 +263,7 @@ def run_shield(job: tuple) -> dict[str, float | str]:
             nom = np.array([*mu_n, *rng.uniform(-np.pi, np.pi, 2)])
         cmd = filt.filter(s, nom)
         min_h = min(min_h, float(filt.h[0]))
-        physics_step(s, cmd, V_c, 0.01, M, M_inv, D_l, dd, tha, br, coef, spd, eta_d, tau)
+        step_plant_core(plant, V_c, 0.01, s, cmd, eta_d, tau)
         min_d = min(min_d, math.hypot(s[0], s[1]) - R_OBS)
     c = filt.counters
     return {"name": name, "kind": kind, "d0": d0, "V0": V0, "U_c": U_c, "beta": beta_deg,

@@ -24,6 +24,7 @@ from numba import njit
 from asv_gym.geometry import closest_point
 from asv_gym.model import wrap_angle
 from asv_gym.params import ALPHA_RATE, MU_MAX, MU_MIN, MU_RATE
+from asv_gym.state import ALPHA, ETA, MU, NU, PSI
 from safety_filter.cbf import barrier_row
 from safety_filter.clf import clf_terms_into
 from safety_filter.core import FilterConstants, UnifiedConstants
@@ -212,7 +213,7 @@ def _full_row_margin(full: FullTerm, sb: SampleBounds, s: np.ndarray, c: np.ndar
     is certified without the cell cover) and the index is -1. Each term is computed once
     and combined exactly as :func:`~safety_filter.mismatch_kernels.margin_extras` and
     :func:`~safety_filter.mismatch_kernels.margin_kernel` combine them."""
-    nu = s[3:6]
+    nu = s[NU]
     co = c_vartheta_coefficients(nu, c, full.p, full.M_inv)
     sdb, lin, dead = margin_terms(c, full, sb.V, sb.a_n, sb.j_n, radius)
     if du_nom.shape[0] == 4:
@@ -224,7 +225,7 @@ def _full_row_margin(full: FullTerm, sb: SampleBounds, s: np.ndarray, c: np.ndar
             return crude, -1
     # the cover's margin exactly as margin_kernel sums it (its terms in this order: the
     # paper scenario's closed loop is sensitive to the last bit of the margin)
-    lb, idx = cover_bound(co, s[2], nu, full)
+    lb, idx = cover_bound(co, s[PSI], nu, full)
     return subtract_extras(lb, full, sdb, lin, dead), idx
 
 
@@ -243,7 +244,7 @@ def _barrier_rows(s: np.ndarray, cst, bar: Barriers, a: np.ndarray, G: np.ndarra
     design model's nu_dot = a + G Delta_u at s; the box is qp.bl[:4], qp.bu[:4]. ``du_nom``
     (4,) is the shield's projected nominal change, for the certification of
     :func:`_full_row_margin` (empty: none)."""
-    eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
+    eta, nu, mu0, alpha0 = s[ETA], s[NU], s[MU], s[ALPHA]
     obs, A, bl, bu = bar.obs, qp.A, qp.bl, qp.bu
     lo, hi = bl[0:4], bu[0:4]
     k, phi, k_tau, T = cst.k, cst.phi, cst.k_tau, cst.T
@@ -316,7 +317,7 @@ def unified_qp_arrays(s: np.ndarray, eta_d: np.ndarray, z: np.ndarray, cst: Unif
     see :func:`_barrier_rows`); aux receives (y (3), V_1, V_2, L_fV_1, L_fV_2).
     """
     Hq, f, A, bu, bl = qp.Hq, qp.f, qp.A, qp.bu, qp.bl
-    eta, nu, mu0, alpha0 = s[0:3], s[3:6], s[6:8], s[8:10]
+    eta, nu, mu0, alpha0 = s[ETA], s[NU], s[MU], s[ALPHA]
     thr = cst.thr
     a = np.empty(3)
     G = np.empty((3, 4))
@@ -374,7 +375,7 @@ def shield_qp_arrays(s: np.ndarray, cmd_nom: np.ndarray, cst: FilterConstants, b
     du_nom.
     """
     Hq, f, A, bu, bl = qp.Hq, qp.f, qp.A, qp.bu, qp.bl
-    nu, mu0, alpha0 = s[3:6], s[6:8], s[8:10]
+    nu, mu0, alpha0 = s[NU], s[MU], s[ALPHA]
     thr, wdiag = cst.thr, cst.wdiag
     a = np.empty(3)
     G = np.empty((3, 4))

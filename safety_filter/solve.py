@@ -18,6 +18,7 @@ from numba import njit
 from asv_gym.actions import action_to_command_into, command_to_action_into
 from asv_gym.geometry import closest_point
 from asv_gym.model import wrap_angle
+from asv_gym.state import ALPHA, MU, PLANT
 from safety_filter.core import (
     FAILED,
     FALLBACKS,
@@ -274,8 +275,9 @@ def fail_closed(s: np.ndarray, w: np.ndarray, n_obs: int, dec: np.ndarray) -> No
 
 @njit(cache=True, inline="always")
 def _state_finite(s: np.ndarray) -> bool:
-    """Whether the plant part of the state (eta, nu, mu, alpha: s[0:10]) is finite."""
-    for i in range(10):
+    """Whether the plant part of the state (eta, nu, mu, alpha: asv_gym.state.PLANT) is
+    finite."""
+    for i in range(PLANT.start, PLANT.stop):
         if not math.isfinite(s[i]):
             return False
     return True
@@ -294,10 +296,11 @@ def _filter_finish(core: FilterCore, s: np.ndarray, safe: bool) -> int:
         applied = code == CODE_FALLBACK_APPLIED or code == CODE_FAILED_APPLIED
         if (code == CODE_SOLVED or applied) and not safe:
             _, _, _, _, _, _, _, _, _, _, du, _, out, _, _ = buffer_views(w, 4, n_obs, n_obs)
-            out[0] = s[6] + du[0]
-            out[1] = s[7] + du[1]
-            out[2] = wrap_angle(s[8] + du[2])
-            out[3] = wrap_angle(s[9] + du[3])
+            mu0, alpha0 = s[MU], s[ALPHA]
+            out[0] = mu0[0] + du[0]
+            out[1] = mu0[1] + du[1]
+            out[2] = wrap_angle(alpha0[0] + du[2])
+            out[3] = wrap_angle(alpha0[1] + du[3])
             if not applied:
                 code = CODE_INTERVENED
     dec[SAFE] = 1.0 if safe else 0.0
