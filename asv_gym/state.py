@@ -113,12 +113,25 @@ def step_plant_core(
     step_plant(core.plant, core.ref, V_c, dt, s, cmd, eta_d, tau)
 
 
+#: the last physics_step call's array ids, its arrays (held, so the ids stay theirs) and
+#: their PlantCore; rebound as a whole, so a thread reads one consistent triple
+_last: tuple = ((), (), None)
+
+
 def physics_step(
     s: np.ndarray, cmd: np.ndarray, V_c: np.ndarray, dt: float, M: np.ndarray,
     M_inv: np.ndarray, D_l: np.ndarray, d: np.ndarray, thr: np.ndarray, breaks: np.ndarray,
     coef: np.ndarray, spd: np.ndarray, eta_d: np.ndarray, tau: np.ndarray,
 ) -> None:  # fmt: skip
-    """:func:`step_plant` on the records' fields, built anew on every call (slow: a loop
-    builds a :class:`PlantCore` once and calls :func:`step_plant_core`)."""
-    core = new_plant_core(Plant(M, M_inv, D_l, d, thr), Reference(breaks, coef, spd))
+    """:func:`step_plant` on the records' fields, for callers that hold bare arrays: the
+    :class:`PlantCore` over them is built when they are not the arrays of the last call
+    (the same objects), else reused (it shares them, so in-place changes count). A loop
+    that steps the plant builds its PlantCore once and calls :func:`step_plant_core`."""
+    global _last
+    arrays = (M, M_inv, D_l, d, thr, breaks, coef, spd)
+    key = tuple(map(id, arrays))
+    last_key, _, core = _last
+    if key != last_key:
+        core = new_plant_core(Plant(M, M_inv, D_l, d, thr), Reference(breaks, coef, spd))
+        _last = (key, arrays, core)
     step_plant_core(core, V_c, dt, s, cmd, eta_d, tau)
