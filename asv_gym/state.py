@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from asv_gym.core import Plant, PlantCore, Reference, new_plant_core
+from asv_gym.core import Plant, PlantCore, Reference
 from asv_gym.integrator import rk4_step
 from asv_gym.model import tau_thrusters
 from asv_gym.path import reference, reference_step
@@ -34,7 +34,7 @@ from asv_gym.thrusters import thruster_step
 
 __all__ = [
     "ALPHA", "ETA", "ETA_NU", "MU", "NU", "PLANT", "PSI", "REF", "STATE_SIZE", "THETA", "U_D",
-    "U_D_DOT", "PlantState", "physics_step", "step_plant",
+    "U_D_DOT", "PlantState", "step_plant",
     "step_plant_core",
 ]  # fmt: skip
 
@@ -111,27 +111,3 @@ def step_plant_core(
 ) -> None:
     """:func:`step_plant` on the records of ``core`` (for Python loops without an env)."""
     step_plant(core.plant, core.ref, V_c, dt, s, cmd, eta_d, tau)
-
-
-#: the last physics_step call's array ids, its arrays (held, so the ids stay theirs) and
-#: their PlantCore; rebound as a whole, so a thread reads one consistent triple
-_last: tuple = ((), (), None)
-
-
-def physics_step(
-    s: np.ndarray, cmd: np.ndarray, V_c: np.ndarray, dt: float, M: np.ndarray,
-    M_inv: np.ndarray, D_l: np.ndarray, d: np.ndarray, thr: np.ndarray, breaks: np.ndarray,
-    coef: np.ndarray, spd: np.ndarray, eta_d: np.ndarray, tau: np.ndarray,
-) -> None:  # fmt: skip
-    """:func:`step_plant` on the records' fields, for callers that hold bare arrays: the
-    :class:`PlantCore` over them is built when they are not the arrays of the last call
-    (the same objects), else reused (it shares them, so in-place changes count). A loop
-    that steps the plant builds its PlantCore once and calls :func:`step_plant_core`."""
-    global _last
-    arrays = (M, M_inv, D_l, d, thr, breaks, coef, spd)
-    key = tuple(map(id, arrays))
-    last_key, _, core = _last
-    if key != last_key:
-        core = new_plant_core(Plant(M, M_inv, D_l, d, thr), Reference(breaks, coef, spd))
-        _last = (key, arrays, core)
-    step_plant_core(core, V_c, dt, s, cmd, eta_d, tau)

@@ -400,7 +400,7 @@ class ASVFerryVectorEnv(VectorEnv):
         """Env i's Python state after k kernel substeps, as FusedChain.run sets it."""
         self.base_envs[i].count_steps(int(k))
         if self.shields and not (stop == STOP_DONE and code != CODE_INACTIVE):
-            self.shields[i].filter._note_inactive()
+            self.shields[i].filter.note_inactive()
 
     def _finish_python(self, i: int, done: int) -> dict[str, Any] | None:
         """Finish env i's decision after the kernel stopped before a substep: that substep in

@@ -1,6 +1,6 @@
 """Closed-loop runs of a controller on a scenario, directly on the plant core (fast).
 
-:func:`rollout` advances :func:`asv_gym.state.physics_step` with the command of
+:func:`rollout` advances :func:`asv_gym.state.step_plant_core` with the command of
 ``policy.command(s, eta_d, t)`` each sample and records the trajectory; it is the
 reference loop of the reproduction and the tests (no Gymnasium overhead). The true
 current goes to the plant only.
@@ -13,10 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from asv_gym.core import Plant, Reference, new_plant_core
 from asv_gym.params import ThrusterParams, VesselParams
 from asv_gym.path import reference
 from asv_gym.scenario import Scenario
-from asv_gym.state import STATE_SIZE, physics_step
+from asv_gym.state import STATE_SIZE, step_plant_core
 
 __all__ = ["Trajectory", "barrier_values", "initial_state", "rollout"]
 
@@ -71,10 +72,9 @@ def rollout(
     """Run ``policy`` (anything with ``command(s, eta_d, t)``) for ``steps`` samples
     (default: the scenario's duration)."""
     n = round(scenario.duration / dt) if steps is None else int(steps)
-    M, M_inv, D_l, d = vessel.arrays()
-    thr = thrusters.array()
     path = scenario.path
-    spd = scenario.speed.array()
+    core = new_plant_core(Plant(*vessel.arrays(), thrusters.array()),
+                          Reference(path.breaks, path.coef, scenario.speed.array()))  # fmt: skip
     V_c = np.ascontiguousarray(scenario.V_c)
     s, eta_d = initial_state(scenario)
     tau = np.zeros(3)
@@ -93,8 +93,7 @@ def rollout(
         C[i] = cmd
         if qp is not None:
             FB[i] = qp.fallback
-        physics_step(s, cmd, V_c, dt, M, M_inv, D_l, d, thr, path.breaks, path.coef, spd,
-                     eta_d, tau)  # fmt: skip
+        step_plant_core(core, V_c, dt, s, cmd, eta_d, tau)
         TAU[i] = tau
     wall = time.perf_counter() - t0
     return Trajectory(np.arange(n) * dt, S, C, E, TAU, FB, wall)

@@ -295,7 +295,7 @@ class RobustCBFFilter(RebindsOnUnpickle):
             code = filter_step(core, s, cmd, False)
         return self.note(s, cmd, code)
 
-    def _note_inactive(self) -> None:
+    def note_inactive(self) -> None:
         """The state of a sample whose projected nominal met every row (no QP solved)."""
         self.intervened = self.found = self.fallback = False
         self.status = STATUS_INACTIVE
@@ -307,7 +307,7 @@ class RobustCBFFilter(RebindsOnUnpickle):
         cmd that returned ``code`` (booked by :func:`safety_filter.solve.book`, the decision
         in ``core.dec``), and the command to apply."""
         if code == CODE_INACTIVE:
-            self._note_inactive()
+            self.note_inactive()
             return cmd
         if code == CODE_BAD_COMMAND:
             check_command(cmd)  # raises
@@ -370,7 +370,7 @@ class RobustCBFFilter(RebindsOnUnpickle):
         dec[SAFE], dec[FLAG], dec[SOLVE_TIME], dec[VIOLATION] = float(safe), 0.0, 0.0, 0.0
         if safe and not self._always:
             book(self._counts, dec, CODE_INACTIVE, b.n_obs)
-            self._note_inactive()
+            self.note_inactive()
             return cmd
         du, _, status, found, _, dt, viol = solve_arrays(
             b.Hq, b.f, b.A, b.bu, b.bl, b.feas, 0, self.backend

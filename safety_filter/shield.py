@@ -230,7 +230,7 @@ class Shield(gym.Wrapper, gym.utils.RecordConstructorArgs):
         act = self._act
         code = shield_step(core, src, self._base.s, a, nominal, act)
         if code == CODE_INACTIVE:
-            f._note_inactive()
+            f.note_inactive()
             obs, reward, terminated, truncated, info = self.env.step(a)
             if not (last or terminated or truncated):
                 info[self.info_key] = {"intervened": False, "h": f.buf.h}

@@ -1,7 +1,7 @@
 """The invariant shield (docs/invariance.md): exact-plant twin, safe set S, regression starts.
 
 The plant is eq. (13) with the thruster model of the paper's Table I (force and azimuth rate
-limits, force box, deadband) at T = 0.01 s, i.e. :func:`asv_gym.state.physics_step`.
+limits, force box, deadband) at T = 0.01 s, i.e. :func:`asv_gym.state.step_plant`.
 """
 
 from __future__ import annotations
@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 import asv_gym  # noqa: F401  (registers ASVFerry-v0)
+from asv_gym.core import Plant, Reference, new_plant_core
 from asv_gym.params import PRESETS, ThrusterParams
 from asv_gym.scenario import benchmark_scenario
-from asv_gym.state import physics_step
+from asv_gym.state import step_plant_core
 from safety_filter.errors import CommandError, ParameterError, StateError
 from safety_filter.invariant import InvariantFilter, InvariantParams
 from safety_filter.invariant.backup import backup_command
@@ -60,7 +61,7 @@ def run(f: InvariantFilter, z0, V, nominal, n: int, check_every: int = 100):
 
 
 def test_plant_twin_is_the_env_physics_bit_for_bit():
-    """plant_step reproduces physics_step ((13), Table I thrusters, deadband) exactly."""
+    """plant_step reproduces the env's step_plant ((13), Table I thrusters, deadband) exactly."""
     ves, th = PRESETS["A-cubic"], ThrusterParams()
     M, M_inv, D_l, d = ves.arrays()
     thr = th.array()
@@ -71,12 +72,13 @@ def test_plant_twin_is_the_env_physics_bit_for_bit():
     z = s[:10].copy()
     eta_d, tau = np.zeros((3, 3)), np.zeros(3)
     sc = benchmark_scenario()
-    breaks, coef, spd = sc.path.breaks, sc.path.coef, sc.speed.array()
+    core = new_plant_core(Plant(M, M_inv, D_l, d, thr),
+                          Reference(sc.path.breaks, sc.path.coef, sc.speed.array()))  # fmt: skip
     for k in range(3000):
         if k % 50 == 0:
             cmd = np.concatenate([rng.uniform(-400, 600, 2), rng.uniform(-4, 4, 2)])
             V = rng.uniform(-0.8, 0.8, 2)
-        physics_step(s, cmd, V, 0.01, M, M_inv, D_l, d, thr, breaks, coef, spd, eta_d, tau)
+        step_plant_core(core, V, 0.01, s, cmd, eta_d, tau)
         plant_step(z, cmd, V, 0.01, plant)
     np.testing.assert_array_equal(z, s[:10])
 

@@ -18,19 +18,6 @@ MAX_POSITIONAL = 8
 #: decorator names (the last dotted part) that make a function a compiled kernel
 COMPILERS = frozenset({"njit", "jit", "overload"})
 
-#: kernels of ``safety_filter/invariant/`` that still take more than MAX_POSITIONAL
-#: positional parameters, as "path::function": being regrouped into records; empty this list
-#: once they take records (a name here that no longer offends fails the test too)
-ALLOWED: frozenset[str] = frozenset({
-    "safety_filter/invariant/check.py::candidate_margin",
-    "safety_filter/invariant/check.py::ordered_margin",
-    "safety_filter/invariant/check.py::rollout_value",
-    "safety_filter/invariant/decide.py::decide",
-    "safety_filter/invariant/decide.py::sample",
-    "safety_filter/invariant/farfield.py::_closing_samples",
-    "safety_filter/invariant/plant.py::_deriv",
-    "safety_filter/invariant/plant.py::plant_step",
-})  # fmt: skip
 
 
 def _decorator_name(node: ast.expr) -> str:
@@ -82,10 +69,7 @@ def test_the_scan_sees_every_decorator_form() -> None:
 
 def test_no_kernel_takes_more_than_eight_positional_arguments() -> None:
     found = offenders()
-    new = {k: n for k, n in found.items() if k not in ALLOWED}
-    assert not new, (
+    assert not found, (
         f"compiled kernels with more than {MAX_POSITIONAL} positional arguments (take a "
-        f"record instead): {', '.join(f'{k} ({n})' for k, n in sorted(new.items()))}"
+        f"record instead): {', '.join(f'{k} ({n})' for k, n in sorted(found.items()))}"
     )
-    stale = sorted(ALLOWED - found.keys())
-    assert not stale, f"ALLOWED names kernels that no longer offend, remove them: {stale}"

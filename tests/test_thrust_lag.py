@@ -10,11 +10,12 @@ import math
 import numpy as np
 import pytest
 
+from asv_gym.core import Plant, Reference, new_plant_core
 from asv_gym.model import B_matrix
 from asv_gym.params import ThrusterParams, VesselParams
 from asv_gym.path import reference
 from asv_gym.scenario import benchmark_scenario
-from asv_gym.state import STATE_SIZE, physics_step
+from asv_gym.state import STATE_SIZE, step_plant_core
 from safety_filter.cbf import barrier_terms
 from safety_filter.design_model import DesignModel, design_nu_dot
 from safety_filter.errors import ParameterError
@@ -84,6 +85,7 @@ def test_lag_rates_are_the_time_derivatives_along_the_motion() -> None:
     rng = np.random.default_rng(1)
     sc = benchmark_scenario()
     br, coef, spd = sc.path.breaks, sc.path.coef, sc.speed.array()
+    core = new_plant_core(Plant(M, M_INV, D_L, D, THA), Reference(br, coef, spd))
     for _ in range(30):
         s = _random_state(rng)
         cmd = s[6:10].copy()
@@ -94,8 +96,7 @@ def test_lag_rates_are_the_time_derivatives_along_the_motion() -> None:
             x = s.copy()
             x[3:6] *= sign  # backwards in time = forwards with reversed velocities (kinematics)
             eta_d = reference(br, coef, x[10:13])
-            physics_step(x, cmd, np.zeros(2), 1e-4, M, M_INV, D_L, D, THA, br, coef, spd, eta_d,
-                         np.zeros(3))  # fmt: skip
+            step_plant_core(core, np.zeros(2), 1e-4, x, cmd, eta_d, np.zeros(3))
             x[3:6] *= sign
             j = _J(x)
             vals.append(thrust_lag_terms(*j, x[6:8], x[8:10], M_INV, THA))
@@ -112,6 +113,7 @@ def test_one_sample_error_of_the_lag_term_is_bounded() -> None:
     fb = FullMismatchBound(vessel=VESSEL, thrusters=THR)
     sc = benchmark_scenario()
     br, coef, spd = sc.path.breaks, sc.path.coef, sc.speed.array()
+    core = new_plant_core(Plant(M, M_INV, D_L, D, THA), Reference(br, coef, spd))
     worst = 0.0
     for _ in range(400):
         s = _random_state(rng)
@@ -127,7 +129,7 @@ def test_one_sample_error_of_the_lag_term_is_bounded() -> None:
         predicted = T * (Jda - a_b_dot) + (J0 * G[0] + J1 * G[1]) @ du
         x = s.copy()
         eta_d = reference(br, coef, x[10:13])
-        physics_step(x, cmd, V_c, T, M, M_INV, D_L, D, THA, br, coef, spd, eta_d, np.zeros(3))
+        step_plant_core(core, V_c, T, x, cmd, eta_d, np.zeros(3))
         err = abs(_lag(x) - (Ja - a_b) - predicted)
         sb = sample_bounds(s[3:6], fb.U_c_hat, T, fb._p, M_INV, fb._tb)
         rho = math.hypot(s[0], s[1])

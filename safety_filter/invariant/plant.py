@@ -1,7 +1,7 @@
-"""An allocation-free twin of :func:`asv_gym.state.physics_step` for backup rollouts.
+"""An allocation-free twin of :func:`asv_gym.state.step_plant` for backup rollouts.
 
 The shield's check simulates the plant hundreds of samples ahead, so the per-sample cost
-matters: :func:`asv_gym.state.physics_step` allocates small arrays in every RK4 stage. This
+matters: :func:`asv_gym.state.step_plant` allocates small arrays in every RK4 stage. This
 module repeats the *same arithmetic in the same order* on scalars: thruster step (rate and
 magnitude limits, azimuth slew, :func:`asv_gym.thrusters.thruster_step`), the produced force
 with the deadband (15) (:func:`asv_gym.model.tau_thrusters`), RK4 of (13) with the force held
