@@ -19,7 +19,6 @@ MAX_POSITIONAL = 8
 COMPILERS = frozenset({"njit", "jit", "overload"})
 
 
-
 def _decorator_name(node: ast.expr) -> str:
     """The last dotted name of a decorator: njit for @njit, @njit(...), @numba.njit(...)."""
     if isinstance(node, ast.Call):
