@@ -15,7 +15,22 @@ import math
 import numpy as np
 from numba import njit
 
-from asv_gym.params import DEADBAND, L_X, L_Y
+from asv_gym.params import (
+    D_NRR,
+    D_NRV,
+    D_NVR,
+    D_NVV,
+    D_XUU,
+    D_XUUU,
+    D_YRR,
+    D_YRV,
+    D_YVR,
+    D_YVV,
+    D_YVVV,
+    DEADBAND,
+    L_X,
+    L_Y,
+)
 
 __all__ = [
     "B_matrix",
@@ -71,11 +86,11 @@ def D_matrix(D_l: np.ndarray, d: np.ndarray, nu_r: np.ndarray) -> np.ndarray:
     """D(nu_r) = D_l + D_n(nu_r), eq. (14), plus the optional cubic diagonal terms."""
     au, av, ar = abs(nu_r[0]), abs(nu_r[1]), abs(nu_r[2])
     out = D_l.copy()
-    out[0, 0] -= d[0] * au + d[9] * nu_r[0] * nu_r[0]
-    out[1, 1] -= d[1] * av + d[2] * ar + d[10] * nu_r[1] * nu_r[1]
-    out[1, 2] -= d[3] * av + d[4] * ar
-    out[2, 1] -= d[5] * av + d[6] * ar
-    out[2, 2] -= d[7] * av + d[8] * ar
+    out[0, 0] -= d[D_XUU] * au + d[D_XUUU] * nu_r[0] * nu_r[0]
+    out[1, 1] -= d[D_YVV] * av + d[D_YRV] * ar + d[D_YVVV] * nu_r[1] * nu_r[1]
+    out[1, 2] -= d[D_YVR] * av + d[D_YRR] * ar
+    out[2, 1] -= d[D_NVV] * av + d[D_NRV] * ar
+    out[2, 2] -= d[D_NVR] * av + d[D_NRR] * ar
     return out
 
 
@@ -140,11 +155,11 @@ def nu_dot(
     f1 = tau[1] - c23 * r
     f2 = tau[2] + c13 * ur + c23 * vr
     # D(nu_r) nu_r with D = D_l + D_n(nu_r), eq. (14)
-    d00 = D_l[0, 0] - d[0] * au - d[9] * ur * ur
-    d11 = D_l[1, 1] - d[1] * av - d[2] * ar - d[10] * vr * vr
-    d12 = D_l[1, 2] - d[3] * av - d[4] * ar
-    d21 = D_l[2, 1] - d[5] * av - d[6] * ar
-    d22 = D_l[2, 2] - d[7] * av - d[8] * ar
+    d00 = D_l[0, 0] - d[D_XUU] * au - d[D_XUUU] * ur * ur
+    d11 = D_l[1, 1] - d[D_YVV] * av - d[D_YRV] * ar - d[D_YVVV] * vr * vr
+    d12 = D_l[1, 2] - d[D_YVR] * av - d[D_YRR] * ar
+    d21 = D_l[2, 1] - d[D_NVV] * av - d[D_NRV] * ar
+    d22 = D_l[2, 2] - d[D_NVR] * av - d[D_NRR] * ar
     f0 -= d00 * ur
     f1 -= d11 * vr + d12 * r
     f2 -= d21 * vr + d22 * r

@@ -27,6 +27,11 @@ def _finite(name: str, value: object) -> None:
     real_number(name, value)
 
 
+#: Index of each coefficient in :attr:`VesselParams.d` (the compiled dynamics read them so):
+#: d_1 ... d_9 of eq. (14), then the optional cubic terms X_uuu, Y_vvv.
+D_XUU, D_YVV, D_YRV, D_YVR, D_YRR, D_NVV, D_NRV, D_NVR, D_NRR, D_XUUU, D_YVVV = range(11)
+
+
 @dataclass(frozen=True)
 class VesselParams:
     """3-DOF manoeuvring model of eq. (13)-(14): inertia, linear and nonlinear damping.
@@ -98,7 +103,7 @@ class VesselParams:
 
     @cached_property
     def d(self) -> np.ndarray:
-        """(d_1, ..., d_9) of eq. (14) followed by (X_uuu, Y_vvv)."""
+        """(d_1, ..., d_9) of eq. (14) followed by (X_uuu, Y_vvv); indexed by D_XUU ..."""
         return np.array(
             [
                 self.X_uu, self.Y_vv, self.Y_rv, self.Y_vr, self.Y_rr,

@@ -23,7 +23,26 @@ from numba import njit
 
 from asv_gym.core import Plant
 from asv_gym.model import wrap_angle
-from asv_gym.params import ALPHA_RATE, DEADBAND, L_X, L_Y, MU_MAX, MU_MIN, MU_RATE
+from asv_gym.params import (
+    ALPHA_RATE,
+    D_NRR,
+    D_NRV,
+    D_NVR,
+    D_NVV,
+    D_XUU,
+    D_XUUU,
+    D_YRR,
+    D_YRV,
+    D_YVR,
+    D_YVV,
+    D_YVVV,
+    DEADBAND,
+    L_X,
+    L_Y,
+    MU_MAX,
+    MU_MIN,
+    MU_RATE,
+)
 
 __all__ = ["Rates", "plant_step"]
 
@@ -59,11 +78,11 @@ def _deriv(psi: float, u: float, v: float, r: float, tau: tuple, V_c: tuple, pla
     f0 = t0 - c13 * r
     f1 = t1 - c23 * r
     f2 = t2 + c13 * ur + c23 * vr
-    d00 = Dl[0, 0] - d[0] * au - d[9] * ur * ur
-    d11 = Dl[1, 1] - d[1] * av - d[2] * ar - d[10] * vr * vr
-    d12 = Dl[1, 2] - d[3] * av - d[4] * ar
-    d21 = Dl[2, 1] - d[5] * av - d[6] * ar
-    d22 = Dl[2, 2] - d[7] * av - d[8] * ar
+    d00 = Dl[0, 0] - d[D_XUU] * au - d[D_XUUU] * ur * ur
+    d11 = Dl[1, 1] - d[D_YVV] * av - d[D_YRV] * ar - d[D_YVVV] * vr * vr
+    d12 = Dl[1, 2] - d[D_YVR] * av - d[D_YRR] * ar
+    d21 = Dl[2, 1] - d[D_NVV] * av - d[D_NRV] * ar
+    d22 = Dl[2, 2] - d[D_NVR] * av - d[D_NRR] * ar
     f0 -= d00 * ur
     f1 -= d11 * vr + d12 * r
     f2 -= d21 * vr + d22 * r
