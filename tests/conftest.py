@@ -59,8 +59,11 @@ def _sigint_ignored() -> bool:
 @pytest.fixture(autouse=True)
 def _sigint_is_python_s(request: pytest.FixtureRequest) -> None:
     """Every test starts with Python's own SIGINT handler (the SIGINT tests of the training
-    CLI need it); a test that leaves another one behind is named in a warning, and the
-    handler is put back, so no test depends on which tests ran before it in its process."""
+    CLI need it; a pytest-xdist worker starts with SIGINT ignored); a test that leaves another
+    one behind is named in a warning, and the handler is put back, so no test depends on which
+    tests ran before it in its process."""
+    if _sigint_ignored() or signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     yield
     if _sigint_ignored() or signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
         warnings.warn(
