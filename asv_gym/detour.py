@@ -27,8 +27,11 @@ eta_d a tracking law follows, never a command (a shield stays the only safety la
   R = r_j + margin, q = p - c_j, beta = acos(min(R / |q|, 1)) the angle of the tangent
   point seen from c_j, lead = :attr:`DetourParams.lead` beyond it, sigma = +-1 the side. The
   reference passed on is the carrot p + min(|w - p|, carrot) (w - p) / |w - p| with the
-  velocity u_d (w - p) / |w - p| (u_d the path speed of (38)) and zero acceleration; the
-  heading rows of eta_d are unchanged (milliAmpere is fully actuated).
+  velocity k u_d (w - p) / |w - p| (u_d the path speed of (38), k =
+  :attr:`DetourParams.speed`) and zero acceleration; the heading rows of eta_d are unchanged
+  (milliAmpere is fully actuated). A tracking law adds its own pull towards the carrot to
+  that velocity (a PD law of natural frequency omega about omega carrot / (2 zeta) in steady
+  state), so k < 1 keeps the ferry from running ahead of p_d along the detour.
 
 :class:`Detour` keeps the state (active obstacle, side) from one call to the next. It is
 used by ``baselines.detour.DetourPolicy`` (around any plant policy) and by
@@ -57,9 +60,10 @@ class DetourParams:
     lead: float = math.radians(20.0)  # rad, detour point beyond the tangent point
     carrot: float = 8.0  # m, largest distance of the passed-on reference point from the ferry
     lookahead: float = 80.0  # m, obstacles with centres farther from the ferry are ignored
+    speed: float = 1.0  # (1), reference speed along the detour as a multiple of u_d of (38)
 
     def __post_init__(self) -> None:
-        for name in ("margin", "preview", "release", "lead", "carrot", "lookahead"):
+        for name in ("margin", "preview", "release", "lead", "carrot", "lookahead", "speed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ConfigError(f"detour {name} must be a finite number, got {v!r}")
@@ -70,6 +74,8 @@ class DetourParams:
             )
         if not 0.0 <= self.lead < math.pi / 2:
             raise ConfigError(f"detour lead must be in [0, pi/2) rad, got {self.lead!r}")
+        if self.speed < 0.0:
+            raise ConfigError(f"detour speed must be >= 0 (times u_d), got {self.speed!r}")
         if self.carrot <= 0.0 or self.lookahead <= 0.0:
             raise ConfigError(
                 f"detour carrot and lookahead must be > 0 m, got {self.carrot!r}, "
@@ -129,7 +135,7 @@ def detour_reference(
     e = to_w / dist
     out = eta_d.copy()
     out[0, 0:2] = p + min(dist, params.carrot) * e
-    out[1, 0:2] = max(float(s[11]), 0.0) * e  # u_d of (38) along the detour
+    out[1, 0:2] = params.speed * max(float(s[11]), 0.0) * e  # k u_d of (38) along the detour
     out[2, 0:2] = 0.0
     return out, hit, side
 

@@ -62,6 +62,16 @@ def test_a_blocked_segment_detours_on_the_ferry_side() -> None:
     assert tie[2] == 1.0 and tie[0][0, 1] < 0.0
 
 
+def test_the_detour_speed_scales_only_the_reference_velocity() -> None:
+    # speed k: the velocity row is k u_d along the same direction, the carrot is unchanged
+    s, eta_d = _state(-30.0, 1.0, u_d=0.8), _ref(30.0, 0.0)
+    one = detour_reference(s, eta_d, OBSTACLE, DetourParams(preview=0.0))[0]
+    slow = detour_reference(s, eta_d, OBSTACLE, DetourParams(preview=0.0, speed=0.5))[0]
+    assert np.hypot(*one[1, 0:2]) == pytest.approx(0.8)
+    assert np.all(slow[1] == pytest.approx(0.5 * one[1]))
+    assert np.all(slow[0] == one[0]) and np.all(slow[2] == one[2])
+
+
 def test_the_detour_point_lies_beyond_the_tangent_point() -> None:
     # the far point w = c + R rot(q, sigma (beta + lead)), here reached (carrot larger)
     p = DetourParams(preview=0.0, carrot=1e3, lead=0.0)
@@ -92,7 +102,8 @@ def test_preview_and_hysteresis() -> None:
 
 
 @pytest.mark.parametrize(
-    "kw", [{"margin": -1.0}, {"lead": 2.0}, {"carrot": 0.0}, {"preview": math.nan}]
+    "kw",
+    [{"margin": -1.0}, {"lead": 2.0}, {"carrot": 0.0}, {"preview": math.nan}, {"speed": -0.1}],
 )
 def test_bad_detour_settings(kw: dict) -> None:
     with pytest.raises(GymConfigError, match="detour"):
