@@ -27,6 +27,7 @@ class Zero:
     """a = 0 through SB3's predict seam."""
 
     def predict(self, obs, state=None, episode_start=None, deterministic=False):
+        """The zero residual force, whatever the observation."""
         return np.zeros(3, dtype=np.float32), state
 
 
@@ -68,6 +69,7 @@ def _one(args):
 
 
 def main(argv=None) -> int:
+    """Run every ``--config`` on the suite; one summary line each, all in ``--out``."""
     ap = argparse.ArgumentParser()
     ap.add_argument("--suite-seed", type=int, required=True)
     ap.add_argument("--heldout", action="store_true", help="the held-out suite itself")

@@ -5,8 +5,8 @@
 #   python -m train --hyperparams-file train/hyperparams/ppo_detour.yml --log-dir runs/detour
 # The base law uses DetourParams() (margin 15 m); EnvSettings has no field for another geometry.
 # Held-out suite, a = 0 under full+lag (train/README.md): margin 15 m 88 % finished, median pos
-# RMSE 10.05 m; margin 20 m (chosen on a validation suite) 0/32 collisions, 100 % finished,
-# median 11.05 m, impulse 125.6 kN s (clf-cbf-qp/full+lag: 94 %, 8.05 m, 144.0 kN s).
+# RMSE 10.05 m; margin 20 m, carrot 4 m (chosen on a validation suite) 0/32 collisions, 100 %
+# finished, median 10.19 m, impulse 119.1 kN s (clf-cbf-qp/full+lag: 94 %, 8.05 m, 144.0 kN s).
 ASVFerry-v0:
   n_envs: 4
   n_timesteps: 1000000   # seed 0: 2,031 s on an overloaded machine (~550 s at the shipped rate)
