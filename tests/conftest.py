@@ -93,3 +93,20 @@ def rng() -> np.random.Generator:
 def preset(request: pytest.FixtureRequest) -> asv_gym.VesselParams:
     """Every vessel parameter preset."""
     return asv_gym.PRESETS[request.param]
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the shield's and the env's kernels once, in the process that starts the
+    pytest-xdist workers (or the only one), before any test: the workers and the programs the
+    tests start then load them from the kernel cache instead of each compiling them at once.
+    Nothing is asserted here (the tests check these kernels)."""
+    if hasattr(session.config, "workerinput"):
+        return  # a worker: the controller has compiled them
+    from asv_gym.wrappers import ActionRepeat
+    from safety_filter.shield import Shield
+
+    for barrier in ("paper", "full", "full+lag"):
+        env = ActionRepeat(Shield(ASVFerryEnv(), barrier=barrier), 2)
+        env.reset(seed=0)
+        env.step(np.zeros(4))
+        env.close()

@@ -62,6 +62,22 @@ NOT_RUN = {
     "--address auto": (
         "needs a running Ray cluster; tests/test_ray.py runs the falsifier on a local instance"
     ),
+    **{
+        c: "a sweep of the detour base law over a 32-case suite per setting (minutes each); "
+        "tests/test_detour.py checks the law's parameters"
+        for c in (
+            "python results/detour_base/sweep.py --suite-seed 20261217 --config default "
+            "--config margin=20 --config carrot=15 --config margin=25 "
+            "--out results/detour_base/val_sweep1.json",
+            "python results/detour_base/sweep.py --suite-seed 20261217 --config "
+            "margin=20,speed=0.6 --config margin=20,carrot=4 "
+            "--out results/detour_base/val_sweep2.json",
+            "python results/detour_base/sweep.py --suite-seed 0 --heldout --config margin=20 "
+            "--config default --out results/detour_base/heldout_base.json",
+            "python results/detour_base/sweep.py --suite-seed 0 --heldout --config "
+            "margin=20,carrot=4 --out results/detour_base/heldout_base2.json",
+        )
+    },
     "python -m train.seeds --config ppo --seeds 0 1 2 3 --grid learning_rate=1e-4 "
     "learning_rate=3e-4 --backend ray --address auto": (
         "needs a running Ray cluster; tests/test_ray.py runs a Tune grid on a local instance"
