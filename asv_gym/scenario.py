@@ -200,7 +200,7 @@ class Randomization:
         raise ConfigError(
             f"randomization obstacle_s = {self.obstacle_s} m, obstacle_offset = "
             f"{self.obstacle_offset} m and start_position = {self.start_position} m put the "
-            f"start inside an obstacle in {MAX_DRAWS} draws out of {MAX_DRAWS}; expected "
+            f"start inside an obstacle in all {MAX_DRAWS} draws; expected "
             "ranges that keep the obstacles away from the start"
         )
 
