@@ -28,6 +28,7 @@ from asv_gym.actions import command_to_action
 from asv_gym.errors import ActionError, ConfigError
 from asv_gym.model import wrap_angle
 from asv_gym.params import ThrusterParams
+from asv_gym.state import ALPHA
 
 __all__ = [
     "ForceActions",
@@ -107,7 +108,7 @@ class ForceActions(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         return normalised_force(action, self.tau_max)
 
     def action(self, action: Any) -> np.ndarray:
-        return tau_to_action(self.tau(action), self._base.s[8:10], self._pinv, self._thrusters)
+        return tau_to_action(self.tau(action), self._base.s[ALPHA], self._pinv, self._thrusters)
 
 
 def normalised_force(action: Any, tau_max: np.ndarray) -> np.ndarray:
@@ -152,5 +153,5 @@ class ForcePolicy:
         deterministic: bool = False,
     ) -> tuple[np.ndarray, Any]:  # fmt: skip
         a, state = self.policy.predict(observation, state, episode_start, deterministic)
-        out = tau_to_action(self.tau(a), self._base.s[8:10], self._pinv, self._thrusters)
+        out = tau_to_action(self.tau(a), self._base.s[ALPHA], self._pinv, self._thrusters)
         return (out[None, :] if np.ndim(a) == 2 else out), state

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from asv_gym.errors import ConfigError
+from asv_gym.state import POS, U_D
 
 __all__ = ["Detour", "DetourParams", "detour_reference"]
 
@@ -103,7 +104,7 @@ def detour_reference(
     """(eta_d passed on, blocking obstacle index or -1, side sigma) at plant state ``s``
     (13,) with reference ``eta_d`` (3, 3) and obstacle rows (n, 3) (x, y, r_obs m); ``active``
     and ``side`` are the previous call's (see the module docstring)."""
-    p = s[0:2]
+    p = s[POS]
     psi_d = eta_d[0, 2]
     p_d = eta_d[0, 0:2] + params.preview * np.array([math.cos(psi_d), math.sin(psi_d)])
     hit, first = -1, math.inf
@@ -135,7 +136,7 @@ def detour_reference(
     e = to_w / dist
     out = eta_d.copy()
     out[0, 0:2] = p + min(dist, params.carrot) * e
-    out[1, 0:2] = params.speed * max(float(s[11]), 0.0) * e  # k u_d of (38) along the detour
+    out[1, 0:2] = params.speed * max(float(s[U_D]), 0.0) * e  # k u_d of (38) along the detour
     out[2, 0:2] = 0.0
     return out, hit, side
 

@@ -44,7 +44,27 @@ from asv_gym.params import MU_MAX, MU_MIN, ThrusterParams, VesselParams, vessel_
 from asv_gym.path import path_eval, reference
 from asv_gym.reward import RewardWeights, reward
 from asv_gym.scenario import Randomization, Scenario, StartState, benchmark_scenario
-from asv_gym.state import STATE_SIZE, PlantState, step_plant
+from asv_gym.state import (
+    ALPHA,
+    ALPHA1,
+    ALPHA2,
+    ETA,
+    MU,
+    MU1,
+    MU2,
+    NU,
+    POS,
+    PSI,
+    REF,
+    STATE_SIZE,
+    SURGE,
+    SWAY,
+    THETA,
+    X_N,
+    Y_E,
+    PlantState,
+    step_plant,
+)
 from asv_gym.validate import real_array, real_number
 
 __all__ = ["COLLISION_MODES", "RESET_OPTIONS", "TERMINATION_REASONS", "ASVFerryEnv"]
@@ -87,15 +107,15 @@ def evaluate(core: EnvCore) -> int:
     for i in range(s.shape[0]):
         if not math.isfinite(s[i]):
             return 4
-    p = s[0:2]
+    p = s[POS]
     th = track_projection(breaks, coef, p, aux[THETA_P], 3)
     aux[THETA_P] = th
     q = path_eval(breaks, coef, th)
     cross = math.hypot(q[0, 0] - p[0], q[0, 1] - p[1])
     aux[CROSS] = cross
-    c, sn = math.cos(s[2]), math.sin(s[2])
-    xdot = c * s[3] - sn * s[4]
-    ydot = sn * s[3] + c * s[4]
+    c, sn = math.cos(s[PSI]), math.sin(s[PSI])
+    xdot = c * s[SURGE] - sn * s[SWAY]
+    ydot = sn * s[SURGE] + c * s[SWAY]
     sp = math.hypot(q[1, 0], q[1, 1])
     v_t = (xdot * q[1, 0] + ydot * q[1, 1]) / sp
     d_min = math.inf
@@ -109,15 +129,15 @@ def evaluate(core: EnvCore) -> int:
     collision = hull < 0.0 if cfg.collision_hull else d_min < 0.0
     aux[COLLIDED] = 1.0 if collision else 0.0
     observe(s, eta_d, obstacles, dist, thr, cfg.path_length, buf.obs)
-    e_p = math.hypot(s[0] - eta_d[0, 0], s[1] - eta_d[0, 1])
-    e_psi = wrap_angle(s[2] - eta_d[0, 2])
-    aux[REWARD] = reward(cfg.weights, (e_p, e_psi), v_t, cfg.U_r, (s[6], s[7]),
+    e_p = math.hypot(s[X_N] - eta_d[0, 0], s[Y_E] - eta_d[0, 1])
+    e_psi = wrap_angle(s[PSI] - eta_d[0, 2])
+    aux[REWARD] = reward(cfg.weights, (e_p, e_psi), v_t, cfg.U_r, (s[MU1], s[MU2]),
                          (thr[MU_MIN], thr[MU_MAX]), collision)  # fmt: skip
     if collision and cfg.terminate_on_collision:
         return 1
     if cross > cfg.max_cross_track:
         return 2
-    if s[10] >= breaks[-1]:
+    if s[THETA] >= breaks[-1]:
         return 3
     return 0
 
@@ -513,20 +533,20 @@ class ASVFerryEnv(gym.Env):
         eta0 = scenario.initial_eta()
         st = scenario.start
         s = np.zeros(STATE_SIZE)
-        s[0:3] = eta0
-        s[2] = wrap_angle(float(eta0[2]))
-        s[3:6] = st.nu
-        s[6:8] = st.mu
-        s[8] = wrap_angle(float(st.alpha[0]))
-        s[9] = wrap_angle(float(st.alpha[1]))
+        s[ETA] = eta0
+        s[PSI] = wrap_angle(float(eta0[2]))
+        s[NU] = st.nu
+        s[MU] = st.mu
+        s[ALPHA1] = wrap_angle(float(st.alpha[0]))
+        s[ALPHA2] = wrap_angle(float(st.alpha[1]))
         self.s: np.ndarray = s
-        self.eta_d: np.ndarray = np.ascontiguousarray(reference(self._breaks, self._coef, s[10:13]))
-        self.tau: np.ndarray = tau_thrusters(self._thr, s[6:8].copy(), s[8:10].copy())
+        self.eta_d: np.ndarray = np.ascontiguousarray(reference(self._breaks, self._coef, s[REF]))
+        self.tau: np.ndarray = tau_thrusters(self._thr, s[MU].copy(), s[ALPHA].copy())
         self.t: float = 0.0
         self.step_count: int = 0
         self._dist = np.zeros(self.obstacles.shape[0])
         self._aux[:] = 0.0
-        self._aux[THETA_P] = path.project(s[0:2])
+        self._aux[THETA_P] = path.project(s[POS])
         self._bind_core()
         evaluate(self.core)
         self._next_frame_t = 0.0

@@ -43,6 +43,7 @@ from numba import njit
 from asv_gym.model import wrap_angle
 from asv_gym.params import MU_MAX
 from asv_gym.path import path_eval
+from asv_gym.state import ALPHA1, ALPHA2, MU1, MU2, PSI, SURGE, SWAY, THETA, U_D, X_N, Y_E, YAW_RATE
 
 __all__ = [
     "BASE_SIZE",
@@ -130,33 +131,33 @@ def observe(
 
     ``dist`` holds d_j of eq. (57) for every row (x, y, r) of ``obstacles``.
     """
-    psi = s[2]
+    psi = s[PSI]
     c, sn = math.cos(psi), math.sin(psi)
-    ex, ey = s[0] - eta_d[0, 0], s[1] - eta_d[0, 1]
+    ex, ey = s[X_N] - eta_d[0, 0], s[Y_E] - eta_d[0, 1]
     out[0] = _clip1((c * ex + sn * ey) / POS_SCALE)
     out[1] = _clip1((-sn * ex + c * ey) / POS_SCALE)
     e_psi = wrap_angle(psi - eta_d[0, 2])
     out[2] = math.sin(e_psi)
     out[3] = math.cos(e_psi)
-    out[4] = _clip1(s[3] / SPEED_SCALE)
-    out[5] = _clip1(s[4] / SPEED_SCALE)
-    out[6] = _clip1(s[5] / YAW_RATE_SCALE)
+    out[4] = _clip1(s[SURGE] / SPEED_SCALE)
+    out[5] = _clip1(s[SWAY] / SPEED_SCALE)
+    out[6] = _clip1(s[YAW_RATE] / YAW_RATE_SCALE)
     xd, yd = eta_d[1, 0], eta_d[1, 1]
     out[7] = _clip1((c * xd + sn * yd) / SPEED_SCALE)
     out[8] = _clip1((-sn * xd + c * yd) / SPEED_SCALE)
     out[9] = _clip1(eta_d[1, 2] / YAW_RATE_SCALE)
     mu_max = thr[MU_MAX]
-    out[10] = _clip1(s[6] / mu_max)
-    out[11] = _clip1(s[7] / mu_max)
-    out[12] = math.sin(s[8])
-    out[13] = math.cos(s[8])
-    out[14] = math.sin(s[9])
-    out[15] = math.cos(s[9])
-    out[16] = _clip1(s[11] / SPEED_SCALE)
-    out[17] = min(max(s[10] / path_length, 0.0), 1.0)
+    out[10] = _clip1(s[MU1] / mu_max)
+    out[11] = _clip1(s[MU2] / mu_max)
+    out[12] = math.sin(s[ALPHA1])
+    out[13] = math.cos(s[ALPHA1])
+    out[14] = math.sin(s[ALPHA2])
+    out[15] = math.cos(s[ALPHA2])
+    out[16] = _clip1(s[U_D] / SPEED_SCALE)
+    out[17] = min(max(s[THETA] / path_length, 0.0), 1.0)
     # world-frame ground velocity for d_dot
-    xdot = c * s[3] - sn * s[4]
-    ydot = sn * s[3] + c * s[4]
+    xdot = c * s[SURGE] - sn * s[SWAY]
+    ydot = sn * s[SURGE] + c * s[SWAY]
     n_obs = obstacles.shape[0]
     K = (out.shape[0] - BASE_SIZE) // OBSTACLE_FEATURES
     used = np.zeros(n_obs, dtype=np.bool_)
@@ -170,7 +171,7 @@ def observe(
             out[i0], out[i0 + 1], out[i0 + 2], out[i0 + 3], out[i0 + 4] = 0.0, 0.0, 1.0, 0.0, 0.0
             continue
         used[best] = True
-        dx, dy = obstacles[best, 0] - s[0], obstacles[best, 1] - s[1]
+        dx, dy = obstacles[best, 0] - s[X_N], obstacles[best, 1] - s[Y_E]
         rho = math.sqrt(dx * dx + dy * dy)
         d_dot = -(dx * xdot + dy * ydot) / rho if rho > 1e-9 else 0.0
         out[i0] = _clip1((c * dx + sn * dy) / OBS_RANGE)

@@ -30,6 +30,7 @@ from matplotlib.patches import Circle as CirclePatch
 from asv_gym.obstacles import Circle, obstacle_array
 from asv_gym.path import Path
 from asv_gym.scenario import Scenario
+from asv_gym.state import X_N, Y_E
 from safety_filter.params import K_BARRIER  # s, k of eq. (58), Table I (defined there)
 
 __all__ = [
@@ -155,7 +156,7 @@ class EpisodeRecorder:
         if self._obstacles is None:
             self._obstacles = np.array(u.obstacles, dtype=float).reshape(-1, 3)
         obs = np.asarray(u.obstacles, dtype=float).reshape(-1, 3)
-        d = np.hypot(obs[:, 0] - u.s[0], obs[:, 1] - u.s[1]) - obs[:, 2]
+        d = np.hypot(obs[:, 0] - u.s[X_N], obs[:, 1] - u.s[Y_E]) - obs[:, 2]
         self.record(
             {
                 "t": u.t,

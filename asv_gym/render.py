@@ -22,6 +22,7 @@ from matplotlib.patches import FancyArrow, Polygon
 
 from asv_gym.obstacles import distances
 from asv_gym.params import ThrusterParams, VesselParams
+from asv_gym.state import PSI, X_N, Y_E
 
 __all__ = ["Renderer", "hull_outline"]
 
@@ -131,7 +132,7 @@ class Renderer:
         if self._scenario_id != id(env.scenario) or env.step_count == 0:
             self._set_scenario(env)
         s = env.s
-        x, y, psi = float(s[0]), float(s[1]), float(s[2])
+        x, y, psi = float(s[X_N]), float(s[Y_E]), float(s[PSI])
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(psi)):
             x, y, psi = self._trail[-1] + (0.0,) if self._trail else (0.0, 0.0, 0.0)
         c, sn = math.cos(psi), math.sin(psi)

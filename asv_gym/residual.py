@@ -49,6 +49,7 @@ from asv_gym.detour import Detour, DetourParams
 from asv_gym.errors import ConfigError
 from asv_gym.model import wrap_angle
 from asv_gym.params import VesselParams
+from asv_gym.state import ETA, NU, PSI
 from asv_gym.wrappers import ActionRepeat
 
 __all__ = [
@@ -100,10 +101,10 @@ def tracking_force(
     """tau_0 (N, N, N m) of the module docstring for the plant state ``s`` (13,), the
     reference ``eta_d`` (3, 3) (rows: eta_d, eta_d_dot, eta_d_ddot) and the clamped integral
     action ``i_term`` (3,) (NED frame; zeros for the PD law)."""
-    psi, nu = s[2], s[3:6]
+    psi, nu = s[PSI], s[NU]
     c, sn = math.cos(psi), math.sin(psi)
     R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
-    y = s[0:3] - eta_d[0]
+    y = s[ETA] - eta_d[0]
     y[2] = wrap_angle(y[2])
     y_dot = R @ nu - eta_d[1]
     r = nu[2]
@@ -142,7 +143,7 @@ class TrackingLaw:
         """tau_0 (N, N, N m) at (s, eta_d); then one integration step of z."""
         i_term = np.clip(self.K_i * self.z, -self.tau_i_max, self.tau_i_max)
         tau = tracking_force(s, eta_d, self.M, self.D_l, self.K_p, self.K_d, i_term)
-        y = s[0:3] - eta_d[0]
+        y = s[ETA] - eta_d[0]
         y[2] = wrap_angle(y[2])
         z_new = self.z + self.T * y
         inside = np.abs(self.K_i * z_new) <= self.tau_i_max

@@ -33,16 +33,21 @@ from asv_gym.path import reference, reference_step
 from asv_gym.thrusters import thruster_step
 
 __all__ = [
-    "ALPHA", "ETA", "ETA_NU", "MU", "NU", "PLANT", "PSI", "REF", "STATE_SIZE", "THETA", "U_D",
-    "U_D_DOT", "PlantState", "step_plant",
-    "step_plant_core",
+    "ALPHA", "ALPHA1", "ALPHA2", "ETA", "ETA_NU", "MU", "MU1", "MU2", "NU", "PLANT", "POS",
+    "PSI", "REF", "STATE_SIZE", "SURGE", "SWAY", "THETA", "U_D", "U_D_DOT", "X_N", "YAW_RATE",
+    "Y_E", "PlantState", "step_plant", "step_plant_core",
 ]  # fmt: skip
 
 ETA, NU, MU, ALPHA, REF = slice(0, 3), slice(3, 6), slice(6, 8), slice(8, 10), slice(10, 13)
 #: eta and nu together (the rigid-body state of (13)); the plant's part (eta, nu, mu, alpha)
 ETA_NU, PLANT = slice(0, 6), slice(0, 10)
-#: single entries: the heading psi (rad) of eta; theta (m), u_d (m/s), u_d_dot (m/s^2) of ref
-PSI, THETA, U_D, U_D_DOT = 2, 10, 11, 12
+#: the position (x_N, y_E) of eta (m)
+POS = slice(0, 2)
+#: single entries: x_N, y_E (m) and the heading psi (rad) of eta; u, v (m/s) and r (rad/s)
+#: of nu; mu_1, mu_2 (N); alpha_1, alpha_2 (rad); theta (m), u_d (m/s), u_d_dot (m/s^2)
+X_N, Y_E, PSI, SURGE, SWAY, YAW_RATE = 0, 1, 2, 3, 4, 5
+MU1, MU2, ALPHA1, ALPHA2 = 6, 7, 8, 9
+THETA, U_D, U_D_DOT = 10, 11, 12
 STATE_SIZE = 13
 
 

@@ -165,7 +165,7 @@ def shield_batch(batch, run, gather, lam):
             _gather_env(env, i, out)
             n_obs = filt.obs.shape[0]
             if sh.h.shape[1] == n_obs:
-                _, _, _, _, _, h, _, _, _, _, _, _, _, _, _ = buffer_views(filt.w, 4, n_obs, n_obs)
+                h = buffer_views(filt.w, 4, n_obs, n_obs).h
                 sh.h[i, :] = h
                 sh.binding[i, :] = filt.binding
             sh.counts[i, :] = filt.counts

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from asv_gym.params import ThrusterParams, VesselParams
+from asv_gym.state import MU1, MU2
 from baselines.plant_policy import PlantPolicy
 from safety_filter.params import CBFParams, CLFParams, QPWeights, RobustParams
 from safety_filter.robust import RobustTerm
@@ -65,8 +66,8 @@ class CLFCBFQP(PlantPolicy):
     def _command(self, s: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
         du = self.qp.step(s, eta_d, self.z)
         cmd = np.empty(4)
-        cmd[0] = s[6] + du[0]
-        cmd[1] = s[7] + du[1]
+        cmd[0] = s[MU1] + du[0]
+        cmd[1] = s[MU2] + du[1]
         for i in (2, 3):
             a = s[6 + i] + du[i]
             cmd[i] = a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)

@@ -26,6 +26,7 @@ from asv_gym.allocation import allocate, extended_thrust_matrix
 from asv_gym.model import wrap_angle
 from asv_gym.params import ThrusterParams, VesselParams
 from asv_gym.residual import TrackingGains, TrackingLaw
+from asv_gym.state import ALPHA, MU
 from baselines.plant_policy import PlantPolicy
 from safety_filter.errors import ParameterError
 
@@ -77,7 +78,7 @@ class DPAllocation(PlantPolicy):
 
     def _command(self, s: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
         self.tau = self.law(s, eta_d)
-        return self._allocate(self.tau, s[6:8], s[8:10])
+        return self._allocate(self.tau, s[MU], s[ALPHA])
 
     def _allocate(self, tau: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray) -> np.ndarray:
         """(mu1, mu2, alpha1, alpha2) for tau by the extended-thrust pseudo-inverse

@@ -17,7 +17,7 @@ from asv_gym.core import Plant, Reference, new_plant_core
 from asv_gym.params import ThrusterParams, VesselParams
 from asv_gym.path import reference
 from asv_gym.scenario import Scenario
-from asv_gym.state import STATE_SIZE, step_plant_core
+from asv_gym.state import ALPHA, ETA, MU, NU, REF, STATE_SIZE, step_plant_core
 
 __all__ = ["Trajectory", "barrier_values", "initial_state", "rollout"]
 
@@ -40,11 +40,11 @@ def initial_state(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """(s (13,), eta_d (3, 3)) at t = 0: start state, reference at rest at theta = 0."""
     path = scenario.path
     s = np.zeros(STATE_SIZE)
-    s[0:3] = scenario.initial_eta()
-    s[3:6] = scenario.start.nu
-    s[6:8] = scenario.start.mu
-    s[8:10] = scenario.start.alpha
-    eta_d = reference(path.breaks, path.coef, s[10:13])
+    s[ETA] = scenario.initial_eta()
+    s[NU] = scenario.start.nu
+    s[MU] = scenario.start.mu
+    s[ALPHA] = scenario.start.alpha
+    eta_d = reference(path.breaks, path.coef, s[REF])
     return s, eta_d
 
 

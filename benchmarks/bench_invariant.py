@@ -29,6 +29,7 @@ import time
 import numpy as np
 
 from asv_gym.params import PRESETS, ThrusterParams
+from asv_gym.state import X_N, Y_E
 from safety_filter.errors import ParameterError
 from safety_filter.invariant import InvariantFilter, InvariantParams
 from safety_filter.invariant.plant import plant_step
@@ -227,7 +228,7 @@ def _tracking_run(label: str, duration: float, shield: str | None) -> None:
     for _ in range(n):
         a, _ = pol.predict(obs)
         obs, _, term, trunc, info = env.step(a)
-        e = math.hypot(u.s[0] - u.eta_d[0, 0], u.s[1] - u.eta_d[0, 1])
+        e = math.hypot(u.s[X_N] - u.eta_d[0, 0], u.s[Y_E] - u.eta_d[0, 1])
         err2 += e * e
         err_max = max(err_max, e)
         d_min = min(d_min, info["d_min"])

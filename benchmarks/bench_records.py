@@ -68,27 +68,27 @@ class _RecClass:
 
 
 @njit
-def _one(s):
-    s[0] += 1.0
-    return s[0]
+def _one(acc):
+    acc[0] += 1.0
+    return acc[0]
 
 
 @njit
-def _eight(M, M_inv, D_l, d, mu_min, mu_max, rate, dt, s):
-    s[0] += M[0, 0] * mu_min
-    return s[0]
+def _eight(M, M_inv, D_l, d, mu_min, mu_max, rate, dt, acc):
+    acc[0] += M[0, 0] * mu_min
+    return acc[0]
 
 
 @njit
-def _twenty(a, b, c, d, e, f, g, h, i, j, k, m, n, o, p, q, r, t, u, s):
-    s[0] += a[0, 0]
-    return s[0]
+def _twenty(a, b, c, d, e, f, g, h, i, j, k, m, n, o, p, q, r, t, u, acc):
+    acc[0] += a[0, 0]
+    return acc[0]
 
 
 @njit
-def _record(rec, s):
-    s[0] += rec.M[0, 0] * rec.mu_min
-    return s[0]
+def _record(rec, acc):
+    acc[0] += rec.M[0, 0] * rec.mu_min
+    return acc[0]
 
 
 @njit

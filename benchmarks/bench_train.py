@@ -147,18 +147,18 @@ def main() -> None:
         print(f"{n:46s} {sp.train * per:7.3f} {sp.step * per:9.3f} {rest * per:19.3f}")
     for tag in ("", " unfused"):
         for v in KINDS:
-            s = [n for n in names if n.startswith(v) and "no shield" not in n and n.endswith(tag)]
-            u = [n for n in names if n.startswith(v) and "no shield" in n and n.endswith(tag)]
-            s = [n for n in s if tag or not n.endswith(" unfused")]
-            u = [n for n in u if tag or not n.endswith(" unfused")]
-            if s and u:
-                ratio = med[s[0]] / med[u[0]]
+            sh = [n for n in names if n.startswith(v) and "no shield" not in n and n.endswith(tag)]
+            un = [n for n in names if n.startswith(v) and "no shield" in n and n.endswith(tag)]
+            sh = [n for n in sh if tag or not n.endswith(" unfused")]
+            un = [n for n in un if tag or not n.endswith(" unfused")]
+            if sh and un:
+                ratio = med[sh[0]] / med[un[0]]
                 paired = statistics.median(
-                    a / b for a, b in zip(rates[s[0]], rates[u[0]], strict=True)
+                    a / b for a, b in zip(rates[sh[0]], rates[un[0]], strict=True)
                 )
                 print(f"{v}{tag}: shield / no shield throughput = {ratio:.3f} (goal >= 0.8); "
                       f"median of the rounds' ratios {paired:.3f}; "
-                      f"per CPU second {cpu[s[0]] / cpu[u[0]]:.3f}")  # fmt: skip
+                      f"per CPU second {cpu[sh[0]] / cpu[un[0]]:.3f}")  # fmt: skip
     for kind in ("shield", "no shield"):
         shielded = kind == "shield"
         d = [n for n in names if n.startswith("dummy") and shielded != ("no " in n)]

@@ -54,7 +54,7 @@ from asv_gym.obstacles import obstacle_array
 from asv_gym.params import ThrusterParams, VesselParams
 from asv_gym.path import reference
 from asv_gym.scenario import benchmark_scenario
-from asv_gym.state import MU, NU, REF, STATE_SIZE, step_plant_core
+from asv_gym.state import MU, NU, REF, STATE_SIZE, X_N, Y_E, step_plant_core
 from asv_gym.tracking import position_error
 from benchmarks.backend import Backend, run_all
 from benchmarks.cli_args import (
@@ -213,7 +213,7 @@ def braking_table(vessel: VesselParams, thr: ThrusterParams) -> tuple[str, dict]
 # ----------------------------------------------------------------------------- shield
 def _start_state(V0: float, d0: float, mu0: float) -> np.ndarray:
     s = np.zeros(STATE_SIZE)
-    s[0] = -(R_OBS + d0)  # x_N (m)
+    s[X_N] = -(R_OBS + d0)  # x_N (m)
     s[NU] = (V0, 0.0, 0.0)  # u (m/s), v, r
     s[MU] = mu0
     return s
@@ -264,7 +264,7 @@ def run_shield(job: tuple) -> dict[str, float | str]:
         cmd = filt.filter(s, nom)
         min_h = min(min_h, float(filt.h[0]))
         step_plant_core(plant, V_c, 0.01, s, cmd, eta_d, tau)
-        min_d = min(min_d, math.hypot(s[0], s[1]) - R_OBS)
+        min_d = min(min_d, math.hypot(s[X_N], s[Y_E]) - R_OBS)
     c = filt.counters
     return {"name": name, "kind": kind, "d0": d0, "V0": V0, "U_c": U_c, "beta": beta_deg,
             "min_d": min_d, "min_h": min_h, "infeasible": c["infeasible"],

@@ -27,6 +27,7 @@ import numpy as np
 
 from asv_gym.model import wrap_angle
 from asv_gym.params import ThrusterParams, VesselParams
+from asv_gym.state import ALPHA1, ALPHA2, MU1, MU2, PLANT
 from asv_gym.validate import real_array
 from safety_filter._config import check_T, obstacle_rows, resolve_robust
 from safety_filter.checks import check_state, state_vector_ok
@@ -347,17 +348,17 @@ class RobustCBFFilter(RebindsOnUnpickle):
             viol = d[VIOLATION]
         self.violation, self.Delta_u = viol, du
         out = np.empty(4)
-        out[0] = s[6] + du[0]
-        out[1] = s[7] + du[1]
-        out[2] = wrap_angle(s[8] + du[2])
-        out[3] = wrap_angle(s[9] + du[3])
+        out[0] = s[MU1] + du[0]
+        out[1] = s[MU2] + du[1]
+        out[2] = wrap_angle(s[ALPHA1] + du[2])
+        out[3] = wrap_angle(s[ALPHA2] + du[3])
         return out
 
     def _filter_python(self, s: np.ndarray, cmd: np.ndarray) -> np.ndarray:
         """:meth:`filter` through the backend's Python ``solve`` (any backend), booked by
         the compiled path's :func:`safety_filter.solve.book`."""
         b = self.buf
-        if not (np.isfinite(s[0:10]).all()):  # fail closed, as the compiled step
+        if not (np.isfinite(s[PLANT]).all()):  # fail closed, as the compiled step
             fail_closed(s, b.work, b.n_obs, self._dec)
             book(self._counts, self._dec, CODE_NON_FINITE_STATE, b.n_obs)
             return self.note(s, cmd, CODE_NON_FINITE_STATE)

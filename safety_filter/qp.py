@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import qpsolvers
 
+from asv_gym.state import NU, PSI
 from safety_filter.clf import IntegralCLF
 from safety_filter.core import filter_constants, unified_constants
 from safety_filter.design_model import DesignModel
@@ -61,9 +62,8 @@ class QPBuffers:
         m = n_clf + n_obs
         self.n_var, self.n_clf, self.n_obs = n_var, n_clf, n_obs
         self.work = np.zeros(buffer_size(n_var, m, n_obs))
-        (self.Hq, self.f, self.A, self.bu, self.bl, self.h, self.c, self.feas, self.aux,
-         self.du_nom, self.du, self.rest, self.out, self.x, self.lam) = buffer_views(
-            self.work, n_var, m, n_obs)  # fmt: skip
+        #: the views of the block, as attributes named by QPBuffer's fields (Hq, f, A, ...)
+        self.__dict__.update(buffer_views(self.work, n_var, m, n_obs)._asdict())
         self.binding = np.full(n_obs, -1, dtype=np.int64)
 
     def __getstate__(self) -> dict:
@@ -123,9 +123,9 @@ def apply_python_margins(
     radius = bool(getattr(robust, "margin_needs_radius", False))
     for j in range(buf.n_obs):
         if radius:
-            m, idx = robust.margin(float(s[2]), s[3:6], buf.c[j], radius=float(obstacles[j, 2]))
+            m, idx = robust.margin(float(s[PSI]), s[NU], buf.c[j], radius=float(obstacles[j, 2]))
         else:
-            m, idx = robust.margin(float(s[2]), s[3:6], buf.c[j])
+            m, idx = robust.margin(float(s[PSI]), s[NU], buf.c[j])
         buf.bl[row0 + j] -= m
         buf.feas[j] += m
         buf.binding[j] = idx

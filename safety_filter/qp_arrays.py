@@ -51,9 +51,16 @@ from safety_filter.thrust_lag import (
 )
 
 __all__ = [
+    "AUX_LFV1",
+    "AUX_LFV2",
+    "AUX_V1",
+    "AUX_V2",
+    "AUX_Y",
     "INF",
     "Barriers",
+    "FilterViews",
     "QPArrays",
+    "QPBuffer",
     "actuator_box",
     "barriers",
     "buffer_size",
@@ -66,6 +73,9 @@ __all__ = [
 ]
 
 INF = 1e30
+#: entries of QPBuffer.aux that the unified build writes: the configuration error y (41)
+#: (m, m, rad), the CLF values V_1, V_2 and their drift terms L_f V_1, L_f V_2 of (61b), (61c)
+AUX_Y, AUX_V1, AUX_V2, AUX_LFV1, AUX_LFV2 = slice(0, 3), 3, 4, 5, 6
 _NO_NOMINAL = np.empty(0)  # the unified QP has no nominal change to certify
 
 
@@ -100,6 +110,44 @@ def barriers(obs: np.ndarray, est: np.ndarray, rp: np.ndarray, term: tuple = ())
     return Barriers(obs, est, rp, closest_point, term)
 
 
+class QPBuffer(NamedTuple):
+    """The views of one QP block (:func:`buffer_views`; n variables, m general rows, n_obs
+    barrier rows): the QP in DAQP's form, the per-barrier data, the projected nominal
+    change, the applied change, the solver's further variables, the applied command and
+    DAQP's primal and dual solutions."""
+
+    Hq: np.ndarray  # (n, n) DAQP's Hessian
+    f: np.ndarray  # (n,) linear cost
+    A: np.ndarray  # (m, n) general rows
+    bu: np.ndarray  # (4 + m,) upper bounds (the box first)
+    bl: np.ndarray  # (4 + m,) lower bounds
+    h: np.ndarray  # (n_obs,) m, the barrier values h
+    c: np.ndarray  # (n_obs, 3) c = dh/dnu of each row
+    feas: np.ndarray  # (n_obs,) m/s, a row's best left side over the box minus its bound
+    aux: np.ndarray  # (8,) the unified build's y, V and L_f V (the AUX_* entries)
+    du_nom: np.ndarray  # (4,) the projected nominal change Delta_u (N, N, rad, rad)
+    du: np.ndarray  # (4,) the applied change Delta_u
+    rest: np.ndarray  # (n - 4,) the solver's further variables (CLF slacks)
+    out: np.ndarray  # (4,) the applied command (mu1, mu2 in N; alpha1, alpha2 in rad)
+    x: np.ndarray  # (n,) DAQP's primal solution
+    lam: np.ndarray  # (4 + m,) DAQP's dual solution
+
+
+class FilterViews(NamedTuple):
+    """The views of :class:`QPBuffer` that building the filter QP writes (n = 4, m =
+    n_obs): the same memory, fewer views (:func:`filter_views`)."""
+
+    Hq: np.ndarray
+    f: np.ndarray
+    A: np.ndarray
+    bu: np.ndarray
+    bl: np.ndarray
+    h: np.ndarray
+    c: np.ndarray
+    feas: np.ndarray
+    du_nom: np.ndarray
+
+
 @njit(cache=True, inline="always")
 def mat_view(v: np.ndarray, rows: int, cols: int) -> np.ndarray:
     """The contiguous 1-D float64 array v (at least rows * cols long) as a C-ordered (rows,
@@ -115,14 +163,9 @@ def buffer_size(n: int, m: int, n_obs: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def buffer_views(w: np.ndarray, n: int, m: int, n_obs: int):
-    """The QP arrays as views into one block w (one layout for Python and the kernels).
-
-    (Hq (n, n), f (n), A (m, n), bu (4+m), bl (4+m), h (n_obs), c (n_obs, 3), feas (n_obs),
-    aux (8), du_nom (4), du (4), rest (n-4), out (4), x (n), lam (4+m)): the QP in DAQP's
-    form, the per-barrier data, the projected nominal change, the applied change, the
-    solver's further variables, the applied command, DAQP's primal and dual solutions.
-    """
+def buffer_views(w: np.ndarray, n: int, m: int, n_obs: int) -> QPBuffer:
+    """The QP arrays as views into one block w (one layout for Python and the kernels):
+    the :class:`QPBuffer` of n variables, m general rows and n_obs barrier rows."""
     o = 0
     Hq = mat_view(w[o : o + n * n], n, n)
     o += n * n
@@ -151,13 +194,12 @@ def buffer_views(w: np.ndarray, n: int, m: int, n_obs: int):
     x = w[o : o + n]
     o += n
     lam = w[o : o + 4 + m]
-    return Hq, f, A, bu, bl, h, c, feas, aux, du_nom, du, rest, out, x, lam
+    return QPBuffer(Hq, f, A, bu, bl, h, c, feas, aux, du_nom, du, rest, out, x, lam)
 
 
 @njit(cache=True, inline="always")
-def filter_views(w: np.ndarray, n_obs: int):
-    """The views of :func:`buffer_views` that building the filter QP writes (n = 4,
-    m = n_obs): (Hq, f, A, bu, bl, h, c, feas, du_nom), the same memory, fewer views."""
+def filter_views(w: np.ndarray, n_obs: int) -> FilterViews:
+    """The :class:`FilterViews` of the filter's block w (n = 4, m = n_obs)."""
     o = 0
     Hq = mat_view(w[0:16], 4, 4)
     f = w[16:20]
@@ -175,7 +217,7 @@ def filter_views(w: np.ndarray, n_obs: int):
     feas = w[o : o + n_obs]
     o += n_obs + 8  # aux
     du_nom = w[o : o + 4]
-    return Hq, f, A, bu, bl, h, c, feas, du_nom
+    return FilterViews(Hq, f, A, bu, bl, h, c, feas, du_nom)
 
 
 @njit(cache=True, inline="always")
@@ -358,8 +400,8 @@ def unified_qp_arrays(s: np.ndarray, eta_d: np.ndarray, z: np.ndarray, cst: Unif
     bu[nb + 1] = -cst.gamma2 * V2 - LfV2
     bl[nb + 1] = -INF
     _barrier_rows(s, cst, bar, a, G, qp, 2, _NO_NOMINAL)
-    aux[0:3] = y
-    aux[3], aux[4], aux[5], aux[6] = V1, V2, LfV1, LfV2
+    aux[AUX_Y] = y
+    aux[AUX_V1], aux[AUX_V2], aux[AUX_LFV1], aux[AUX_LFV2] = V1, V2, LfV1, LfV2
 
 
 @njit(cache=True, inline="always")

@@ -228,7 +228,7 @@ def shield_decision(
             return i, STOP_ACTION, tc, code, pen
         trunc = _tick(clock)
         n_obs = filt.obs.shape[0]
-        h = buffer_views(filt.w, 4, n_obs, n_obs)[5]
+        h = buffer_views(filt.w, 4, n_obs, n_obs).h
         _account(env.buf.aux, tc, h, True, intervened, pen, tally)
         i += 1
         if tc > 0 or trunc:

@@ -161,7 +161,8 @@ def _no_solution(w: np.ndarray, n: int, n_clf: int, n_obs: int, fallback: bool) 
     more than ``MAX_LP_ROWS`` rows after pruning (Python solves it,
     :func:`safety_filter.fallback.max_effort`)."""
     m = n_clf + n_obs
-    _, _, A, bu, bl, _, _, _, _, _, du, rest, _, _, _ = buffer_views(w, n, m, n_obs)
+    b = buffer_views(w, n, m, n_obs)
+    A, bu, bl, du, rest = b.A, b.bu, b.bl, b.du, b.rest
     lo, hi = bl[:4], bu[:4]
     if fallback and n_obs > 0:
         if max_effort_into(A[n_clf:], bl[4 + n_clf :], lo, hi, du) < 0:
@@ -186,7 +187,8 @@ def _solve_built(w: np.ndarray, n: int, n_clf: int, n_obs: int, mem: np.ndarray)
     (CODE_*_APPLIED), unless its linear program is too large for the kernel: then the code
     asks Python for it (CODE_FALLBACK, CODE_FAILED)."""
     m = n_clf + n_obs
-    _, _, A, bu, bl, _, _, feas, _, _, du, rest, _, x, _ = buffer_views(w, n, m, n_obs)
+    b = buffer_views(w, n, m, n_obs)
+    A, bu, bl, feas, du, rest, x = b.A, b.bu, b.bl, b.feas, b.du, b.rest, b.x
     for j in range(n_obs):
         if feas[j] < 0.0:
             viol = _no_solution(w, n, n_clf, n_obs, True)
@@ -255,11 +257,12 @@ def fail_closed(s: np.ndarray, w: np.ndarray, n_obs: int, dec: np.ndarray) -> No
     the command ``out`` = zero force on both thrusters (mu = 0 N) with each azimuth held
     where its state is finite (else 0 rad); Delta_u (``du``, ``du_nom``), h and feas are NaN
     (unknown), the violation 0. Writes into the filter's block w and ``dec``."""
-    _, _, _, _, _, h, _, feas, _, du_nom, du, _, out, _, _ = buffer_views(w, 4, n_obs, n_obs)
+    b = buffer_views(w, 4, n_obs, n_obs)
+    h, feas, du_nom, du, out = b.h, b.feas, b.du_nom, b.du, b.out
     out[0] = 0.0
     out[1] = 0.0
     for i in range(2):
-        al = s[8 + i]
+        al = s[ALPHA.start + i]
         out[2 + i] = wrap_angle(al) if math.isfinite(al) else 0.0
     for i in range(4):
         du[i] = math.nan
@@ -295,7 +298,8 @@ def _filter_finish(core: FilterCore, s: np.ndarray, safe: bool) -> int:
         code, flag, dt, viol = _solve_built(w, 4, 0, n_obs, core.mem)
         applied = code == CODE_FALLBACK_APPLIED or code == CODE_FAILED_APPLIED
         if (code == CODE_SOLVED or applied) and not safe:
-            _, _, _, _, _, _, _, _, _, _, du, _, out, _, _ = buffer_views(w, 4, n_obs, n_obs)
+            b = buffer_views(w, 4, n_obs, n_obs)
+            du, out = b.du, b.out
             mu0, alpha0 = s[MU], s[ALPHA]
             out[0] = mu0[0] + du[0]
             out[1] = mu0[1] + du[1]
@@ -320,9 +324,9 @@ def _barriers(core: FilterCore) -> Barriers:
 @njit(cache=True, inline="always")
 def _filter_build(core: FilterCore, s: np.ndarray, cmd: np.ndarray) -> float:
     """Build the filter QP at s for the nominal cmd; the smallest barrier residual."""
-    Hq, f, A, bu, bl, h, c, feas, du_nom = filter_views(core.w, core.obs.shape[0])
-    qp = QPArrays(Hq, f, A, bu, bl, h, core.binding, c, feas)
-    return shield_qp_arrays(s, cmd, core.cst, _barriers(core), qp, du_nom)
+    v = filter_views(core.w, core.obs.shape[0])
+    qp = QPArrays(v.Hq, v.f, v.A, v.bu, v.bl, v.h, core.binding, v.c, v.feas)
+    return shield_qp_arrays(s, cmd, core.cst, _barriers(core), qp, v.du_nom)
 
 
 @njit(cache=True)
@@ -378,7 +382,7 @@ def _shield_sample(core, a_in, s, a, cmd, act):
         or code == CODE_NON_FINITE_STATE
     ):  # fmt: skip
         n_obs = core.obs.shape[0]
-        out = buffer_views(core.w, 4, n_obs, n_obs)[12]
+        out = buffer_views(core.w, 4, n_obs, n_obs).out
         command_to_action_into(out, thr, act)
     return code
 
@@ -405,9 +409,9 @@ def filter_finish(core: FilterCore, s: np.ndarray, safe: bool) -> int:
 @njit(cache=True, inline="always")
 def _unified_build(core: FilterCore, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray) -> None:
     n_obs = core.obs.shape[0]
-    Hq, f, A, bu, bl, h, c, feas, aux, _, _, _, _, _, _ = buffer_views(core.w, 6, 2 + n_obs, n_obs)
-    qp = QPArrays(Hq, f, A, bu, bl, h, core.binding, c, feas)
-    unified_qp_arrays(s, eta_d, z, core.cst, _barriers(core), qp, aux)
+    b = buffer_views(core.w, 6, 2 + n_obs, n_obs)
+    qp = QPArrays(b.Hq, b.f, b.A, b.bu, b.bl, b.h, core.binding, b.c, b.feas)
+    unified_qp_arrays(s, eta_d, z, core.cst, _barriers(core), qp, b.aux)
 
 
 @njit(cache=True)

@@ -24,6 +24,7 @@ from safety_filter.qp import (
     kernel_full_params,
     python_margin,
 )
+from safety_filter.qp_arrays import AUX_Y
 from safety_filter.robust import RobustTerm, kernel_term
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
 from safety_filter.solve import (
@@ -150,7 +151,7 @@ class UnifiedQP(RebindsOnUnpickle):
     @property
     def y(self) -> np.ndarray:
         """The configuration error y (41) of the last sample (m, m, rad)."""
-        return self.buf.aux[0:3]
+        return self.buf.aux[AUX_Y]
 
     def step(self, s: np.ndarray, eta_d: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Delta_u (4,) for plant state s (13,), reference eta_d (3, 3), integral z (3,)."""

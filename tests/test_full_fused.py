@@ -388,7 +388,9 @@ def test_filter_views_are_the_buffer_views_of_the_filter(n_obs):
     w = np.arange(buffer_size(4, n_obs, n_obs), dtype=float)
     full = buffer_views(w, 4, n_obs, n_obs)
     sub = filter_views(w, n_obs)
-    for got, want in zip(sub, [full[i] for i in (0, 1, 2, 3, 4, 5, 6, 7, 9)], strict=True):
+    assert sub._fields == tuple(f for f in full._fields if f in sub._fields)
+    for name in sub._fields:
+        got, want = getattr(sub, name), getattr(full, name)
         assert got.shape == want.shape
         assert (got.size == 0 or np.shares_memory(got, w)) and np.array_equal(got, want)
         assert got.__array_interface__["data"][0] == want.__array_interface__["data"][0]

@@ -26,6 +26,7 @@ import numpy as np
 
 from asv_gym.atomic import atomic_path, atomic_write_text
 from asv_gym.scenario import Scenario
+from asv_gym.state import THETA, X_N, Y_E
 from train.envs import EnvSettings, make_env
 from train.errors import AgentError, one_line
 
@@ -182,7 +183,7 @@ def run_episode(
         collisions += float(info.get("cost", 0.0))
         min_d = min(min_d, float(info.get("d_min", math.inf)))
         cross.append(float(base.cross_track))
-        pos.append(float(np.hypot(base.s[0] - base.eta_d[0, 0], base.s[1] - base.eta_d[0, 1])))
+        pos.append(float(np.hypot(base.s[X_N] - base.eta_d[0, 0], base.s[Y_E] - base.eta_d[0, 1])))
         if terminated or truncated:
             break
     c, p = np.asarray(cross), np.asarray(pos)
@@ -198,7 +199,7 @@ def run_episode(
         "pos_err_mean": float(p.mean()),
         "pos_err_rms": float(np.sqrt((p * p).mean())),
         "pos_err_max": float(p.max()),
-        "progress_m": float(base.s[10]),
+        "progress_m": float(base.s[THETA]),
     }
     safety = info.get("safety")
     if safety is not None:

@@ -43,6 +43,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from asv_gym.state import X_N, Y_E
 from safety_filter.repeat import (
     STOP_DONE,
     STOP_SHIELD,
@@ -407,7 +408,7 @@ class TrackingBonus(gym.Wrapper):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         base = self.env.unwrapped
-        dx, dy = base.s[0] - base.eta_d[0, 0], base.s[1] - base.eta_d[0, 1]
+        dx, dy = base.s[X_N] - base.eta_d[0, 0], base.s[Y_E] - base.eta_d[0, 1]
         bonus = float(tracking_bonus(dx, dy, self.weight, self.scale))
         info["tracking_bonus"] = bonus
         return obs, float(reward) + bonus, terminated, truncated, info

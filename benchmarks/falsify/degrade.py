@@ -36,6 +36,7 @@ import numpy as np
 
 from asv_gym.model import wrap_angle
 from asv_gym.params import PRESETS, VesselParams
+from asv_gym.state import ETA_NU, PSI
 from benchmarks.falsify.errors import FalsifyError
 from benchmarks.falsify.space import StartBox
 from safety_filter import Shield
@@ -135,8 +136,8 @@ class StateNoise(gym.Wrapper):
     def _perturb(self) -> None:
         s = self.env.unwrapped.s
         self._true = s.copy()
-        s[0:6] += self.sigma * self.np_random.standard_normal(6)
-        s[2] = wrap_angle(float(s[2]))
+        s[ETA_NU] += self.sigma * self.np_random.standard_normal(6)
+        s[PSI] = wrap_angle(float(s[PSI]))
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         out = self.env.reset(**kwargs)
