@@ -41,7 +41,7 @@ from asv_gym.model import tau_thrusters, wrap_angle
 from asv_gym.observation import obs_size, observation_space, observe, track_projection
 from asv_gym.obstacles import Circle, obstacle_array
 from asv_gym.params import MU_MAX, MU_MIN, ThrusterParams, VesselParams, vessel_preset
-from asv_gym.path import path_eval, reference
+from asv_gym.path import path_point, reference
 from asv_gym.reward import RewardWeights, reward
 from asv_gym.scenario import Randomization, Scenario, StartState, benchmark_scenario
 from asv_gym.state import (
@@ -110,14 +110,14 @@ def evaluate(core: EnvCore) -> int:
     p = s[POS]
     th = track_projection(breaks, coef, p, aux[THETA_P], 3)
     aux[THETA_P] = th
-    q = path_eval(breaks, coef, th)
-    cross = math.hypot(q[0, 0] - p[0], q[0, 1] - p[1])
+    q = path_point(breaks, coef, th)
+    cross = math.hypot(q.x - p[0], q.y - p[1])
     aux[CROSS] = cross
     c, sn = math.cos(s[PSI]), math.sin(s[PSI])
     xdot = c * s[SURGE] - sn * s[SWAY]
     ydot = sn * s[SURGE] + c * s[SWAY]
-    sp = math.hypot(q[1, 0], q[1, 1])
-    v_t = (xdot * q[1, 0] + ydot * q[1, 1]) / sp
+    sp = math.hypot(q.x1, q.y1)
+    v_t = (xdot * q.x1 + ydot * q.y1) / sp
     d_min = math.inf
     for j in range(obstacles.shape[0]):
         dj = math.hypot(obstacles[j, 0] - p[0], obstacles[j, 1] - p[1]) - obstacles[j, 2]  # (57)

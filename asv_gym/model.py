@@ -11,10 +11,12 @@ V_c = U_c (cos beta_c, sin beta_c) in NED, nu_c = R(psi)^T V_c, nu_r = nu - nu_c
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from asv_gym.core import Plant
 from asv_gym.params import (
     D_NRR,
     D_NRV,
@@ -37,11 +39,14 @@ __all__ = [
     "C_matrix",
     "D_matrix",
     "R",
+    "Rates",
     "current_body",
     "eta_dot",
     "nu_dot",
     "plant_derivative",
+    "rates",
     "tau_thrusters",
+    "thrust_forces",
     "wrap_angle",
 ]
 
@@ -106,17 +111,29 @@ def B_matrix(thr: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
-def tau_thrusters(thr: np.ndarray, mu: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """tau = B(alpha) f(mu), eq. (15), where f zeroes forces inside the deadband."""
-    tau = np.zeros(3)
+@njit(cache=True, inline="always")
+def thrust_forces(thr: np.ndarray, mu: np.ndarray, alpha: np.ndarray) -> tuple[float, float, float]:
+    """tau = B(alpha) f(mu) of eq. (15) as (X, Y, N) (N, N, N m), where f zeroes forces
+    inside the deadband; mu (2,) N, alpha (2,) rad (no temporaries)."""
+    t0 = 0.0
+    t1 = 0.0
+    t2 = 0.0
     db = thr[DEADBAND]
     for i in range(2):
         f = mu[i] if abs(mu[i]) >= db else 0.0
         ca, sa = math.cos(alpha[i]), math.sin(alpha[i])
-        tau[0] += ca * f
-        tau[1] += sa * f
-        tau[2] += (-thr[L_Y + i] * ca + thr[L_X + i] * sa) * f
+        t0 += ca * f
+        t1 += sa * f
+        t2 += (-thr[L_Y + i] * ca + thr[L_X + i] * sa) * f
+    return t0, t1, t2
+
+
+@njit(cache=True)
+def tau_thrusters(thr: np.ndarray, mu: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """tau = B(alpha) f(mu), eq. (15), as a new (3,) array (:func:`thrust_forces`)."""
+    t0, t1, t2 = thrust_forces(thr, mu, alpha)
+    tau = np.empty(3)
+    tau[0], tau[1], tau[2] = t0, t1, t2
     return tau
 
 
@@ -131,6 +148,56 @@ def eta_dot(psi: float, nu: np.ndarray) -> np.ndarray:
     return out
 
 
+class Rates(NamedTuple):
+    """(eta_dot, nu_dot) of (13a)-(13b) at one state (SI units)."""
+
+    x_dot: float  # m/s, north
+    y_dot: float  # m/s, east
+    psi_dot: float  # rad/s
+    u_dot: float  # m/s^2
+    v_dot: float  # m/s^2
+    r_dot: float  # rad/s^2
+
+
+@njit(cache=True, inline="always")
+def rates(psi: float, nu: tuple, tau: tuple, V_c: tuple, plant: Plant) -> Rates:
+    """(eta_dot, nu_dot) of eq. (13) at heading psi (rad) and nu = (u, v, r) (m/s, m/s,
+    rad/s) with the force tau = (X, Y, N) (N, N, N m) held and the current V_c = (V_N, V_E)
+    (m/s): eta_dot = R(psi) nu (13a) and nu_dot = R_dot^T(psi, r) V_c + M^-1 (tau -
+    C(nu_r) nu_r - D(nu_r) nu_r) (13b), with D = D_l + D_n(nu_r) of (14) (``plant``'s M,
+    M_inv, D_l, d). Scalars only: the one implementation of (13) the plant steps with."""
+    u, v, r = nu
+    t0, t1, t2 = tau
+    V0, V1 = V_c
+    M, Mi, Dl, d = plant.M, plant.M_inv, plant.D_l, plant.d
+    c, s = math.cos(psi), math.sin(psi)
+    e0 = c * u - s * v  # (13a)
+    e1 = s * u + c * v
+    u_c = c * V0 + s * V1  # nu_c = R(psi)^T V_c
+    v_c = -s * V0 + c * V1
+    ur, vr = u - u_c, v - v_c
+    au, av, ar = abs(ur), abs(vr), abs(r)
+    # C(nu_r) nu_r
+    c13 = -M[1, 1] * vr - M[1, 2] * r
+    c23 = M[0, 0] * ur
+    f0 = t0 - c13 * r
+    f1 = t1 - c23 * r
+    f2 = t2 + c13 * ur + c23 * vr
+    # D(nu_r) nu_r with D = D_l + D_n(nu_r), eq. (14)
+    d00 = Dl[0, 0] - d[D_XUU] * au - d[D_XUUU] * ur * ur
+    d11 = Dl[1, 1] - d[D_YVV] * av - d[D_YRV] * ar - d[D_YVVV] * vr * vr
+    d12 = Dl[1, 2] - d[D_YVR] * av - d[D_YRR] * ar
+    d21 = Dl[2, 1] - d[D_NVV] * av - d[D_NRV] * ar
+    d22 = Dl[2, 2] - d[D_NVR] * av - d[D_NRR] * ar
+    f0 -= d00 * ur
+    f1 -= d11 * vr + d12 * r
+    f2 -= d21 * vr + d22 * r
+    n0 = r * v_c + Mi[0, 0] * f0 + Mi[0, 1] * f1 + Mi[0, 2] * f2  # (13b)
+    n1 = -r * u_c + Mi[1, 0] * f0 + Mi[1, 1] * f1 + Mi[1, 2] * f2
+    n2 = Mi[2, 0] * f0 + Mi[2, 1] * f1 + Mi[2, 2] * f2
+    return Rates(e0, e1, r, n0, n1, n2)
+
+
 @njit(cache=True)
 def nu_dot(
     psi: float,
@@ -142,31 +209,12 @@ def nu_dot(
     D_l: np.ndarray,
     d: np.ndarray,
 ) -> np.ndarray:
-    """nu_dot = R_dot^T(psi, r) V_c + M^-1 (tau - C(nu_r) nu_r - D(nu_r) nu_r), eq. (13b)."""
-    c, s = math.cos(psi), math.sin(psi)
-    u_c = c * V_c[0] + s * V_c[1]
-    v_c = -s * V_c[0] + c * V_c[1]
-    ur, vr, r = nu[0] - u_c, nu[1] - v_c, nu[2]
-    au, av, ar = abs(ur), abs(vr), abs(r)
-    # C(nu_r) nu_r
-    c13 = -M[1, 1] * vr - M[1, 2] * r
-    c23 = M[0, 0] * ur
-    f0 = tau[0] - c13 * r
-    f1 = tau[1] - c23 * r
-    f2 = tau[2] + c13 * ur + c23 * vr
-    # D(nu_r) nu_r with D = D_l + D_n(nu_r), eq. (14)
-    d00 = D_l[0, 0] - d[D_XUU] * au - d[D_XUUU] * ur * ur
-    d11 = D_l[1, 1] - d[D_YVV] * av - d[D_YRV] * ar - d[D_YVVV] * vr * vr
-    d12 = D_l[1, 2] - d[D_YVR] * av - d[D_YRR] * ar
-    d21 = D_l[2, 1] - d[D_NVV] * av - d[D_NRV] * ar
-    d22 = D_l[2, 2] - d[D_NVR] * av - d[D_NRR] * ar
-    f0 -= d00 * ur
-    f1 -= d11 * vr + d12 * r
-    f2 -= d21 * vr + d22 * r
+    """nu_dot = R_dot^T(psi, r) V_c + M^-1 (tau - C(nu_r) nu_r - D(nu_r) nu_r), eq. (13b),
+    as a new (3,) array (:func:`rates`)."""
+    plant = Plant(M, M_inv, D_l, d, d)  # rates reads no thruster data
+    g = rates(psi, (nu[0], nu[1], nu[2]), (tau[0], tau[1], tau[2]), (V_c[0], V_c[1]), plant)
     out = np.empty(3)
-    out[0] = r * v_c + M_inv[0, 0] * f0 + M_inv[0, 1] * f1 + M_inv[0, 2] * f2
-    out[1] = -r * u_c + M_inv[1, 0] * f0 + M_inv[1, 1] * f1 + M_inv[1, 2] * f2
-    out[2] = M_inv[2, 0] * f0 + M_inv[2, 1] * f1 + M_inv[2, 2] * f2
+    out[0], out[1], out[2] = g.u_dot, g.v_dot, g.r_dot
     return out
 
 
@@ -180,8 +228,9 @@ def plant_derivative(
     D_l: np.ndarray,
     d: np.ndarray,
 ) -> np.ndarray:
-    """x_dot for x = (eta, nu), eq. (13), with tau held constant."""
+    """x_dot for x = (eta, nu), eq. (13), with tau held constant (:func:`rates`)."""
+    plant = Plant(M, M_inv, D_l, d, d)  # rates reads no thruster data
+    g = rates(x[2], (x[3], x[4], x[5]), (tau[0], tau[1], tau[2]), (V_c[0], V_c[1]), plant)
     out = np.empty(6)
-    out[:3] = eta_dot(x[2], x[3:])
-    out[3:] = nu_dot(x[2], x[3:], tau, V_c, M, M_inv, D_l, d)
+    out[0], out[1], out[2], out[3], out[4], out[5] = g
     return out

@@ -42,7 +42,7 @@ from numba import njit
 
 from asv_gym.model import wrap_angle
 from asv_gym.params import MU_MAX
-from asv_gym.path import path_eval
+from asv_gym.path import path_point
 from asv_gym.state import ALPHA1, ALPHA2, MU1, MU2, PSI, SURGE, SWAY, THETA, U_D, X_N, Y_E, YAW_RATE
 
 __all__ = [
@@ -105,11 +105,11 @@ def track_projection(
     L = breaks[-1]
     th = theta_p
     for _ in range(iters):
-        q = path_eval(breaks, coef, th)
-        ex, ey = q[0, 0] - p[0], q[0, 1] - p[1]
-        g = ex * q[1, 0] + ey * q[1, 1]
-        s2 = q[1, 0] * q[1, 0] + q[1, 1] * q[1, 1]
-        H = s2 + ex * q[2, 0] + ey * q[2, 1]
+        q = path_point(breaks, coef, th)
+        ex, ey = q.x - p[0], q.y - p[1]
+        g = ex * q.x1 + ey * q.y1
+        s2 = q.x1 * q.x1 + q.y1 * q.y1
+        H = s2 + ex * q.x2 + ey * q.y2
         if H < 0.1 * s2:
             H = s2
         step = min(max(-g / H, -10.0), 10.0)

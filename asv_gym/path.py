@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -21,7 +22,10 @@ from scipy.interpolate import CubicSpline
 
 from asv_gym.errors import ConfigError
 
-__all__ = ["Path", "SpeedProfile", "path_eval", "reference", "reference_step"]
+__all__ = [
+    "Path", "PathPoint", "SpeedProfile", "path_eval", "path_point", "reference", "reference_into",
+    "reference_step", "reference_step_into",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -110,59 +114,99 @@ class Path:
         return float(fine[int(np.argmin(np.sum((pts - p) ** 2, axis=1)))])
 
 
-@njit(cache=True)
-def path_eval(breaks: np.ndarray, coef: np.ndarray, theta: float) -> np.ndarray:
-    """p_d(theta), p_d', p_d'', p_d''' as rows of a (4, 2) array (theta clamped to the path)."""
+class PathPoint(NamedTuple):
+    """p_d(theta) and its first three theta-derivatives (m, -, 1/m, 1/m^2)."""
+
+    x: float
+    y: float
+    x1: float  # d p_d / d theta
+    y1: float
+    x2: float  # second derivative
+    y2: float
+    x3: float  # third derivative
+    y3: float
+
+
+@njit(cache=True, inline="always")
+def path_point(breaks: np.ndarray, coef: np.ndarray, theta: float) -> PathPoint:
+    """p_d(theta) and its first three derivatives of the cubic spline (theta (m) clamped to
+    the path)."""
     n = breaks.shape[0] - 1
     t = min(max(theta, breaks[0]), breaks[n])
     k = np.searchsorted(breaks, t, side="right") - 1
     k = min(max(k, 0), n - 1)
     s = t - breaks[k]
-    out = np.empty((4, 2))
-    for j in range(2):
-        a3, a2, a1, a0 = coef[0, j, k], coef[1, j, k], coef[2, j, k], coef[3, j, k]
-        out[0, j] = ((a3 * s + a2) * s + a1) * s + a0
-        out[1, j] = (3.0 * a3 * s + 2.0 * a2) * s + a1
-        out[2, j] = 6.0 * a3 * s + 2.0 * a2
-        out[3, j] = 6.0 * a3
-    return out
+    a3, a2, a1, a0 = coef[0, 0, k], coef[1, 0, k], coef[2, 0, k], coef[3, 0, k]
+    b3, b2, b1, b0 = coef[0, 1, k], coef[1, 1, k], coef[2, 1, k], coef[3, 1, k]
+    return PathPoint(
+        ((a3 * s + a2) * s + a1) * s + a0, ((b3 * s + b2) * s + b1) * s + b0,
+        (3.0 * a3 * s + 2.0 * a2) * s + a1, (3.0 * b3 * s + 2.0 * b2) * s + b1,
+        6.0 * a3 * s + 2.0 * a2, 6.0 * b3 * s + 2.0 * b2,
+        6.0 * a3, 6.0 * b3,
+    )  # fmt: skip
 
 
 @njit(cache=True)
-def _ref_rates(breaks, coef, ref, spd):
-    p = path_eval(breaks, coef, ref[0])
-    sp = math.sqrt(p[1, 0] ** 2 + p[1, 1] ** 2)
-    out = np.empty(3)
-    out[0] = ref[1] / sp if ref[0] < breaks[-1] else 0.0  # (37)
-    out[1] = ref[2]
-    out[2] = spd[2] ** 2 * (spd[0] - ref[1]) - 2.0 * spd[1] * spd[2] * ref[2]  # (38)
+def path_eval(breaks: np.ndarray, coef: np.ndarray, theta: float) -> np.ndarray:
+    """p_d(theta) and its first three derivatives as rows of a new (4, 2) array
+    (:func:`path_point`)."""
+    q = path_point(breaks, coef, theta)
+    out = np.empty((4, 2))
+    out[0, 0], out[0, 1], out[1, 0], out[1, 1] = q.x, q.y, q.x1, q.y1
+    out[2, 0], out[2, 1], out[3, 0], out[3, 1] = q.x2, q.y2, q.x3, q.y3
     return out
+
+
+@njit(cache=True, inline="always")
+def _ref_rates(breaks: np.ndarray, coef: np.ndarray, ref: tuple, spd: np.ndarray) -> tuple:
+    """(theta_dot, u_d_dot, u_d_ddot) of (37)-(38) at ref = (theta, u_d, u_d_dot)."""
+    theta, u_d, u_d_dot = ref
+    p = path_point(breaks, coef, theta)
+    sp = math.sqrt(p.x1**2 + p.y1**2)
+    theta_dot = u_d / sp if theta < breaks[-1] else 0.0  # (37)
+    u_d_ddot = spd[2] ** 2 * (spd[0] - u_d) - 2.0 * spd[1] * spd[2] * u_d_dot  # (38)
+    return theta_dot, u_d_dot, u_d_ddot
+
+
+@njit(cache=True, inline="always")
+def reference_step_into(
+    breaks: np.ndarray, coef: np.ndarray, ref: np.ndarray, spd: np.ndarray, dt: float
+) -> None:
+    """Advance ref = (theta, u_d, u_d_dot) (3,) in place by dt with RK4 of (37)-(38)."""
+    r0, r1, r2 = ref[0], ref[1], ref[2]
+    h = 0.5 * dt
+    a = _ref_rates(breaks, coef, (r0, r1, r2), spd)
+    b = _ref_rates(breaks, coef, (r0 + h * a[0], r1 + h * a[1], r2 + h * a[2]), spd)
+    c = _ref_rates(breaks, coef, (r0 + h * b[0], r1 + h * b[1], r2 + h * b[2]), spd)
+    g = _ref_rates(breaks, coef, (r0 + dt * c[0], r1 + dt * c[1], r2 + dt * c[2]), spd)
+    w = dt / 6.0
+    ref[0] = min(r0 + w * (a[0] + 2.0 * b[0] + 2.0 * c[0] + g[0]), breaks[-1])
+    ref[1] = r1 + w * (a[1] + 2.0 * b[1] + 2.0 * c[1] + g[1])
+    ref[2] = r2 + w * (a[2] + 2.0 * b[2] + 2.0 * c[2] + g[2])
 
 
 @njit(cache=True)
 def reference_step(
     breaks: np.ndarray, coef: np.ndarray, ref: np.ndarray, spd: np.ndarray, dt: float
 ) -> np.ndarray:
-    """Advance ref = (theta, u_d, u_d_dot) by dt with RK4 of (37)-(38) (new array)."""
-    k1 = _ref_rates(breaks, coef, ref, spd)
-    k2 = _ref_rates(breaks, coef, ref + 0.5 * dt * k1, spd)
-    k3 = _ref_rates(breaks, coef, ref + 0.5 * dt * k2, spd)
-    k4 = _ref_rates(breaks, coef, ref + dt * k3, spd)
-    out = ref + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    out[0] = min(out[0], breaks[-1])
+    """Advance ref = (theta, u_d, u_d_dot) by dt with RK4 of (37)-(38) (new array;
+    :func:`reference_step_into`)."""
+    out = ref.copy()
+    reference_step_into(breaks, coef, out, spd, dt)
     return out
 
 
-@njit(cache=True)
-def reference(breaks: np.ndarray, coef: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """(3, 3) array: rows eta_d (36), eta_d_dot (39), eta_d_ddot (40) at ref.
+@njit(cache=True, inline="always")
+def reference_into(breaks: np.ndarray, coef: np.ndarray, ref: np.ndarray, out: np.ndarray) -> None:
+    """Write the (3, 3) reference at ref = (theta, u_d, u_d_dot) into out: rows eta_d (36),
+    eta_d_dot (39), eta_d_ddot (40).
 
     psi_d is the tangent angle; its theta-derivatives are the curvature terms
     psi_d' = (x' y'' - y' x'') / s'^2 and psi_d'' from the third derivative.
     """
     theta, u_d, u_d_dot = ref[0], ref[1], ref[2]
-    p = path_eval(breaks, coef, theta)
-    x1, y1, x2, y2, x3, y3 = p[1, 0], p[1, 1], p[2, 0], p[2, 1], p[3, 0], p[3, 1]
+    p = path_point(breaks, coef, theta)
+    x1, y1, x2, y2, x3, y3 = p.x1, p.y1, p.x2, p.y2, p.x3, p.y3
     s2 = x1 * x1 + y1 * y1
     sp = math.sqrt(s2)
     num = x1 * y2 - y1 * x2
@@ -175,11 +219,18 @@ def reference(breaks: np.ndarray, coef: np.ndarray, ref: np.ndarray) -> np.ndarr
     dv_dtheta = 0.0 if at_end else -u_d * (0.5 * s2_1 / sp) / s2
     dv_dt = 0.0 if at_end else u_d_dot / sp
     a = dv_dtheta * v_d + dv_dt
-    out = np.empty((3, 3))
-    out[0, 0], out[0, 1], out[0, 2] = p[0, 0], p[0, 1], math.atan2(y1, x1)  # (36)
+    out[0, 0], out[0, 1], out[0, 2] = p.x, p.y, math.atan2(y1, x1)  # (36)
     out[1, 0], out[1, 1], out[1, 2] = x1 * v_d, y1 * v_d, psi1 * v_d  # (39)
     v2 = v_d * v_d
     out[2, 0] = x2 * v2 + x1 * a  # (40)
     out[2, 1] = y2 * v2 + y1 * a
     out[2, 2] = psi2 * v2 + psi1 * a
+
+
+@njit(cache=True)
+def reference(breaks: np.ndarray, coef: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """The (3, 3) reference at ref as a new array: rows eta_d (36), eta_d_dot (39),
+    eta_d_ddot (40) (:func:`reference_into`)."""
+    out = np.empty((3, 3))
+    reference_into(breaks, coef, ref, out)
     return out

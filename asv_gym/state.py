@@ -13,7 +13,8 @@ s[10:13]     ref      theta (m), u_d (m/s), u_d_dot (m/s^2)
 ===========  =======  ===============================================
 
 :func:`step_plant` advances it by one sample T in place: thrusters (rate and magnitude
-limits), plant RK4 with the produced tau held, then the reference (37)-(38). A Python loop
+limits), plant RK4 with the produced tau held (:func:`advance_plant`, on scalars, no
+temporaries), then the reference (37)-(38). A Python loop
 that steps the plant without an env calls :func:`step_plant_core` on a
 :class:`asv_gym.core.PlantCore` built once (one pointer to unbox; the Plant and Reference
 NamedTuples cost more at the Python-numba boundary than the step itself).
@@ -27,15 +28,15 @@ import numpy as np
 from numba import njit
 
 from asv_gym.core import Plant, PlantCore, Reference
-from asv_gym.integrator import rk4_step
-from asv_gym.model import tau_thrusters
-from asv_gym.path import reference, reference_step
-from asv_gym.thrusters import thruster_step
+from asv_gym.integrator import rk4_sample
+from asv_gym.model import thrust_forces
+from asv_gym.path import reference_into, reference_step_into
+from asv_gym.thrusters import thruster_step_into
 
 __all__ = [
     "ALPHA", "ALPHA1", "ALPHA2", "ETA", "ETA_NU", "MU", "MU1", "MU2", "NU", "PLANT", "POS",
     "PSI", "REF", "STATE_SIZE", "SURGE", "SWAY", "THETA", "U_D", "U_D_DOT", "X_N", "YAW_RATE",
-    "Y_E", "PlantState", "step_plant", "step_plant_core",
+    "Y_E", "PlantState", "advance_plant", "step_plant", "step_plant_core",
 ]  # fmt: skip
 
 ETA, NU, MU, ALPHA, REF = slice(0, 3), slice(3, 6), slice(6, 8), slice(8, 10), slice(10, 13)
@@ -79,6 +80,23 @@ class PlantState(NamedTuple):
         )  # fmt: skip
 
 
+@njit(cache=True, inline="always")
+def advance_plant(
+    s: np.ndarray, cmd: np.ndarray, V_c: np.ndarray, dt: float, plant: Plant
+) -> tuple[float, float, float]:
+    """Advance the plant part s[PLANT] = (eta, nu, mu, alpha) in place by one sample dt (s)
+    under cmd = (mu1, mu2, alpha1, alpha2) and the current V_c (2,) (m/s, NED): thrusters
+    (rate and magnitude limits), the produced force (15) with the deadband, held over the
+    sample, then RK4 of (13). Returns that force tau = (X, Y, N) (N, N, N m). Scalars only:
+    the one plant step of the env, the vector env and the shields' rollouts."""
+    thr = plant.thr
+    mu, alpha = s[MU], s[ALPHA]
+    thruster_step_into(mu, alpha, cmd, thr, dt)
+    t = thrust_forces(thr, mu, alpha)  # (15)
+    rk4_sample(s, t, (V_c[0], V_c[1]), dt, plant)  # (13) on eta, nu
+    return t
+
+
 @njit(cache=True)
 def step_plant(
     plant: Plant,
@@ -94,14 +112,10 @@ def step_plant(
 
     Writes the new reference rows into ``eta_d`` and the produced force into ``tau``.
     """
-    thr = plant.thr
-    mu, alpha = thruster_step(s[MU], s[ALPHA], cmd[0:2], cmd[2:4], thr, dt)
-    s[MU] = mu
-    s[ALPHA] = alpha
-    tau[:] = tau_thrusters(thr, mu, alpha)
-    s[ETA_NU] = rk4_step(s[ETA_NU], tau, V_c, dt, plant.M, plant.M_inv, plant.D_l, plant.d)
-    s[REF] = reference_step(ref.breaks, ref.coef, s[REF], ref.spd, dt)
-    eta_d[:, :] = reference(ref.breaks, ref.coef, s[REF])
+    tau[0], tau[1], tau[2] = advance_plant(s, cmd, V_c, dt, plant)
+    r = s[REF]
+    reference_step_into(ref.breaks, ref.coef, r, ref.spd, dt)  # (37)-(38)
+    reference_into(ref.breaks, ref.coef, r, eta_d)  # (36), (39), (40)
 
 
 @njit(cache=True)

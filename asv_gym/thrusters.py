@@ -15,7 +15,20 @@ from numba import njit
 from asv_gym.model import wrap_angle
 from asv_gym.params import ALPHA_RATE, MU_MAX, MU_MIN, MU_RATE
 
-__all__ = ["thruster_step"]
+__all__ = ["thruster_step", "thruster_step_into"]
+
+
+@njit(cache=True, inline="always")
+def _slew(mu: float, alpha: float, mu_cmd: float, alpha_cmd: float, thr: np.ndarray,
+          dt: float) -> tuple[float, float]:  # fmt: skip
+    """One thruster's new (mu (N), alpha (rad)) after one sample dt (s) towards its command."""
+    mu_min, mu_max = thr[MU_MIN], thr[MU_MAX]
+    dmu_max, dal_max = thr[MU_RATE] * dt, thr[ALPHA_RATE] * dt
+    target = min(max(mu_cmd, mu_min), mu_max)
+    step = min(max(target - mu, -dmu_max), dmu_max)
+    da = wrap_angle(alpha_cmd - alpha)
+    da = min(max(da, -dal_max), dal_max)
+    return min(max(mu + step, mu_min), mu_max), wrap_angle(alpha + da)
 
 
 @njit(cache=True)
@@ -28,15 +41,17 @@ def thruster_step(
     dt: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """New (mu, alpha) after one sample dt towards the command (returns new arrays)."""
-    mu_min, mu_max, mu_rate, alpha_rate = thr[MU_MIN], thr[MU_MAX], thr[MU_RATE], thr[ALPHA_RATE]
-    dmu_max, dal_max = mu_rate * dt, alpha_rate * dt
     mu_new = np.empty(2)
     alpha_new = np.empty(2)
     for i in range(2):
-        target = min(max(mu_cmd[i], mu_min), mu_max)
-        step = min(max(target - mu[i], -dmu_max), dmu_max)
-        mu_new[i] = min(max(mu[i] + step, mu_min), mu_max)
-        da = wrap_angle(alpha_cmd[i] - alpha[i])
-        da = min(max(da, -dal_max), dal_max)
-        alpha_new[i] = wrap_angle(alpha[i] + da)
+        mu_new[i], alpha_new[i] = _slew(mu[i], alpha[i], mu_cmd[i], alpha_cmd[i], thr, dt)
     return mu_new, alpha_new
+
+
+@njit(cache=True, inline="always")
+def thruster_step_into(mu: np.ndarray, alpha: np.ndarray, cmd: np.ndarray, thr: np.ndarray,
+                       dt: float) -> None:  # fmt: skip
+    """Move mu (2,) and alpha (2,) in place one sample dt towards cmd = (mu1, mu2, alpha1,
+    alpha2) (the arithmetic of :func:`thruster_step`, no temporaries)."""
+    for i in range(2):
+        mu[i], alpha[i] = _slew(mu[i], alpha[i], cmd[i], cmd[2 + i], thr, dt)

@@ -61,7 +61,8 @@ def run(f: InvariantFilter, z0, V, nominal, n: int, check_every: int = 100):
 
 
 def test_plant_twin_is_the_env_physics_bit_for_bit():
-    """plant_step reproduces the env's step_plant ((13), Table I thrusters, deadband) exactly."""
+    """plant_step (the rollouts' plant) is the env's step_plant ((13), Table I thrusters,
+    deadband) to the last bit."""
     ves, th = PRESETS["A-cubic"], ThrusterParams()
     M, M_inv, D_l, d = ves.arrays()
     thr = th.array()
