@@ -5,6 +5,7 @@
     python -m benchmarks.bench_invariant --part mc --episodes 10 --seconds 30
     python -m benchmarks.bench_invariant --part spin --episodes 16 --seconds 40
     python -m benchmarks.bench_invariant --part farfield --per-bin 200   # the (A-F) table
+    python -m benchmarks.bench_invariant --part frozen --seconds 10 --dense 180
 
 ``--hold N`` and ``--decide-every N`` set those fields of :class:`InvariantParams` for every
 part.
@@ -16,7 +17,9 @@ and the shield's cost per physics step (median / p99 / mean, us, process CPU tim
 ``InvariantFilter.command``). ``tracking``: the CLF-QP (``baselines.CLFQP``) on the paper's
 scenario through ``InvariantShield``; with ``--compare`` also alone and under today's
 "full+lag" shield; prints position RMSE, max error, min distances, intervention share and
-the shield's cost per step.
+the shield's cost per step. ``frozen``: the analysis of docs/invariance.md Section 10 at
+states near the boundary of S along both regression starts' closed loops: the backup with
+its escape direction frozen, over the cover, on F_V and in the water frame.
 """
 
 from __future__ import annotations
@@ -197,6 +200,136 @@ def spin_sweep(episodes: int, seconds: float, seed: int) -> None:
           f"{_cost(times)}")  # fmt: skip
 
 
+def _near_boundary_states(f: InvariantFilter, seconds: float) -> list[np.ndarray]:
+    """States with a margin of S in [0, 3] m along the two regression starts' closed loops
+    under the shield, one per second at most."""
+    starts = (
+        (S0, V0, _at_obstacle),
+        (np.array([-25.0, -20.0, 0.3, 0, 0, 0, 0, 0, 0, 0.0]),
+         1.1 * np.array([math.cos(0.7), math.sin(0.7)]), _spin),
+    )  # fmt: skip
+    out = []
+    for z0, V, nominal in starts:
+        z = z0.copy()
+        f.reset()
+        for k in range(round(seconds / f.dt)):
+            if k % 100 == 0 and 0.0 <= f.margin(z) <= 3.0:
+                out.append(z.copy())
+            u = f.command(z, nominal(z, k * f.dt))
+            plant_step(z, u, V, f.dt, f.plant)
+    return out
+
+
+def _decomposed_bound(
+    f: InvariantFilter, pw: np.ndarray, n: int, V: np.ndarray, e: np.ndarray
+) -> float:
+    """The value a check could claim from this water-frame path alone with the exact worst
+    drift of the whole disc (min over |V| <= U of |a + V t| = |a| - U t): every sample's
+    clearance, and the exit value (T: half-plane, T_far: clearance - Delta of the worst
+    speed bin), each less U t; the inter-sample term at the worst ground speed."""
+    from safety_filter.invariant.frozen import EXIT_FAR
+    from safety_filter.invariant.records import R_BIN, V_BIN
+
+    U, ob, far = f.params.U_c_hat, f.obstacles[0], f.far
+    q = pw[: n + 1]
+    t = np.arange(n + 1) * f.dt
+    wx, wy = q[:, 0] - V[0] * t, q[:, 1] - V[1] * t
+    g = np.hypot(wx - ob[0], wy - ob[1]) - ob[2] - f.r_hull - U * t
+    speed = np.hypot(q[:, 6], q[:, 7]) + U
+    inter = 1.1 * f.dt * (speed + np.abs(q[:, 11]) * f.r_hull)
+    m = float((g - inter).min())
+    if q[n, 5] == EXIT_FAR:
+        i, j = int(speed[n] / V_BIN), int(abs(q[n, 11]) / R_BIN)
+        delta = far[i, j] if i < far.shape[0] and j < far.shape[1] else math.inf
+        return min(m, float(g[n]) - delta)
+    half = e[0] * (wx[n] - ob[0]) + e[1] * (wy[n] - ob[1]) - ob[2] - f.r_hull - U * t[n]
+    return min(m, float(half))
+
+
+def frozen_analysis(seconds: float, n_dense: int) -> None:
+    """docs/invariance.md Section 10, measured: at states near the boundary of S, the backup
+    with e frozen at the state, over the cover, on F_V and in the water frame + drift."""
+    from safety_filter.invariant.backup import escape_direction
+    from safety_filter.invariant.frozen import COLUMNS, frozen_rollout, path_value
+
+    f = InvariantFilter(PRESETS["A"], ThrusterParams(), OBS, InvariantParams(**_PARAMS))
+    roll, covers, U = f.rollout, f.covers, f.params.U_c_hat
+    n_rows, n_col = roll.n_max + 1, len(COLUMNS)
+    dense = [U * np.array([math.cos(b), math.sin(b)])
+             for b in np.linspace(-math.pi, math.pi, n_dense, endpoint=False)]  # fmt: skip
+    rows, trivial, missed = [], 0, 0
+    for z in _near_boundary_states(f, seconds):
+        e = np.array(escape_direction(z, OBS))
+        paths, wpaths, ns, nws, vals = [], [], [], [], []
+        for V in covers:
+            pg, pw = np.zeros((n_rows, n_col)), np.zeros((n_rows, n_col))
+            ns.append(frozen_rollout(z, V, e, False, roll, pg))
+            nws.append(frozen_rollout(z, V, e, True, roll, pw))
+            paths.append(pg), wpaths.append(pw), vals.append(path_value(pg, ns[-1]))
+        if min(ns) < 0 or min(nws) < 0:
+            missed += 1
+            continue
+        if max(ns) == 0:
+            trivial += 1  # already in T or T_far: no rollout, every method agrees
+            continue
+        # F_V against the water frame + drift, over the samples both ran
+        frame = max(
+            float(np.abs(pg[: min(n, m) + 1, :2] - pw[: min(n, m) + 1, :2]).max())
+            for pg, pw, n, m in zip(paths, wpaths, ns, nws, strict=True)
+        )
+        bound = min(
+            _decomposed_bound(f, pw, m, V, e) for pw, m, V in zip(wpaths, nws, covers, strict=True)
+        )
+        # spreads at the end of the shortest rollout: ground paths vs the water-frame paths
+        # plus the drift's disc (what a decomposed enclosure must cover)
+        k = min(ns)
+        t_k = k * f.dt
+        spread_g = max(float(np.hypot(*(p[k, :2] - paths[-1][k, :2]))) for p in paths)
+        spread_w = max(
+            float(np.hypot(*(p[k, :2] - V * t_k - wpaths[-1][k, :2])))
+            for p, V in zip(wpaths, covers, strict=True)
+        )
+        # the best affine model of V -> p(t; V) over the cover (what one nominal rollout and
+        # its first-order sensitivity could at best predict): its largest residual, k <= N
+        X = np.column_stack([np.ones(len(covers)), covers])
+        P = np.stack([p[: k + 1, :2] for p in paths])  # (K, k + 1, 2)
+        Y = P.reshape(len(covers), -1)
+        coef, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        res = (Y - X @ coef).reshape(P.shape)
+        affine = float(np.hypot(res[..., 0], res[..., 1]).max())
+        # neighbouring rim currents (10 deg apart): largest azimuth difference at one sample
+        n_out = f.params.n_outer
+        jump_alpha = 0.0
+        for j in range(n_out):
+            a, b = paths[j], paths[(j + 1) % n_out]
+            m = min(ns[j], ns[(j + 1) % n_out]) + 1
+            d = np.angle(np.exp(1j * (a[:m, 9:11] - b[:m, 9:11])))
+            jump_alpha = max(jump_alpha, float(np.abs(d).max()))
+        dv = []
+        for V in dense:
+            p = np.zeros((n_rows, n_col))
+            dv.append(path_value(p, frozen_rollout(z, V, e, False, roll, p)))
+        dv = np.array(dv)
+        jump = float(np.abs(np.diff(np.append(dv, dv[0]))).max())
+        rows.append((f.margin(z) + f.params.delta_gap, min(vals), bound, frame, min(ns) * f.dt,
+                     max(ns) * f.dt, spread_g, spread_w + U * t_k, t_k, affine, jump_alpha,
+                     jump, min(vals) - float(dv.min())))  # fmt: skip
+    step = 2.0 * U * math.sin(math.pi / n_dense)
+    print(f"{len(rows)} states with a margin of S in [0, 3] m ({trivial} more already in T or "
+          f"T_far, {missed} with a frozen rollout missing T); e frozen at the state, no hold; "
+          f"dense rim: {n_dense} currents {step:.3f} m/s apart")  # fmt: skip
+    print(
+        "| value of S today | frozen backup, cover | decomposed bound | F_V vs water frame | "
+        "backup length | ground spread vs water spread + U t | affine residual | azimuth "
+        "gap of rim neighbours | largest value jump on the dense rim | cover - dense rim |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r[0]:.2f} m | {r[1]:.2f} m | {r[2]:.2f} m | {r[3]:.1e} m | {r[4]:.1f}-"
+              f"{r[5]:.1f} s | {r[6]:.2f} m vs {r[7]:.2f} m at {r[8]:.1f} s | {r[9]:.2f} m | "
+              f"{math.degrees(r[10]):.0f} deg | {r[11]:.2f} m | {r[12]:.2f} m |")  # fmt: skip
+
+
 _PARAMS: dict = {}
 
 
@@ -247,13 +380,14 @@ def _tracking_run(label: str, duration: float, shield: str | None) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_invariant", description=__doc__)
-    parts = ("regression", "tracking", "mc", "spin", "farfield")
+    parts = ("regression", "tracking", "mc", "spin", "farfield", "frozen")
     ap.add_argument("--part", choices=parts, default="regression")
     ap.add_argument("--episodes", type=int, default=10, help="Monte Carlo episodes")
     ap.add_argument("--seed", type=int, default=0, help="Monte Carlo seed")
     ap.add_argument("--per-bin", type=int, default=200, help="far-field samples per bin")
     ap.add_argument("--seconds", type=float, default=40.0, help="regression run length (s)")
     ap.add_argument("--duration", type=float, default=420.0, help="tracking run length (s)")
+    ap.add_argument("--dense", type=int, default=180, help="frozen: rim currents scanned")
     ap.add_argument("--compare", action="store_true", help="also clf-qp alone and full+lag")
     ap.add_argument("--hold", type=int, help="InvariantParams.hold (samples)")
     ap.add_argument("--decide-every", type=int, help="InvariantParams.decide_every (samples)")
@@ -276,6 +410,10 @@ def main(argv: list[str] | None = None) -> int:
         monte_carlo(args.episodes, args.seconds, args.seed)
     elif args.part == "spin":
         spin_sweep(args.episodes, args.seconds, args.seed)
+    elif args.part == "frozen":
+        if args.dense < 3:
+            ap.error(f"--dense must be >= 3, got {args.dense}")
+        frozen_analysis(args.seconds, args.dense)
     elif args.part == "farfield":
         from safety_filter.invariant.farfield import main as farfield_main
 
