@@ -88,3 +88,42 @@ def test_frozen_terminal_value_is_the_half_plane_clearance(filt):
     assert p[n, 12] <= disc + 1e-12
     assert path_value(p, n) == min(float(p[: n + 1, 2].min()), float(p[n, 12]))
     assert path_value(p, n, half_plane=False) == float(p[: n + 1, 2].min())
+
+
+# a state of the spin-up start's closed loop under the shield (docs/invariance.md, 10.2 (b))
+Z_SPIN = np.array(
+    [-19.20716954473662, -16.127884606287445, 2.812927739003107, -0.6180526544841991,
+     -0.9261694955355553, 1.2651412598775982, 316.0, 316.0, math.pi / 2, -math.pi / 2]
+)  # fmt: skip
+
+
+def test_value_jumps_between_currents_a_hair_apart(filt):
+    """The frozen backup's value (S) is discontinuous in V, so no Lipschitz bound can carry
+    a cover's values to the currents between its points: bisecting the rim between two
+    cover currents 10 deg apart keeps the azimuths of the two rollouts 180 deg apart at one
+    sample and their values more than 1 m apart down to currents 1e-9 m/s apart."""
+    roll, U = filt.rollout, filt.params.U_c_hat
+    e = np.array(escape_direction(Z_SPIN, OBS))
+
+    def rollout(b: float) -> tuple[np.ndarray, int]:
+        p = _path(filt)
+        n = frozen_rollout(Z_SPIN, U * np.array([math.cos(b), math.sin(b)]), e, False, roll, p)
+        assert n > 0
+        return p, n
+
+    def azimuth_gap(a: tuple[np.ndarray, int], b: tuple[np.ndarray, int]) -> float:
+        k = min(a[1], b[1]) + 1
+        return float(np.abs(np.angle(np.exp(1j * (a[0][:k, 9:11] - b[0][:k, 9:11])))).max())
+
+    b0, b1 = math.radians(80.0), math.radians(90.0)
+    lo, hi = rollout(b0), rollout(b1)
+    for _ in range(30):
+        bm = 0.5 * (b0 + b1)
+        mid = rollout(bm)
+        if azimuth_gap(lo, mid) >= azimuth_gap(mid, hi):
+            hi, b1 = mid, bm
+        else:
+            lo, b0 = mid, bm
+    assert U * (b1 - b0) < 1e-9  # m/s between the two currents
+    assert azimuth_gap(lo, hi) > math.radians(170.0)
+    assert abs(path_value(*lo) - path_value(*hi)) > 1.0
