@@ -10,7 +10,9 @@ common to every controller of the benchmark: the scenario's own operating area
 (``max_cross_track`` of the scenario, not the training value) and its own duration (the
 registered ``ASVFerry-v0`` adds a 42 000-step TimeLimit, 420 s; the benchmark builds the same
 env under :data:`BENCHMARK_ENV_ID`, registered without that cap: the env truncates itself
-at the scenario's duration).
+at the scenario's duration). The stack's :class:`train.wrappers.SafetyInfo` is left out: it
+only adds training statistics to the infos (its intervention penalty is 0 here, so the
+reward and the trajectory are the same), and the benchmark's recorder counts for itself.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import importlib.util
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from gymnasium.envs.registration import register, registry
 
 from asv_gym.scenario import Scenario
@@ -62,6 +65,56 @@ def agent_unavailable(path: str | Path) -> str | None:
     return None
 
 
+class MeanAction:
+    """SB3's ``model.predict(obs, deterministic=True)`` of a PPO agent whose policy is a
+    diagonal Gaussian on a flat Box observation, without the per-call set-up of SB3's
+    ``predict`` (the eval-mode switch over every module, the distribution object and its
+    argument checks), which costs more than the network. The action is computed by the same
+    modules in the same order as SB3's (``BasePolicy.predict``, ``get_distribution``, the
+    distribution's mode): the observation as a float32 batch of one, the actor's features,
+    latent and action net (the Gaussian's mean), then clipped to the action box, so it is the
+    same float32 action. Any other call (stochastic, a batch, another policy) goes to
+    ``model.predict``."""
+
+    def __init__(self, model: Any) -> None:
+        from gymnasium import spaces
+        from stable_baselines3.common.distributions import DiagGaussianDistribution
+        from stable_baselines3.common.preprocessing import is_image_space
+
+        self.model = model
+        p = model.policy
+        obs_space, act_space = p.observation_space, p.action_space
+        self._fast = (
+            isinstance(p.action_dist, DiagGaussianDistribution)
+            and not p.squash_output
+            and isinstance(obs_space, spaces.Box)
+            and not is_image_space(obs_space)
+            and isinstance(act_space, spaces.Box)
+        )
+        self._shape = obs_space.shape
+        self._low, self._high = act_space.low, act_space.high
+        p.set_training_mode(False)  # what SB3's predict sets on every call
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:  # fmt: skip
+        """SB3's ``predict`` seam (see the class docstring)."""
+        obs = np.asarray(observation)
+        if not (self._fast and deterministic and obs.shape == self._shape):
+            return self.model.predict(observation, state, episode_start, deterministic)
+        import torch
+        from stable_baselines3.common.policies import BaseModel
+
+        p = self.model.policy
+        with torch.no_grad():
+            x = torch.as_tensor(obs.reshape((1, *self._shape)), device=p.device)
+            features = BaseModel.extract_features(p, x, p.pi_features_extractor)
+            mean = p.action_net(p.mlp_extractor.forward_actor(features))
+        a = mean.cpu().numpy().reshape((-1, *self._low.shape))
+        return np.clip(a, self._low, self._high).squeeze(axis=0), state
+
+
 @functools.lru_cache(maxsize=2)
 def _load(path: str) -> tuple[Any, dict[str, Any]]:
     import torch
@@ -72,26 +125,46 @@ def _load(path: str) -> tuple[Any, dict[str, Any]]:
     return load_agent(path)
 
 
+@functools.lru_cache(maxsize=2)
+def _actor(path: str) -> MeanAction:
+    return MeanAction(_load(path)[0])
+
+
+@functools.lru_cache(maxsize=2)
+def _agent_settings(path: str) -> Any:
+    """The agent's :class:`train.envs.EnvSettings` (checked once per process: the check
+    draws its randomisation, which costs more than building an env)."""
+    from train.envs import EnvSettings
+    from train.errors import AgentError
+
+    try:  # as train.agent.make_agent_env
+        return EnvSettings(**_load(path)[1]["env_settings"])
+    except TypeError as exc:
+        raise AgentError(f"agent env_settings do not match EnvSettings: {exc}") from None
+
+
+@functools.lru_cache(maxsize=8)
+def _eval_settings(path: str, shield: str | None) -> Any:
+    """The settings of the benchmark's stack for the agent (see the module docstring)."""
+    return _agent_settings(path).replace(
+        robust=shield, action_repeat=1, intervention_penalty=0.0, max_cross_track=None,
+        env_id=BENCHMARK_ENV_ID, actions="thrusters",
+    )  # fmt: skip
+
+
 def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
     """The agent's closed loop on ``scenario`` with the shield's robust term ``shield``."""
     from asv_gym.allocation import ForcePolicy
     from asv_gym.residual import ResidualPolicy
-    from train.agent import make_agent_env
-    from train.envs import EnvSettings
+    from train.envs import make_env
+    from train.wrappers import SafetyInfo
 
     _register()
-    model, meta = _load(str(path))
-    settings = EnvSettings(**meta["env_settings"])
-    env = make_agent_env(
-        meta,
-        scenario,
-        robust=shield,
-        action_repeat=1,
-        intervention_penalty=0.0,
-        max_cross_track=None,
-        env_id=BENCHMARK_ENV_ID,
-        actions="thrusters",
-    )
+    model, settings = _actor(str(path)), _agent_settings(str(path))
+    # train.agent.make_agent_env(meta, scenario, **overrides), its settings checked once
+    env = make_env(_eval_settings(str(path), shield), scenario=scenario, training=False)
+    if isinstance(env, SafetyInfo):  # statistics only (see the module docstring)
+        env = env.env
     # A force- or residual-action agent is allocated once per decision, as in training
     # (ForceActions / ResidualActions above the action repeat); the runner's ActionRepeat
     # sits above this env.

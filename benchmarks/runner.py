@@ -23,12 +23,12 @@ import numpy as np
 from asv_gym.plotting import History
 from asv_gym.wrappers import ActionRepeat
 from benchmarks.backend import Backend, run_all
-from benchmarks.controllers import CONTROLLERS, Rig, build_rig
+from benchmarks.controllers import CONTROLLERS, INVARIANT, Rig, build_rig
 from benchmarks.journal import Journal
 from benchmarks.metrics import ControlLog, EpisodeMetrics, episode_metrics
 from benchmarks.suite import Case
 
-__all__ = ["EpisodeResult", "Job", "Recorder", "run_episode", "run_job", "run_jobs"]
+__all__ = ["EpisodeResult", "Job", "Recorder", "job_cost", "run_episode", "run_job", "run_jobs"]
 
 logger = logging.getLogger(__name__)
 
@@ -40,10 +40,18 @@ class Recorder(gym.Wrapper):
     """Records every step of the wrapped physics-step env into preallocated arrays: time,
     plant state, reference, obstacle distances, and the QP solver time of the step (the
     nominal controller's, set in :attr:`pending_qp_time` before the step, plus the shield's
-    from ``info["shield"]``)."""
+    from ``info["shield"]``).
 
-    def __init__(self, env: gym.Env) -> None:
+    With ``full_reports`` False, a shield inside (one with the substep protocol of
+    :class:`asv_gym.wrappers.ActionRepeat`) is stepped as for a substep that another
+    follows: a step whose QP was inactive, and that neither terminates nor truncates, then
+    returns the shield's short report (no QP was solved: its solve time is 0), so the infos
+    this wrapper returns carry the full report only at the episode's end. The record is the
+    same either way; :func:`run_episode` reads no other info."""
+
+    def __init__(self, env: gym.Env, full_reports: bool = True) -> None:
         super().__init__(env)
+        self.full_reports = bool(full_reports)
         self.pending_qp_time = 0.0
         self.last_shield: dict[str, Any] | None = None
         self._alloc(0)
@@ -79,11 +87,29 @@ class Recorder(gym.Wrapper):
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self.substep(action, True)
+
+    def substep(
+        self, action: Any, last: bool
+    ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        """``step`` under the substep protocol of :class:`asv_gym.wrappers.ActionRepeat`,
+        passed on to the env inside when it has that side of it (``last`` False throughout
+        without ``full_reports``). A shield's short report (a step whose QP was inactive)
+        has no solve time: none was solved, 0 is recorded; the counters are read from the
+        full report of the episode's last step."""
+        sub = getattr(type(self.env), "substep", None)
+        if sub is None:
+            return self._record(*self.env.step(action))
+        return self._record(*sub(self.env, action, last and self.full_reports))
+
+    def _record(
+        self, obs: Any, reward: SupportsFloat, terminated: bool, truncated: bool,
+        info: dict[str, Any],
+    ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:  # fmt: skip
         qp = self.pending_qp_time
         self.pending_qp_time = 0.0
         rep = info.get("shield")
-        if rep is not None:
+        if rep is not None and "counters" in rep:  # a full report (see substep)
             qp += float(rep["solve_time"])
             self.last_shield = rep
         self.qp_time[self.n] = qp
@@ -110,16 +136,17 @@ def run_episode(
     rig: Rig, label: str = "", seed: int | None = None, keep_history: bool = False
 ) -> tuple[EpisodeMetrics, np.ndarray, History | None]:
     """One episode of ``rig``: (metrics, per-step QP solve times (s), plot history or None)."""
-    rec = Recorder(rig.env)
+    rec = Recorder(rig.env, full_reports=False)
     env: gym.Env = ActionRepeat(rec, rig.repeat) if rig.repeat > 1 else rec
     base = rec.unwrapped
     obs, info = env.reset(seed=seed)
     qp = rig.qp
-    start = np.ones(1, dtype=bool)
+    predict = rig.policy.predict
+    start: np.ndarray | None = np.ones(1, dtype=bool)
     t0 = time.perf_counter()
     while True:
-        action, _ = rig.policy.predict(obs, None, start, True)
-        start[0] = False
+        action, _ = predict(obs, None, start, True)
+        start = None  # no episode start (SB3's default), without a per-step np.any
         if qp is not None:
             rec.pending_qp_time = qp.solve_time
         obs, _, terminated, truncated, info = env.step(action)
@@ -206,4 +233,30 @@ def run_jobs(
     result is added to it as it arrives."""
     if not isinstance(backend, Backend):
         backend = Backend("process", backend)
-    return run_all(backend, run_job, jobs, journal, progress)
+    # longest first: the pool's last jobs are then short, so no worker idles long at the end
+    order = sorted(range(len(jobs)), key=lambda i: -job_cost(jobs[i]))
+    done = run_all(backend, run_job, [jobs[i] for i in order], journal, progress)
+    out: list[EpisodeResult] = [None] * len(jobs)  # type: ignore[list-item]
+    for i, r in zip(order, done, strict=True):
+        out[i] = r
+    return out
+
+
+#: Relative wall time of one physics step of a closed loop (clf-qp alone: 1), by nominal
+#: policy and by shield, measured on the default benchmark; only the order of the jobs
+#: depends on it (:func:`job_cost`), never a result.
+NOMINAL_STEP_COST = {"clf-cbf-qp": 1.1, "clf-qp": 1.0, "dp-allocation": 1.6, "ppo": 1.2,
+                     "random": 0.5}  # fmt: skip
+SHIELD_STEP_COST = {None: 0.0, INVARIANT: 20.0}
+#: The step cost added by a CBF-QP shield (every barrier).
+CBF_SHIELD_STEP_COST = 0.4
+
+
+def job_cost(job: Job) -> float:
+    """A rough relative wall time of ``job``: its episode's physics steps times the step cost
+    of its controller (:data:`NOMINAL_STEP_COST`, :data:`SHIELD_STEP_COST`); it orders the
+    jobs, longest first."""
+    spec = CONTROLLERS[job.controller]
+    step = NOMINAL_STEP_COST.get(spec.nominal, 1.0)
+    step += SHIELD_STEP_COST.get(spec.shield, CBF_SHIELD_STEP_COST)
+    return job.case.scenario.duration * step
