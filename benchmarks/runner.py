@@ -52,6 +52,7 @@ class Recorder(gym.Wrapper):
     def __init__(self, env: gym.Env, full_reports: bool = True) -> None:
         super().__init__(env)
         self.full_reports = bool(full_reports)
+        self._substep = getattr(type(env), "substep", None)  # the env's side of the protocol
         self.pending_qp_time = 0.0
         self.last_shield: dict[str, Any] | None = None
         self._alloc(0)
@@ -97,15 +98,13 @@ class Recorder(gym.Wrapper):
         without ``full_reports``). A shield's short report (a step whose QP was inactive)
         has no solve time: none was solved, 0 is recorded; the counters are read from the
         full report of the episode's last step."""
-        sub = getattr(type(self.env), "substep", None)
+        sub = self._substep
         if sub is None:
-            return self._record(*self.env.step(action))
-        return self._record(*sub(self.env, action, last and self.full_reports))
-
-    def _record(
-        self, obs: Any, reward: SupportsFloat, terminated: bool, truncated: bool,
-        info: dict[str, Any],
-    ) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:  # fmt: skip
+            obs, reward, terminated, truncated, info = self.env.step(action)
+        else:
+            obs, reward, terminated, truncated, info = sub(
+                self.env, action, last and self.full_reports
+            )
         qp = self.pending_qp_time
         self.pending_qp_time = 0.0
         rep = info.get("shield")
