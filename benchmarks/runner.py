@@ -244,11 +244,11 @@ def run_jobs(
 #: Relative wall time of one physics step of a closed loop (clf-qp alone: 1), by nominal
 #: policy and by shield, measured on the default benchmark; only the order of the jobs
 #: depends on it (:func:`job_cost`), never a result.
-NOMINAL_STEP_COST = {"clf-cbf-qp": 1.1, "clf-qp": 1.0, "dp-allocation": 1.6, "ppo": 1.2,
-                     "random": 0.5}  # fmt: skip
+NOMINAL_STEP_COST = {"clf-cbf-qp": 1.1, "clf-qp": 1.0, "dp-allocation": 2.3, "ppo": 1.45,
+                     "random": 0.3}  # fmt: skip
 SHIELD_STEP_COST = {None: 0.0, INVARIANT: 20.0}
 #: The step cost added by a CBF-QP shield (every barrier).
-CBF_SHIELD_STEP_COST = 0.4
+CBF_SHIELD_STEP_COST = 0.3
 
 
 def job_cost(job: Job) -> float:
