@@ -33,6 +33,31 @@ eta_d a tracking law follows, never a command (a shield stays the only safety la
   that velocity (a PD law of natural frequency omega about omega carrot / (2 zeta) in steady
   state), so k < 1 keeps the ferry from running ahead of p_d along the detour.
 
+**The level reference** (:attr:`DetourParams.mode` ``"level"``; the carrot above is
+``"carrot"``, the default) moves the path's own reference point sideways instead, so that
+it stays level with p_d along the path and a ferry that tracks it does not fall behind p_d
+after the detour. :func:`level_reference`: with the path tangent t = (cos psi_d, sin psi_d)
+and normal n = (-sin psi_d, cos psi_d) (starboard) at p_d, obstacle j lies a_j = (c_j -
+p_d) . t ahead of p_d and e_j = (c_j - p_d) . n to starboard of the path. The reference
+point p_d + o n must keep |p - c_j| >= R = r_j + margin, which on the circle's side away
+from the obstacle needs the offset o_j(a) = Y(|a|) - |e_j| (Y(a) = sqrt(R^2 - a^2), the
+circle's height above its centre line). Its flanks are steep near the circle's ends, so Y
+goes on from the point of slope k = :attr:`DetourParams.slope` (a_k = k R / sqrt(1 + k^2))
+along that tangent line, and the foot where the offset meets the path is rounded with
+l = :attr:`DetourParams.smooth`:
+
+    o_j = l ln(1 + exp((Y(|a_j|) - |e_j|) / l)),   Y(a) = sqrt(R^2 - a^2)  (a <= a_k),
+                                                  Y(a) = Y(a_k) - k (a - a_k)  (a > a_k),
+
+never below the exact requirement (ln(1 + e^x) >= max(x, 0)), smooth, flat at a_j = 0 and
+at most k steep. The side is sigma_j = -sign(e_j), the side of the path away from the
+centre (|e_j| < 1 mm: port, sigma = -1), fixed by the geometry on a straight path. With
+several obstacles o = max over the starboard ones - max over the port ones (continuous).
+The passed-on reference is p_d + o n with the velocity v_d + o_dot n and acceleration
+a_d + o_ddot n (a_j_dot = -v_d . t, a_j_ddot = -a_d . t; the rotation of t at a bend of
+the path is left out); the heading rows are unchanged. An offset below 8 l in its
+exponent (o_j < 3.4e-4 l) is taken as 0.
+
 :class:`Detour` keeps the state (active obstacle, side) from one call to the next. It is
 used by ``baselines.detour.DetourPolicy`` (around any plant policy) and by
 :class:`asv_gym.residual.ResidualActions` with ``detour=True`` (the residual's base law).
@@ -47,7 +72,24 @@ import numpy as np
 
 from asv_gym.errors import ConfigError
 
-__all__ = ["Detour", "DetourParams", "detour_reference"]
+__all__ = ["DETOUR_MODES", "Detour", "DetourParams", "detour_reference", "level_reference"]
+
+#: The detour references (DetourParams.mode): the carrot round the circle, the level offset.
+DETOUR_MODES = ("carrot", "level")
+
+
+def _finite_number(v: object) -> bool:
+    """A finite int or float (no bool; no int beyond the float range)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
+_NUMBERS = ("margin", "preview", "release", "lead", "carrot", "lookahead", "speed", "slope",
+            "smooth")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -61,11 +103,16 @@ class DetourParams:
     carrot: float = 8.0  # m, largest distance of the passed-on reference point from the ferry
     lookahead: float = 80.0  # m, obstacles with centres farther from the ferry are ignored
     speed: float = 1.0  # (1), reference speed along the detour as a multiple of u_d of (38)
+    mode: str = "carrot"  # the reference: "carrot" (round the circle) or "level" (offset p_d)
+    slope: float = 1.0  # (1), level: steepest offset, m sideways per m along the path
+    smooth: float = 2.0  # m, level: rounding length of the offset's foot
 
     def __post_init__(self) -> None:
-        for name in ("margin", "preview", "release", "lead", "carrot", "lookahead", "speed"):
+        if self.mode not in DETOUR_MODES:
+            raise ConfigError(f"detour mode must be one of {list(DETOUR_MODES)}, got {self.mode!r}")
+        for name in _NUMBERS:
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            if not _finite_number(v):
                 raise ConfigError(f"detour {name} must be a finite number, got {v!r}")
         if min(self.margin, self.preview, self.release) < 0.0:
             raise ConfigError(
@@ -76,6 +123,10 @@ class DetourParams:
             raise ConfigError(f"detour lead must be in [0, pi/2) rad, got {self.lead!r}")
         if self.speed < 0.0:
             raise ConfigError(f"detour speed must be >= 0 (times u_d), got {self.speed!r}")
+        if self.slope <= 0.0 or self.smooth <= 0.0:
+            raise ConfigError(
+                f"detour slope and smooth must be > 0 (1, m), got {self.slope!r}, {self.smooth!r}"
+            )
         if self.carrot <= 0.0 or self.lookahead <= 0.0:
             raise ConfigError(
                 f"detour carrot and lookahead must be > 0 m, got {self.carrot!r}, "
@@ -140,6 +191,66 @@ def detour_reference(
     return out, hit, side
 
 
+#: Exponent below which the level offset of an obstacle is 0 (o < 3.4e-4 smooth).
+_LEVEL_CUT = -8.0
+
+
+def _level_offset(a: float, e: float, R: float, k: float, ell: float) -> tuple[float, float, float]:
+    """(o, do/da, d2o/da2) of the level offset of the module docstring for an obstacle a (m)
+    ahead of p_d, |e| (m) off the path, circle radius R (m), slope k (1), rounding ell (m);
+    (0, 0, 0) when it is cut."""
+    x_abs = abs(a)
+    a_k = k * R / math.sqrt(1.0 + k * k)
+    if x_abs <= a_k:
+        Y = math.sqrt(R * R - x_abs * x_abs)
+        dY, ddY = -x_abs / Y, -(R * R) / Y**3
+    else:
+        Y = R / math.sqrt(1.0 + k * k) - k * (x_abs - a_k)
+        dY, ddY = -k, 0.0
+    x = (Y - abs(e)) / ell
+    if x <= _LEVEL_CUT:
+        return 0.0, 0.0, 0.0
+    o = ell * (x + math.log1p(math.exp(-x))) if x > 0.0 else ell * math.log1p(math.exp(x))
+    sig = 1.0 / (1.0 + math.exp(-x))
+    do = sig * dY * (1.0 if a >= 0.0 else -1.0)
+    ddo = sig * (1.0 - sig) * dY * dY / ell + sig * ddY
+    return o, do, ddo
+
+
+def level_reference(
+    eta_d: np.ndarray, obstacles: np.ndarray, params: DetourParams
+) -> tuple[np.ndarray, int, float]:
+    """(eta_d passed on, obstacle of the largest offset or -1, its side sigma) of the level
+    reference of the module docstring for the path reference ``eta_d`` (3, 3) and obstacle
+    rows (n, 3) (x, y, r_obs m)."""
+    psi_d = eta_d[0, 2]
+    t = np.array([math.cos(psi_d), math.sin(psi_d)])
+    n = np.array([-t[1], t[0]])  # starboard
+    p_d = eta_d[0, 0:2]
+    v_a = -float(eta_d[1, 0:2] @ t)  # da/dt (m/s)
+    acc_a = -float(eta_d[2, 0:2] @ t)  # d2a/dt2 (m/s^2)
+    best = {1.0: (0.0, 0.0, 0.0, -1), -1.0: (0.0, 0.0, 0.0, -1)}  # side: (o, o', o'', j)
+    for j in range(obstacles.shape[0]):
+        rel = obstacles[j, 0:2] - p_d
+        a, e = float(rel @ t), float(rel @ n)
+        o, do, ddo = _level_offset(a, e, obstacles[j, 2] + params.margin, params.slope,
+                                   params.smooth)  # fmt: skip
+        sigma = 1.0 if e <= -1e-3 else -1.0  # away from the centre; on the path: port
+        if o > best[sigma][0]:
+            best[sigma] = (o, do, ddo, j)
+    if best[1.0][3] < 0 and best[-1.0][3] < 0:
+        return eta_d, -1, 0.0
+    o = best[1.0][0] - best[-1.0][0]
+    do = best[1.0][1] - best[-1.0][1]
+    ddo = best[1.0][2] - best[-1.0][2]
+    side = 1.0 if best[1.0][0] >= best[-1.0][0] else -1.0
+    out = eta_d.copy()
+    out[0, 0:2] = p_d + o * n
+    out[1, 0:2] = eta_d[1, 0:2] + do * v_a * n
+    out[2, 0:2] = eta_d[2, 0:2] + (ddo * v_a * v_a + do * acc_a) * n
+    return out, best[side][3], side
+
+
 class Detour:
     """:func:`detour_reference` with its state: the blocking obstacle and the side of the
     previous call (reset for a new episode); ``active_steps`` counts the calls with a
@@ -158,8 +269,11 @@ class Detour:
     def __call__(self, s: np.ndarray, eta_d: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
         """The reference (3, 3) to track at plant state ``s`` (13,) with the path reference
         ``eta_d`` (3, 3) and obstacle rows (n, 3) (x, y, r_obs m)."""
-        eta, self.active, self.side = detour_reference(
-            s, eta_d, obstacles, self.params, self.active, self.side
-        )
+        if self.params.mode == "level":
+            eta, self.active, self.side = level_reference(eta_d, obstacles, self.params)
+        else:
+            eta, self.active, self.side = detour_reference(
+                s, eta_d, obstacles, self.params, self.active, self.side
+            )
         self.active_steps += self.active >= 0
         return eta

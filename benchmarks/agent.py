@@ -98,9 +98,10 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
     if settings.actions == "force":
         policy: Any = ForcePolicy(model, env)
     elif settings.actions == "residual":
+        detour = settings.detour_params  # the geometry it was trained with
         policy = ResidualPolicy(
             model, env, T=env.unwrapped.dt * settings.action_repeat,
-            detour=settings.residual_base == "detour",
+            detour=False if detour is None else detour,
         )  # fmt: skip
     else:
         policy = model

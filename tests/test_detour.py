@@ -5,10 +5,12 @@ does not leave (time stuck, benchmarks.metrics)."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from asv_gym.detour import Detour, level_reference
 from asv_gym.env import ASVFerryEnv
 from asv_gym.errors import ConfigError as GymConfigError
 from asv_gym.obstacles import Circle
@@ -101,10 +103,100 @@ def test_preview_and_hysteresis() -> None:
     assert far[1] == -1  # beyond the lookahead
 
 
+LEVEL = DetourParams(mode="level", margin=15.0, slope=1.0, smooth=2.0)
+
+
+def _level_pass(obstacles: np.ndarray, params: DetourParams = LEVEL, step: float = 0.01):
+    """The level reference along a pass of p_d North along x = -150 ... 150 m at 1 m/s:
+    (p_d x (m), reference rows (n, 3, 3), blocking obstacle (n,), side (n,))."""
+    xs = np.arange(-150.0, 150.0, step)
+    rows, hits, sides = [], [], []
+    for x in xs:
+        out, hit, side = level_reference(_ref(x, 0.0), obstacles, params)
+        rows.append(out)
+        hits.append(hit)
+        sides.append(side)
+    return xs, np.array(rows), np.array(hits), np.array(sides)
+
+
+@pytest.mark.parametrize("e", [0.0, 5.0, -12.0, 27.0])
+def test_the_level_reference_stays_level_and_clears_the_circle(e: float) -> None:
+    # an obstacle e m East (starboard) of a path heading North: the reference point moves
+    # only sideways from p_d (never along the path), keeps |p - c| >= r + margin, rises at
+    # most `slope` m per m, goes to the side away from the centre (on the path: port, West)
+    obstacle = np.array([[0.0, e, 13.0]])
+    xs, rows, hits, sides = _level_pass(obstacle)
+    R = 13.0 + LEVEL.margin
+    offset = rows[:, 0, 1]
+    np.testing.assert_array_equal(rows[:, 0, 0], xs)  # level with p_d along the path
+    assert np.all(np.hypot(rows[:, 0, 0], offset - e) >= R - 1e-9)  # clears the circle
+    assert np.all(np.abs(rows[:, 1, 1]) <= LEVEL.slope + 1e-9)  # |o_dot| <= k u_d
+    np.testing.assert_array_equal(rows[:, 0, 2], 0.0)  # heading rows kept
+    np.testing.assert_array_equal(rows[:, 1, 0], 1.0)
+    away = -1.0 if e >= 0.0 else 1.0
+    assert np.all(offset * away >= 0.0) and np.all(sides[hits >= 0] == away)
+    # the widest offset, abeam of the centre: R - |e| rounded, l ln(1 + exp((R - |e|) / l))
+    ell = LEVEL.smooth
+    peak = ell * math.log1p(math.exp((R - abs(e)) / ell))
+    assert np.max(offset * away) == pytest.approx(peak, rel=1e-6)
+    assert offset[np.argmin(np.abs(xs))] * away == pytest.approx(peak, rel=1e-6)
+    # far off the obstacle: the path reference itself
+    far = level_reference(_ref(-150.0, 0.0), obstacle, LEVEL)
+    assert far[1] == -1 and far[2] == 0.0
+    # the velocity and acceleration rows are the rates of the rows above them
+    v_num = np.gradient(offset, xs)  # d/dt at 1 m/s
+    a_num = np.gradient(rows[:, 1, 1], xs)
+    cut = np.abs(offset) > 1e-2  # the cut of a foot's last 1e-3 m is left out
+    assert np.max(np.abs(v_num - rows[:, 1, 1])[cut]) < 1e-3
+    assert np.median(np.abs(a_num - rows[:, 2, 1])[cut]) < 1e-3
+
+
+def test_the_level_offset_rounds_its_foot_and_obeys_the_slope() -> None:
+    # an obstacle on the path: the offset starts smoothly (no jump of the reference
+    # velocity), its steepest part is the slope k, and a gentler slope makes it longer
+    obstacle = np.array([[0.0, 0.0, 13.0]])
+    xs, rows, _, _ = _level_pass(obstacle)
+    assert np.max(np.abs(np.diff(rows[:, 1, 1]))) < 0.01 * 0.2  # |o_ddot| dt, no jump
+    assert np.max(np.abs(rows[:, 1, 1])) == pytest.approx(1.0, abs=1e-3)
+    half = replace(LEVEL, slope=0.5)
+    xs2, rows2, _, _ = _level_pass(obstacle, half)
+    assert np.max(np.abs(rows2[:, 1, 1])) == pytest.approx(0.5, abs=1e-3)
+    width = [float(np.ptp(x[np.abs(r[:, 0, 1]) > 1e-2])) for x, r in ((xs, rows), (xs2, rows2))]
+    assert width[1] > width[0]
+
+
+def test_the_level_offset_of_two_obstacles_is_continuous() -> None:
+    # obstacles 40 m apart on either side of the path: the reference slaloms, never jumps,
+    # and each obstacle is cleared where it alone needs the offset
+    obstacles = np.array([[-20.0, 6.0, 13.0], [20.0, -6.0, 13.0]])
+    xs, rows, hits, _ = _level_pass(obstacles)
+    offset = rows[:, 0, 1]
+    assert np.max(np.abs(np.diff(offset))) < 0.02  # 0.01 m steps of p_d, slope <= 1
+    assert offset[np.argmin(np.abs(xs + 20.0))] < -20.0  # West of the first one
+    assert offset[np.argmin(np.abs(xs - 20.0))] > 20.0  # East of the second
+    assert set(hits[hits >= 0]) == {0, 1}
+
+
+def test_detour_dispatches_on_the_mode() -> None:
+    s, eta_d = _state(-30.0, 0.0), _ref(-5.0, 0.0)
+    level = Detour(LEVEL)
+    got = level(s, eta_d, OBSTACLE)
+    want = level_reference(eta_d, OBSTACLE, LEVEL)
+    np.testing.assert_array_equal(got, want[0])
+    assert (level.active, level.side, level.active_steps) == (0, -1.0, 1)
+    assert got[0, 0] == eta_d[0, 0] and got[0, 1] < -20.0  # level with p_d, West
+    carrot = Detour(DetourParams())(s, eta_d, OBSTACLE)  # the default: the carrot
+    assert np.hypot(*(carrot[0, 0:2] - s[0:2])) == pytest.approx(DetourParams().carrot)
+
+
 @pytest.mark.parametrize(
     "kw",
-    [{"margin": -1.0}, {"lead": 2.0}, {"carrot": 0.0}, {"preview": math.nan}, {"speed": -0.1}],
-)
+    [
+        {"margin": -1.0}, {"lead": 2.0}, {"carrot": 0.0}, {"preview": math.nan},
+        {"speed": -0.1}, {"mode": "zigzag"}, {"slope": 0.0}, {"smooth": -1.0},
+        {"slope": "1"},
+    ],
+)  # fmt: skip
 def test_bad_detour_settings(kw: dict) -> None:
     with pytest.raises(GymConfigError, match="detour"):
         DetourParams(**kw)

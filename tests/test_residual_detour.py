@@ -123,21 +123,72 @@ def test_bad_residual_base_and_detour_raise() -> None:
     ResidualActions(ASVFerryEnv(), detour=DetourParams(margin=20.0))  # accepted
 
 
+def _detour_of(env: object) -> Detour | None:
+    """The detour of the ResidualActions layer in ``env``'s wrapper chain."""
+    while not isinstance(env, ResidualActions):
+        env = env.env  # type: ignore[attr-defined]
+    return env._residual.detour
+
+
+@pytest.mark.parametrize(
+    ("detour", "match"),
+    [
+        ({"margn": 20.0}, r"unknown detour key\(s\) \['margn'\]"),
+        ({"margin": -1.0}, "detour margin, preview and release must be >= 0"),
+        ({"margin": "20"}, "detour margin must be a finite number, got '20'"),
+        ({"carrot": 10**400}, "detour carrot must be a finite number"),
+        ({"mode": "zigzag"}, "detour mode must be one of"),
+        ({"lead": 0.1, "lead_deg": 5.0}, "lead .* or lead_deg"),
+        ({"lead_deg": "x"}, "detour lead_deg must be a finite number"),
+        ([("margin", 20.0)], "detour must be a mapping"),
+    ],
+)
+def test_bad_detour_geometry_is_refused(detour: object, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        EnvSettings(actions="residual", residual_base="detour", detour=detour)
+
+
+def test_detour_geometry_needs_the_detour_base() -> None:
+    with pytest.raises(ConfigError, match="needs residual_base 'detour'"):
+        EnvSettings(actions="residual", detour={"margin": 20.0})
+
+
+def test_the_detour_geometry_reaches_the_base_law() -> None:
+    """EnvSettings.detour builds the base law's DetourParams (lead_deg in deg); None is the
+    default geometry, unchanged."""
+    base = EnvSettings(actions="residual", residual_base="detour")
+    assert base.detour is None and base.detour_params == DetourParams()
+    assert _detour_of(make_env(base, training=False)).params == DetourParams()
+    assert EnvSettings(actions="residual").detour_params is None
+    geo = base.replace(detour={"margin": 20.0, "carrot": 4.0, "lead_deg": 10.0})
+    want = DetourParams(margin=20.0, carrot=4.0, lead=np.radians(10.0))
+    assert geo.detour_params == want
+    assert _detour_of(make_env(geo, training=False)).params == want
+    level = base.replace(detour={"mode": "level", "margin": 12.0})
+    assert _detour_of(make_env(level)).params == DetourParams(mode="level", margin=12.0)
+
+
 def test_detour_run_trains_saves_loads_predicts(tmp_path: Path) -> None:
+    """A run with a detour geometry records it in the agent's metadata; the training stack
+    and the benchmark's rig rebuilt from the record use it."""
+    from benchmarks.agent import ppo_rig
+
     save = tmp_path / "agent.zip"
     argv = [
-        "--hyperparams-file", str(DETOUR_YML), "--hyperparams", *TINY, "--n-timesteps", "128",
+        "--hyperparams-file", str(DETOUR_YML), "--hyperparams", *TINY,
+        "env_wrapper.detour={mode: level, margin: 12.5, slope: 0.6}", "--n-timesteps", "128",
         "--log-dir", str(tmp_path / "log"), "--save-path", str(save), "--eval-freq", "0",
         "--checkpoint-freq", "0", "--no-progress-bar", "--seed", "3",
     ]  # fmt: skip
     assert main(argv) == 0
     model, meta = load_agent(save)
     assert meta["env_settings"]["residual_base"] == "detour"
+    assert meta["env_settings"]["detour"] == {"mode": "level", "margin": 12.5, "slope": 0.6}
+    want = DetourParams(mode="level", margin=12.5, slope=0.6)
     env = make_agent_env(meta)
-    residual = env
-    while not isinstance(residual, ResidualActions):
-        residual = residual.env
-    assert residual._residual.detour is not None
+    assert _detour_of(env).params == want
+    rig = ppo_rig(save, benchmark_scenario(), "full+lag")
+    assert rig.policy._residual.detour.params == want
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (3,) and np.all(np.abs(action) <= 1.0)
@@ -174,6 +225,8 @@ def test_saved_detour_agent_runs_on_its_detour_base() -> None:
     assert meta["env_settings"]["residual_base"] == "detour" and meta["robust"] == "full+lag"
     rig = ppo_rig(path, benchmark_scenario(), "full+lag")
     assert isinstance(rig.policy, ResidualPolicy) and rig.policy._residual.detour is not None
+    assert "detour" not in meta["env_settings"]  # recorded before the field: the default
+    assert rig.policy._residual.detour.params == DetourParams()
     obs, _ = rig.env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (3,) and np.all(np.abs(action) <= 1.0)

@@ -36,6 +36,7 @@ import numpy as np
 
 import asv_gym  # registers ASVFerry-v0; asv_gym.ConfigError below
 from asv_gym.allocation import ForceActions
+from asv_gym.detour import DetourParams
 from asv_gym.residual import ResidualActions
 from asv_gym.scenario import Randomization, Scenario, benchmark_scenario
 from asv_gym.validate import real_number
@@ -50,6 +51,7 @@ __all__ = [
     "EnvSettings",
     "episode_setup",
     "make_env",
+    "parse_detour",
     "parse_randomization",
 ]
 
@@ -134,6 +136,37 @@ def parse_randomization(spec: Mapping[str, Any] | Randomization | None) -> Rando
         raise ConfigError(str(exc)) from None
 
 
+#: Keys of the ``detour`` mapping: the DetourParams fields, and lead_deg (lead in deg).
+_DETOUR_KEYS = frozenset({*DetourParams.__dataclass_fields__, "lead_deg"})
+
+
+def parse_detour(spec: Mapping[str, Any] | None) -> DetourParams:
+    """The :class:`~asv_gym.detour.DetourParams` of the ``detour`` mapping (the YAML form):
+    the default geometry with the mapping's fields replaced; ``lead`` (rad) or ``lead_deg``
+    (deg). None or an empty mapping is the default geometry."""
+    if spec is None:
+        return DetourParams()
+    if not isinstance(spec, Mapping):
+        raise ConfigError(
+            f"detour must be a mapping of DetourParams fields or null, got {show(spec)}"
+        )
+    unknown = set(spec) - _DETOUR_KEYS
+    if unknown:
+        raise ConfigError(
+            f"unknown detour key(s) {show(sorted(map(str, unknown)))}; "
+            f"expected some of {sorted(_DETOUR_KEYS)}"
+        )
+    if "lead" in spec and "lead_deg" in spec:
+        raise ConfigError("give detour lead (rad) or lead_deg (deg), not both")
+    kw = dict(spec)
+    if "lead_deg" in kw:
+        kw["lead"] = math.radians(_number("detour lead_deg", kw.pop("lead_deg")))
+    try:
+        return DetourParams(**kw)
+    except asv_gym.ConfigError as exc:
+        raise ConfigError(str(exc)) from None
+
+
 @dataclass(frozen=True)
 class EnvSettings:
     """Everything :func:`make_env` needs; the ``env_wrapper`` block of the hyperparameters.
@@ -162,6 +195,10 @@ class EnvSettings:
     - ``residual_base``: (actions "residual") the base law: "pid" tracks the path reference;
       "detour" tracks the detoured reference round a blocking obstacle
       (:class:`asv_gym.residual.ResidualActions` with ``detour=True``).
+    - ``detour``: (residual_base "detour", else a ConfigError) the detour's geometry as a mapping of
+      :class:`asv_gym.detour.DetourParams` fields to change (:func:`parse_detour`; ``lead_deg``
+      for the lead in deg), e.g. ``{margin: 20.0, carrot: 4.0}``; None keeps
+      ``DetourParams()``. :attr:`detour_params` is the geometry it gives.
     - ``fused``: run each agent decision's physics substeps in one compiled loop
       (:mod:`safety_filter.repeat`; the same results as substep by substep, faster); False
       steps through the Python wrappers substep by substep (for comparison). An env built
@@ -189,6 +226,7 @@ class EnvSettings:
     actions: str = "thrusters"
     shield_report: bool = True
     residual_base: str = "pid"
+    detour: dict[str, Any] | None = field(default=None)
 
     def __post_init__(self) -> None:
         if self.residual_base not in RESIDUAL_BASES:
@@ -249,6 +287,13 @@ class EnvSettings:
             raise ConfigError(
                 f"shield_report must be true or false, got {show(self.shield_report)}"
             )
+        if self.detour is not None:
+            parse_detour(self.detour)  # the keys and values, named
+            if self.residual_base != "detour":
+                raise ConfigError(
+                    f"detour {show(self.detour)} needs residual_base 'detour' (with actions "
+                    f"'residual'), got residual_base {show(self.residual_base)}"
+                )
         # validate now, not in a subprocess: the ranges, and that they fit the base scenario
         scenario, randomization = episode_setup(self)
         if randomization is not None:
@@ -260,6 +305,13 @@ class EnvSettings:
     @property
     def shielded(self) -> bool:
         return self.robust is not None
+
+    @property
+    def detour_params(self) -> DetourParams | None:
+        """The residual base law's detour geometry (None: the base law is not the detour)."""
+        if self.actions != "residual" or self.residual_base != "detour":
+            return None
+        return parse_detour(self.detour)
 
     @property
     def effective_reward_scale(self) -> float:
@@ -341,5 +393,6 @@ def make_env(
     if settings.actions == "force":
         env = ForceActions(env)
     elif settings.actions == "residual":
-        env = ResidualActions(env, detour=settings.residual_base == "detour")
+        detour = settings.detour_params
+        env = ResidualActions(env, detour=False if detour is None else detour)
     return env
