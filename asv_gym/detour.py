@@ -66,7 +66,7 @@ used by ``baselines.detour.DetourPolicy`` (around any plant policy) and by
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -89,7 +89,7 @@ def _finite_number(v: object) -> bool:
 
 
 _NUMBERS = ("margin", "preview", "release", "lead", "carrot", "lookahead", "speed", "slope",
-            "smooth")  # fmt: skip
+            "smooth", "guard")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -106,6 +106,7 @@ class DetourParams:
     mode: str = "carrot"  # the reference: "carrot" (round the circle) or "level" (offset p_d)
     slope: float = 1.0  # (1), level: steepest offset, m sideways per m along the path
     smooth: float = 2.0  # m, level: rounding length of the offset's foot
+    guard: float = 8.0  # m, level: clearance beyond r_obs of the ferry's cut-off test
 
     def __post_init__(self) -> None:
         if self.mode not in DETOUR_MODES:
@@ -114,10 +115,10 @@ class DetourParams:
             v = getattr(self, name)
             if not _finite_number(v):
                 raise ConfigError(f"detour {name} must be a finite number, got {v!r}")
-        if min(self.margin, self.preview, self.release) < 0.0:
+        if min(self.margin, self.preview, self.release, self.guard) < 0.0:
             raise ConfigError(
-                f"detour margin, preview and release must be >= 0 m, got {self.margin!r}, "
-                f"{self.preview!r}, {self.release!r}"
+                f"detour margin, preview, release and guard must be >= 0 m, got "
+                f"{self.margin!r}, {self.preview!r}, {self.release!r}, {self.guard!r}"
             )
         if not 0.0 <= self.lead < math.pi / 2:
             raise ConfigError(f"detour lead must be in [0, pi/2) rad, got {self.lead!r}")
@@ -150,10 +151,13 @@ def detour_reference(
     params: DetourParams,
     active: int = -1,
     side: float = 0.0,
+    clearance: float | None = None,
 ) -> tuple[np.ndarray, int, float]:
     """(eta_d passed on, blocking obstacle index or -1, side sigma) at plant state ``s``
     (13,) with reference ``eta_d`` (3, 3) and obstacle rows (n, 3) (x, y, r_obs m); ``active``
-    and ``side`` are the previous call's (see the module docstring)."""
+    and ``side`` are the previous call's (see the module docstring). ``clearance`` (m, default
+    :attr:`DetourParams.margin`) replaces the margin in the blocking test only."""
+    blocking = params.margin if clearance is None else clearance
     p = s[0:2]
     psi_d = eta_d[0, 2]
     p_d = eta_d[0, 0:2] + params.preview * np.array([math.cos(psi_d), math.sin(psi_d)])
@@ -165,7 +169,7 @@ def detour_reference(
         if float((c - p) @ (p_d - p)) <= 0.0:
             continue  # abeam or behind: passed, or not in the way
         gap, along = _clearance(p, p_d, c)
-        limit = r + params.margin + (params.release if j == active else 0.0)
+        limit = r + blocking + (params.release if j == active else 0.0)
         if gap < limit and along < first:
             hit, first = j, along
     if hit < 0:
@@ -260,17 +264,30 @@ class Detour:
         if params is not None and not isinstance(params, DetourParams):
             raise ConfigError(f"params must be DetourParams or None, got {params!r}")
         self.params = params if params is not None else DetourParams()
+        self._cut_params = replace(self.params, preview=0.0)  # level mode: the cut-off carrot
         self.reset()
 
     def reset(self) -> None:
         """No detour (a new episode)."""
         self.active, self.side, self.active_steps = -1, 0.0, 0
+        self.cut_off, self._cut_side, self.cut_off_steps = -1, 0.0, 0
 
     def __call__(self, s: np.ndarray, eta_d: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
         """The reference (3, 3) to track at plant state ``s`` (13,) with the path reference
         ``eta_d`` (3, 3) and obstacle rows (n, 3) (x, y, r_obs m)."""
         if self.params.mode == "level":
             eta, self.active, self.side = level_reference(eta_d, obstacles, self.params)
+            # cut off from it (the segment from the ferry is blocked): the carrot round
+            # (a rotation of q = p - c by -sigma goes to the level side sigma from behind c)
+            held = (
+                (self.cut_off, self._cut_side) if self.cut_off >= 0 else (self.active, -self.side)
+            )
+            cut, self.cut_off, self._cut_side = detour_reference(
+                s, eta, obstacles, self._cut_params, *held, self.params.guard
+            )
+            if self.cut_off >= 0:
+                eta, self.active, self.side = cut, self.cut_off, -self._cut_side
+                self.cut_off_steps += 1
         else:
             eta, self.active, self.side = detour_reference(
                 s, eta_d, obstacles, self.params, self.active, self.side

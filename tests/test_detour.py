@@ -178,7 +178,7 @@ def test_the_level_offset_of_two_obstacles_is_continuous() -> None:
 
 
 def test_detour_dispatches_on_the_mode() -> None:
-    s, eta_d = _state(-30.0, 0.0), _ref(-5.0, 0.0)
+    s, eta_d = _state(-6.0, -26.0), _ref(-5.0, 0.0)  # the ferry near its level point
     level = Detour(LEVEL)
     got = level(s, eta_d, OBSTACLE)
     want = level_reference(eta_d, OBSTACLE, LEVEL)
@@ -189,10 +189,30 @@ def test_detour_dispatches_on_the_mode() -> None:
     assert np.hypot(*(carrot[0, 0:2] - s[0:2])) == pytest.approx(DetourParams().carrot)
 
 
+def test_a_ferry_cut_off_from_the_level_point_goes_round_by_the_carrot() -> None:
+    # the level point is beside the obstacle (West), the ferry still 30 m South of it on the
+    # path: the straight way to the point passes within r + guard of the centre, so the
+    # reference is the carrot round the circle, on the level point's side; from beside the
+    # obstacle the way is clear and the level point itself is passed on
+    level = Detour(LEVEL)
+    eta_d = _ref(0.0, 0.0)
+    behind = level(_state(-30.0, 0.0), eta_d, OBSTACLE)
+    assert level.cut_off == 0 and level.cut_off_steps == 1 and level.side == -1.0
+    step = behind[0, 0:2] - np.array([-30.0, 0.0])
+    assert np.hypot(*step) == pytest.approx(LEVEL.carrot) and step[1] < 0.0  # West
+    beside = level(_state(-2.0, -27.0), eta_d, OBSTACLE)
+    assert level.cut_off == -1 and level.active == 0 and level.cut_off_steps == 1
+    np.testing.assert_array_equal(beside, level_reference(eta_d, OBSTACLE, LEVEL)[0])
+    # a ferry a little inside the circle on the way round (within guard) is not cut off
+    close = Detour(LEVEL)
+    close(_state(-5.0, -20.0), _ref(-3.0, 0.0), OBSTACLE)
+    assert close.cut_off == -1 and close.active == 0
+
+
 @pytest.mark.parametrize(
     "kw",
     [
-        {"margin": -1.0}, {"lead": 2.0}, {"carrot": 0.0}, {"preview": math.nan},
+        {"margin": -1.0}, {"guard": -1.0}, {"lead": 2.0}, {"carrot": 0.0}, {"preview": math.nan},
         {"speed": -0.1}, {"mode": "zigzag"}, {"slope": 0.0}, {"smooth": -1.0},
         {"slope": "1"},
     ],

@@ -134,7 +134,7 @@ def _detour_of(env: object) -> Detour | None:
     ("detour", "match"),
     [
         ({"margn": 20.0}, r"unknown detour key\(s\) \['margn'\]"),
-        ({"margin": -1.0}, "detour margin, preview and release must be >= 0"),
+        ({"margin": -1.0}, "detour margin, preview, release and guard must be >= 0"),
         ({"margin": "20"}, "detour margin must be a finite number, got '20'"),
         ({"carrot": 10**400}, "detour carrot must be a finite number"),
         ({"mode": "zigzag"}, "detour mode must be one of"),

@@ -6,7 +6,13 @@ with the model replaced by a = 0 and the detour's DetourParams given here. The s
 held-out generator (benchmarks.suite.HeldoutSuite) with a chosen seed; the validation seed
 is not the held-out one. Metrics are the benchmark's (benchmarks.metrics).
 
-    python results/detour_base/sweep.py --suite-seed 20261217 --set margin=20 --out X.json
+    python results/detour_base/sweep.py --suite-seed 20261217 --config margin=20 --out X.json
+    python results/detour_base/sweep.py --suite-seed 20261218 --config mode=level,margin=20 \
+        --out Y.json
+
+Each ``--config`` is a comma-separated list of :class:`asv_gym.detour.DetourParams` fields
+(``lead`` in deg, ``mode`` carrot or level), the ``env_wrapper.detour`` mapping of
+:class:`train.envs.EnvSettings` that trains an agent on the same base law.
 """
 
 from __future__ import annotations
@@ -16,9 +22,12 @@ import json
 import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, replace
+from dataclasses import asdict
 
 import numpy as np
+
+from train.envs import parse_detour
+from train.errors import ConfigError
 
 AGENT = "agents/ppo_residual_detour_full_lag.zip"
 
@@ -46,9 +55,7 @@ def _rig(case, params, shield, agent):
         max_cross_track=None, env_id=BENCHMARK_ENV_ID, actions="thrusters",
     )  # fmt: skip
     pol = model if params.get("_agent") else Zero()
-    from asv_gym.detour import DetourParams
-
-    dp = replace(DetourParams(), **{k: v for k, v in params.items() if not k.startswith("_")})
+    dp = parse_detour({k: v for k, v in params.items() if not k.startswith("_")})
     policy = ResidualPolicy(pol, env, T=env.unwrapped.dt * settings.action_repeat, detour=dp)
     return Rig(env, policy, settings.action_repeat, None, shield is not None)
 
@@ -99,12 +106,11 @@ def main(argv=None) -> int:
     configs = a.config or ["default"]
     allp = []
     for conf in configs:
-        params = {}
-        for kv in conf.split(","):
-            if kv in ("default", ""):
-                continue
-            k, v = kv.split("=")
-            params[k] = math.radians(float(v)) if k == "lead" else float(v)
+        try:
+            params = _settings(conf)
+        except (ValueError, ConfigError) as exc:
+            print(f"--config {conf!r}: {exc}", file=sys.stderr)
+            return 2
         if a.with_agent:
             params["_agent"] = True
         allp.append(params)
@@ -121,6 +127,21 @@ def main(argv=None) -> int:
     with open(a.out, "w") as f:
         json.dump(results, f, indent=1, default=float)
     return 0
+
+
+def _settings(conf: str) -> dict:
+    """The ``detour`` mapping of one ``--config`` (``lead`` in deg; ``mode`` a name), checked
+    by :func:`train.envs.parse_detour`."""
+    params: dict = {}
+    for kv in conf.split(","):
+        if kv in ("default", ""):
+            continue
+        k, sep, v = kv.partition("=")
+        if not sep:
+            raise ValueError(f"{kv!r} is not field=value")
+        params["lead_deg" if k == "lead" else k] = v if k == "mode" else float(v)
+    parse_detour(params)
+    return params
 
 
 def _report(conf, rows, suite, cases, a):
