@@ -58,7 +58,17 @@ a_d + o_ddot n (a_j_dot = -v_d . t, a_j_ddot = -a_d . t; the rotation of t at a 
 the path is left out); the heading rows are unchanged. An offset below 8 l in its
 exponent (o_j < 3.4e-4 l) is taken as 0.
 
-:class:`Detour` keeps the state (active obstacle, side) from one call to the next. It is
+The level point ignores the ferry. A ferry held back (by the shield, in a strong current)
+can fall behind it until the straight way to it passes through the obstacle, the deadlock
+above once more. :class:`Detour` therefore applies the blocking test of the carrot to the
+segment from the ferry to the level point (no preview) with the clearance r_j +
+:attr:`DetourParams.guard` (+ release for the obstacle of the offset and a running cut-off),
+and while it is blocked passes on the carrot round the circle r_j +
+:attr:`DetourParams.cut_margin` (default: the margin) instead, on the
+level offset's side: the **cut-off** (``Detour.cut_off``, counted in ``cut_off_steps``).
+
+:class:`Detour` keeps the state (active obstacle, side; level mode: side +1 starboard, -1
+port of the path, and the cut-off's) from one call to the next. It is
 used by ``baselines.detour.DetourPolicy`` (around any plant policy) and by
 :class:`asv_gym.residual.ResidualActions` with ``detour=True`` (the residual's base law).
 """
@@ -107,6 +117,7 @@ class DetourParams:
     slope: float = 1.0  # (1), level: steepest offset, m sideways per m along the path
     smooth: float = 2.0  # m, level: rounding length of the offset's foot
     guard: float = 8.0  # m, level: clearance beyond r_obs of the ferry's cut-off test
+    cut_margin: float | None = None  # m, level: the cut-off's circle beyond r_obs (None: margin)
 
     def __post_init__(self) -> None:
         if self.mode not in DETOUR_MODES:
@@ -115,6 +126,12 @@ class DetourParams:
             v = getattr(self, name)
             if not _finite_number(v):
                 raise ConfigError(f"detour {name} must be a finite number, got {v!r}")
+        if self.cut_margin is not None and not (
+            _finite_number(self.cut_margin) and self.cut_margin >= 0.0
+        ):
+            raise ConfigError(
+                f"detour cut_margin must be a finite number >= 0 m or None, got {self.cut_margin!r}"
+            )
         if min(self.margin, self.preview, self.release, self.guard) < 0.0:
             raise ConfigError(
                 f"detour margin, preview, release and guard must be >= 0 m, got "
@@ -264,7 +281,8 @@ class Detour:
         if params is not None and not isinstance(params, DetourParams):
             raise ConfigError(f"params must be DetourParams or None, got {params!r}")
         self.params = params if params is not None else DetourParams()
-        self._cut_params = replace(self.params, preview=0.0)  # level mode: the cut-off carrot
+        cut = self.params.margin if self.params.cut_margin is None else self.params.cut_margin
+        self._cut_params = replace(self.params, preview=0.0, margin=cut)  # level: the cut-off
         self.reset()
 
     def reset(self) -> None:
