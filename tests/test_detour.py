@@ -204,7 +204,7 @@ def test_a_ferry_cut_off_from_the_level_point_goes_round_by_the_carrot() -> None
     assert level.cut_off == -1 and level.active == 0 and level.cut_off_steps == 1
     np.testing.assert_array_equal(beside, level_reference(eta_d, OBSTACLE, LEVEL)[0])
     # the cut-off's circle: r + cut_margin (here its tangent point, the carrot being longer)
-    wide = Detour(replace(LEVEL, cut_margin=25.0, carrot=1e3, lead=0.0))
+    wide = Detour(replace(LEVEL, cut_margin=25.0, guard=12.0, carrot=1e3, lead=0.0))
     w = wide(_state(-50.0, 0.0), eta_d, OBSTACLE)[0, 0:2]
     assert wide.cut_off == 0 and np.hypot(*w) == pytest.approx(13.0 + 25.0)
     assert (w - np.array([-50.0, 0.0])) @ w == pytest.approx(0.0, abs=1e-9) and w[1] < 0.0
@@ -217,9 +217,9 @@ def test_a_ferry_cut_off_from_the_level_point_goes_round_by_the_carrot() -> None
 @pytest.mark.parametrize(
     "kw",
     [
-        {"margin": -1.0}, {"guard": -1.0}, {"cut_margin": -2.0}, {"cut_margin": "5"}, {"lead": 2.0}, {"carrot": 0.0}, {"preview": math.nan},
-        {"speed": -0.1}, {"mode": "zigzag"}, {"slope": 0.0}, {"smooth": -1.0},
-        {"slope": "1"},
+        {"margin": -1.0}, {"guard": -1.0}, {"cut_margin": -2.0}, {"cut_margin": "5"},
+        {"lead": 2.0}, {"carrot": 0.0}, {"preview": math.nan}, {"speed": -0.1},
+        {"mode": "zigzag"}, {"slope": 0.0}, {"smooth": -1.0}, {"slope": "1"},
     ],
 )  # fmt: skip
 def test_bad_detour_settings(kw: dict) -> None:
