@@ -3,7 +3,8 @@
 # asv_gym.detour (a carrot round an obstacle that blocks the path), so a = 0 already goes round
 # it under the shield instead of stopping in front of it; the agent learns what that law lacks.
 #   python -m train --hyperparams-file train/hyperparams/ppo_detour.yml --log-dir runs/detour
-# The base law uses DetourParams() (margin 15 m); EnvSettings has no field for another geometry.
+# The base law uses DetourParams() (margin 15 m); env_wrapper.detour (a mapping of DetourParams
+# fields, e.g. {margin: 20.0, carrot: 4.0}) sets another geometry, recorded with the agent.
 # Held-out suite, a = 0 under full+lag (train/README.md): margin 15 m 88 % finished, median pos
 # RMSE 10.05 m; margin 20 m, carrot 4 m (chosen on a validation suite) 0/32 collisions, 100 %
 # finished, median 10.19 m, impulse 119.1 kN s (clf-cbf-qp/full+lag: 94 %, 8.05 m, 144.0 kN s).
