@@ -29,7 +29,8 @@ allocation rate limits.
 
 With ``detour=True`` the base law tracks the detoured reference of
 :class:`asv_gym.detour.Detour` instead of eta_d: when an obstacle blocks the path ahead it
-follows a carrot round it (the reference ``baselines.detour.DetourPolicy`` passes on), so
+follows a carrot round it (the reference ``baselines.detour.DetourPolicy`` passes on; with
+``detour=DetourParams(mode="level")`` the path reference point offset sideways round it), so
 that a = 0 already goes round a blocking obstacle instead of stopping in front of it under
 the shield; the agent learns what this law lacks. The detour reads the obstacles of the
 env's present episode.
