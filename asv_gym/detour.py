@@ -99,7 +99,7 @@ def _finite_number(v: object) -> bool:
 
 
 _NUMBERS = ("margin", "preview", "release", "lead", "carrot", "lookahead", "speed", "slope",
-            "smooth", "guard")  # fmt: skip
+            "smooth", "guard", "upstream")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -118,6 +118,7 @@ class DetourParams:
     smooth: float = 2.0  # m, level: rounding length of the offset's foot
     guard: float = 8.0  # m, level: clearance beyond r_obs of the ferry's cut-off test
     cut_margin: float | None = None  # m, level: the cut-off's circle beyond r_obs (None: margin)
+    upstream: float = 0.0  # m, level: extra margin where the current pushes onto the obstacle
 
     def __post_init__(self) -> None:
         if self.mode not in DETOUR_MODES:
@@ -132,10 +133,11 @@ class DetourParams:
             raise ConfigError(
                 f"detour cut_margin must be a finite number >= 0 m or None, got {self.cut_margin!r}"
             )
-        if min(self.margin, self.preview, self.release, self.guard) < 0.0:
+        if min(self.margin, self.preview, self.release, self.guard, self.upstream) < 0.0:
             raise ConfigError(
-                f"detour margin, preview, release and guard must be >= 0 m, got "
-                f"{self.margin!r}, {self.preview!r}, {self.release!r}, {self.guard!r}"
+                f"detour margin, preview, release, guard and upstream must be >= 0 m, got "
+                f"{self.margin!r}, {self.preview!r}, {self.release!r}, {self.guard!r}, "
+                f"{self.upstream!r}"
             )
         if not 0.0 <= self.lead < math.pi / 2:
             raise ConfigError(f"detour lead must be in [0, pi/2) rad, got {self.lead!r}")
@@ -238,12 +240,26 @@ def _level_offset(a: float, e: float, R: float, k: float, ell: float) -> tuple[f
     return o, do, ddo
 
 
+#: Smallest current force estimate (N) whose direction the level margin trusts.
+PUSH_MIN = 10.0
+
+
 def level_reference(
-    eta_d: np.ndarray, obstacles: np.ndarray, params: DetourParams
+    eta_d: np.ndarray,
+    obstacles: np.ndarray,
+    params: DetourParams,
+    push: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int, float]:
     """(eta_d passed on, obstacle of the largest offset or -1, its side sigma) of the level
     reference of the module docstring for the path reference ``eta_d`` (3, 3) and obstacle
-    rows (n, 3) (x, y, r_obs m)."""
+    rows (n, 3) (x, y, r_obs m); ``push`` (2,) (N, NED) is an estimate of the force of the
+    current (None: none), which widens the margin by :attr:`DetourParams.upstream` times
+    cos of its angle to the way from the pass side towards the centre."""
+    u = np.zeros(2)
+    if push is not None and params.upstream > 0.0:
+        f = math.hypot(push[0], push[1])
+        if f >= PUSH_MIN:
+            u = np.asarray(push[0:2], dtype=float) / f
     psi_d = eta_d[0, 2]
     t = np.array([math.cos(psi_d), math.sin(psi_d)])
     n = np.array([-t[1], t[0]])  # starboard
@@ -254,9 +270,10 @@ def level_reference(
     for j in range(obstacles.shape[0]):
         rel = obstacles[j, 0:2] - p_d
         a, e = float(rel @ t), float(rel @ n)
-        o, do, ddo = _level_offset(a, e, obstacles[j, 2] + params.margin, params.slope,
-                                   params.smooth)  # fmt: skip
         sigma = 1.0 if e <= -1e-3 else -1.0  # away from the centre; on the path: port
+        margin = params.margin + params.upstream * max(0.0, -sigma * float(u @ n))
+        o, do, ddo = _level_offset(a, e, obstacles[j, 2] + margin, params.slope,
+                                   params.smooth)  # fmt: skip
         if o > best[sigma][0]:
             best[sigma] = (o, do, ddo, j)
     if best[1.0][3] < 0 and best[-1.0][3] < 0:
@@ -290,11 +307,19 @@ class Detour:
         self.active, self.side, self.active_steps = -1, 0.0, 0
         self.cut_off, self._cut_side, self.cut_off_steps = -1, 0.0, 0
 
-    def __call__(self, s: np.ndarray, eta_d: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
+    def __call__(
+        self,
+        s: np.ndarray,
+        eta_d: np.ndarray,
+        obstacles: np.ndarray,
+        push: np.ndarray | None = None,
+    ) -> np.ndarray:
         """The reference (3, 3) to track at plant state ``s`` (13,) with the path reference
-        ``eta_d`` (3, 3) and obstacle rows (n, 3) (x, y, r_obs m)."""
+        ``eta_d`` (3, 3) and obstacle rows (n, 3) (x, y, r_obs m); ``push`` (N, NED) the
+        current's force as a tracking law's integral action sees it (level mode; None:
+        unknown, see :func:`level_reference`)."""
         if self.params.mode == "level":
-            eta, self.active, self.side = level_reference(eta_d, obstacles, self.params)
+            eta, self.active, self.side = level_reference(eta_d, obstacles, self.params, push)
             # cut off from it (the segment from the ferry is blocked): the carrot round
             # (a rotation of q = p - c by -sigma goes to the level side sigma from behind c)
             held = (

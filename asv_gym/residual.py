@@ -189,7 +189,9 @@ class _Residual:
         self._t = t
         eta_d = b.eta_d
         if self.detour is not None:
-            eta_d = self.detour(b.s, eta_d, b.obstacles)
+            law = self.law  # its integral action: the current's force as the law sees it
+            push = np.clip(law.K_i * law.z, -law.tau_i_max, law.tau_i_max)[0:2]
+            eta_d = self.detour(b.s, eta_d, b.obstacles, push)
         return np.clip(self.law(b.s, eta_d), -tau_max, tau_max)
 
     def __call__(self, residual: np.ndarray, tau_max: np.ndarray) -> np.ndarray:

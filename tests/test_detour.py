@@ -177,6 +177,25 @@ def test_the_level_offset_of_two_obstacles_is_continuous() -> None:
     assert set(hits[hits >= 0]) == {0, 1}
 
 
+def test_the_level_margin_widens_where_the_current_pushes_onto_the_obstacle() -> None:
+    # obstacle 5 m East of the path (passed on the West): a current force pushing East,
+    # onto it, widens the circle by `upstream`; pushing West, or too weak to trust, not
+    obstacle = np.array([[0.0, 5.0, 13.0]])
+    p = replace(LEVEL, upstream=6.0)
+    eta_d = _ref(0.0, 0.0)  # abeam of the centre: the offset is the circle's top
+
+    def offset(push: np.ndarray | None, params: DetourParams = p) -> float:
+        return float(level_reference(eta_d, obstacle, params, push)[0][0, 1])
+
+    plain = offset(None)
+    assert plain == pytest.approx(-(13.0 + 15.0 - 5.0), abs=1e-3)
+    assert offset(np.array([0.0, 80.0])) == pytest.approx(plain - 6.0, abs=1e-3)
+    assert offset(np.array([80.0, 80.0])) == pytest.approx(plain - 6.0 / math.sqrt(2), abs=1e-3)
+    assert offset(np.array([0.0, -80.0])) == plain  # away from the obstacle
+    assert offset(np.array([0.0, 5.0])) == plain  # below PUSH_MIN
+    assert offset(np.array([0.0, 80.0]), LEVEL) == plain  # upstream 0: off
+
+
 def test_detour_dispatches_on_the_mode() -> None:
     s, eta_d = _state(-6.0, -26.0), _ref(-5.0, 0.0)  # the ferry near its level point
     level = Detour(LEVEL)

@@ -34,29 +34,33 @@ TINY = [
 ]  # fmt: skip
 
 
-def _blocked_env() -> ResidualActions:
+def _blocked_env(detour: bool | DetourParams = True) -> ResidualActions:
     """The benchmark path with one obstacle dead on it 40 m ahead, a weak current."""
     base = benchmark_scenario()
     c = base.path.point(40.0)
     sc = base.replace(obstacles=(Circle(float(c[0]), float(c[1]), 13.0),), U_c=0.3)
-    return ResidualActions(ActionRepeat(ASVFerryEnv(scenario=sc), 10), detour=True)
+    return ResidualActions(ActionRepeat(ASVFerryEnv(scenario=sc), 10), detour=detour)
 
 
-def test_zero_residual_is_the_detour_law() -> None:
+@pytest.mark.parametrize("params", [None, DetourParams(mode="level", upstream=6.0)])
+def test_zero_residual_is_the_detour_law(params: DetourParams | None) -> None:
     """With a = 0 the thruster action is the allocation of the PID law's saturated force
-    for the reference of asv_gym.detour.Detour (the one DetourPolicy passes on), step by
-    step along the trajectory; the detour is active on the way and changes the command."""
-    env = _blocked_env()
+    for the reference of asv_gym.detour.Detour (the one DetourPolicy passes on; the level
+    reference with the law's integral action as the current's force), step by step along
+    the trajectory; the detour is active on the way and changes the command."""
+    env = _blocked_env(True if params is None else params)
     env.reset(seed=0)
     b = env.unwrapped
-    law, detour = TrackingLaw(b.vessel, None, 0.1), Detour()
+    law, detour = TrackingLaw(b.vessel, None, 0.1), Detour(params)
     pid = TrackingLaw(b.vessel, None, 0.1)  # the plain law, for the difference
     alloc = ForceActions(env.env)
     zero = np.zeros(3, dtype=np.float32)
     differs = 0
     for _ in range(400):
         s, eta_d = b.s.copy(), b.eta_d.copy()
-        tau_0 = np.clip(law(s, detour(s, eta_d, b.obstacles)), -env.tau_max, env.tau_max)
+        push = np.clip(law.K_i * law.z, -law.tau_i_max, law.tau_i_max)[0:2]
+        ref = detour(s, eta_d, b.obstacles, push)
+        tau_0 = np.clip(law(s, ref), -env.tau_max, env.tau_max)
         want = alloc.action(tau_0 / env.tau_max)
         got = env.action(zero)
         np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-6)
@@ -134,7 +138,7 @@ def _detour_of(env: object) -> Detour | None:
     ("detour", "match"),
     [
         ({"margn": 20.0}, r"unknown detour key\(s\) \['margn'\]"),
-        ({"margin": -1.0}, "detour margin, preview, release and guard must be >= 0"),
+        ({"margin": -1.0}, "detour margin, preview, release, guard and upstream must be >= 0"),
         ({"margin": "20"}, "detour margin must be a finite number, got '20'"),
         ({"carrot": 10**400}, "detour carrot must be a finite number"),
         ({"mode": "zigzag"}, "detour mode must be one of"),
