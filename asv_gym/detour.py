@@ -58,6 +58,13 @@ a_d + o_ddot n (a_j_dot = -v_d . t, a_j_ddot = -a_d . t; the rotation of t at a 
 the path is left out); the heading rows are unchanged. An offset below 8 l in its
 exponent (o_j < 3.4e-4 l) is taken as 0.
 
+The shield keeps a larger stand-off where the current pushes the ferry onto the obstacle.
+No controller here knows the current, but a tracking law's integral action K_i z (z the
+integral of eta - eta_d) points the way the current pushes: given that force ``push`` (N,
+NED; :class:`asv_gym.residual.ResidualActions` passes its base law's; ignored below
+:data:`PUSH_MIN`), obstacle j's margin grows by :attr:`DetourParams.upstream` max(0,
+u . (-sigma_j n)), u = push / |push| (0, the default: off).
+
 The level point ignores the ferry. A ferry held back (by the shield, in a strong current)
 can fall behind it until the straight way to it passes through the obstacle, the deadlock
 above once more. :class:`Detour` therefore applies the blocking test of the carrot to the
