@@ -61,9 +61,9 @@ exponent (o_j < 3.4e-4 l) is taken as 0.
 The shield keeps a larger stand-off where the current pushes the ferry onto the obstacle.
 No controller here knows the current, but a tracking law's integral action K_i z (z the
 integral of eta - eta_d) points the way the current pushes: given that force ``push`` (N,
-NED; :class:`asv_gym.residual.ResidualActions` passes its base law's; ignored below
-:data:`PUSH_MIN`), obstacle j's margin grows by :attr:`DetourParams.upstream` max(0,
-u . (-sigma_j n)), u = push / |push| (0, the default: off).
+NED; :class:`asv_gym.residual.ResidualActions` passes its base law's), obstacle j's
+margin grows by :attr:`DetourParams.upstream` min(max(push . (-sigma_j n) / F, 0), 1), F =
+:data:`PUSH_REF` (the drag of a 1 m/s beam current; upstream 0, the default: off).
 
 The level point ignores the ferry. A ferry held back (by the shield, in a strong current)
 can fall behind it until the straight way to it passes through the obstacle, the deadlock
@@ -89,7 +89,14 @@ import numpy as np
 
 from asv_gym.errors import ConfigError
 
-__all__ = ["DETOUR_MODES", "Detour", "DetourParams", "detour_reference", "level_reference"]
+__all__ = [
+    "DETOUR_MODES",
+    "PUSH_REF",
+    "Detour",
+    "DetourParams",
+    "detour_reference",
+    "level_reference",
+]
 
 #: The detour references (DetourParams.mode): the carrot round the circle, the level offset.
 DETOUR_MODES = ("carrot", "level")
@@ -247,8 +254,9 @@ def _level_offset(a: float, e: float, R: float, k: float, ell: float) -> tuple[f
     return o, do, ddo
 
 
-#: Smallest current force estimate (N) whose direction the level margin trusts.
-PUSH_MIN = 10.0
+#: Current force (N) that widens the level margin by all of DetourParams.upstream: the
+#: drag of a 1 m/s beam current on milliAmpere (about 150 N, docs/model.md).
+PUSH_REF = 150.0
 
 
 def level_reference(
@@ -261,12 +269,8 @@ def level_reference(
     reference of the module docstring for the path reference ``eta_d`` (3, 3) and obstacle
     rows (n, 3) (x, y, r_obs m); ``push`` (2,) (N, NED) is an estimate of the force of the
     current (None: none), which widens the margin by :attr:`DetourParams.upstream` times
-    cos of its angle to the way from the pass side towards the centre."""
-    u = np.zeros(2)
-    if push is not None and params.upstream > 0.0:
-        f = math.hypot(push[0], push[1])
-        if f >= PUSH_MIN:
-            u = np.asarray(push[0:2], dtype=float) / f
+    its component from the pass side towards the centre over :data:`PUSH_REF` (in [0, 1])."""
+    u = np.zeros(2) if push is None else np.asarray(push[0:2], dtype=float) / PUSH_REF
     psi_d = eta_d[0, 2]
     t = np.array([math.cos(psi_d), math.sin(psi_d)])
     n = np.array([-t[1], t[0]])  # starboard
@@ -278,7 +282,7 @@ def level_reference(
         rel = obstacles[j, 0:2] - p_d
         a, e = float(rel @ t), float(rel @ n)
         sigma = 1.0 if e <= -1e-3 else -1.0  # away from the centre; on the path: port
-        margin = params.margin + params.upstream * max(0.0, -sigma * float(u @ n))
+        margin = params.margin + params.upstream * min(max(-sigma * float(u @ n), 0.0), 1.0)
         o, do, ddo = _level_offset(a, e, obstacles[j, 2] + margin, params.slope,
                                    params.smooth)  # fmt: skip
         if o > best[sigma][0]:

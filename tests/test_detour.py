@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from asv_gym.detour import Detour, level_reference
+from asv_gym.detour import PUSH_REF, Detour, level_reference
 from asv_gym.env import ASVFerryEnv
 from asv_gym.errors import ConfigError as GymConfigError
 from asv_gym.obstacles import Circle
@@ -179,7 +179,8 @@ def test_the_level_offset_of_two_obstacles_is_continuous() -> None:
 
 def test_the_level_margin_widens_where_the_current_pushes_onto_the_obstacle() -> None:
     # obstacle 5 m East of the path (passed on the West): a current force pushing East,
-    # onto it, widens the circle by `upstream`; pushing West, or too weak to trust, not
+    # onto it, widens the circle by `upstream` times its East component over PUSH_REF (at
+    # most 1); pushing West, not
     obstacle = np.array([[0.0, 5.0, 13.0]])
     p = replace(LEVEL, upstream=6.0)
     eta_d = _ref(0.0, 0.0)  # abeam of the centre: the offset is the circle's top
@@ -189,10 +190,11 @@ def test_the_level_margin_widens_where_the_current_pushes_onto_the_obstacle() ->
 
     plain = offset(None)
     assert plain == pytest.approx(-(13.0 + 15.0 - 5.0), abs=1e-3)
-    assert offset(np.array([0.0, 80.0])) == pytest.approx(plain - 6.0, abs=1e-3)
-    assert offset(np.array([80.0, 80.0])) == pytest.approx(plain - 6.0 / math.sqrt(2), abs=1e-3)
+    assert offset(np.array([0.0, PUSH_REF])) == pytest.approx(plain - 6.0, abs=1e-3)
+    assert offset(np.array([0.0, 3.0 * PUSH_REF])) == pytest.approx(plain - 6.0, abs=1e-3)
+    half = np.array([-200.0, 0.5 * PUSH_REF])  # the along-path part does not count
+    assert offset(half) == pytest.approx(plain - 3.0, abs=1e-3)
     assert offset(np.array([0.0, -80.0])) == plain  # away from the obstacle
-    assert offset(np.array([0.0, 5.0])) == plain  # below PUSH_MIN
     assert offset(np.array([0.0, 80.0]), LEVEL) == plain  # upstream 0: off
 
 

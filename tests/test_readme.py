@@ -76,6 +76,11 @@ NOT_RUN = {
             "--config default --out results/detour_base/heldout_base.json",
             "python results/detour_base/sweep.py --suite-seed 0 --heldout --config "
             "margin=20,carrot=4 --out results/detour_base/heldout_base2.json",
+            "python results/detour_base/sweep.py --suite-seed 20261218 --config "
+            "margin=20,carrot=4 --config mode=level,margin=20 "
+            "--out results/detour_base/val_level.json",
+            "python results/detour_base/sweep.py --suite-seed 0 --heldout --config "
+            "mode=level,margin=20 --out results/detour_base/heldout_level.json",
         )
     },
     "python -m train.seeds --config ppo --seeds 0 1 2 3 --grid learning_rate=1e-4 "
