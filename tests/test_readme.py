@@ -79,8 +79,12 @@ NOT_RUN = {
             "python results/detour_base/sweep.py --suite-seed 20261218 --config "
             "margin=20,carrot=4 --config mode=level,margin=20 "
             "--out results/detour_base/val_level.json",
+            "python results/detour_base/sweep.py --suite-seed 20261218 --config "
+            "mode=level,margin=20,slope=0.7,smooth=4,guard=12 "
+            "--out results/detour_base/val_level2.json",
             "python results/detour_base/sweep.py --suite-seed 0 --heldout --config "
-            "mode=level,margin=20 --out results/detour_base/heldout_level.json",
+            "mode=level,margin=20,slope=0.7,smooth=4,guard=12 "
+            "--out results/detour_base/heldout_level.json",
         )
     },
     "python -m train.seeds --config ppo --seeds 0 1 2 3 --grid learning_rate=1e-4 "

@@ -1,8 +1,9 @@
 # Residual PPO on the level detour base law: ppo_detour.yml with env_wrapper.detour
-# {mode: level, margin: 20.0}. The base law tracks the path reference point offset sideways
-# round an obstacle (asv_gym.detour, "level"), level with p_d along the path, so a = 0 does
-# not fall behind or run ahead of p_d on a detour (train/README.md, "A detour reference level
-# with the path reference"; the geometry chosen with a = 0 on a validation suite).
+# {mode: level, margin: 20.0, slope: 0.7, smooth: 4.0, guard: 12.0}. The base law tracks the
+# path reference point offset sideways round an obstacle (asv_gym.detour, "level"), level
+# with p_d along the path, so a = 0 does not fall behind or run ahead of p_d on a detour
+# (train/README.md, "A detour reference level with the path reference"; the geometry chosen
+# with a = 0 on a validation suite).
 #   python -m train --hyperparams-file train/hyperparams/ppo_detour_level.yml --log-dir runs/level
 ASVFerry-v0:
   n_envs: 4
@@ -27,7 +28,7 @@ ASVFerry-v0:
     action_repeat: 10      # one decision per 0.1 s; the shield still filters every 0.01 s
     actions: residual      # body force (X, Y, N) added to a PID tracking law's, per decision
     residual_base: detour  # the law tracks the detoured reference round a blocking obstacle
-    detour: {mode: level, margin: 20.0}  # asv_gym.detour.DetourParams: p_d offset, 33 m circle
+    detour: {mode: level, margin: 20.0, slope: 0.7, smooth: 4.0, guard: 12.0}  # DetourParams
     obstacles: 3           # obstacles per training episode, each placed by the randomisation
     episode_seconds: 420   # the whole path, so the progress feature covers [0, 1]
     max_cross_track: 40.0  # m: end hopeless episodes early
