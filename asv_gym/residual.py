@@ -29,7 +29,8 @@ allocation rate limits.
 
 With ``detour=True`` the base law tracks the detoured reference of
 :class:`asv_gym.detour.Detour` instead of eta_d: when an obstacle blocks the path ahead it
-follows a carrot round it (the reference ``baselines.detour.DetourPolicy`` passes on), so
+follows a carrot round it (the reference ``baselines.detour.DetourPolicy`` passes on; with
+``detour=DetourParams(mode="level")`` the path reference point offset sideways round it), so
 that a = 0 already goes round a blocking obstacle instead of stopping in front of it under
 the shield; the agent learns what this law lacks. The detour reads the obstacles of the
 env's present episode.
@@ -189,7 +190,9 @@ class _Residual:
         self._t = t
         eta_d = b.eta_d
         if self.detour is not None:
-            eta_d = self.detour(b.s, eta_d, b.obstacles)
+            law = self.law  # its integral action: the current's force as the law sees it
+            push = np.clip(law.K_i * law.z, -law.tau_i_max, law.tau_i_max)[0:2]
+            eta_d = self.detour(b.s, eta_d, b.obstacles, push)
         return np.clip(self.law(b.s, eta_d), -tau_max, tau_max)
 
     def __call__(self, residual: np.ndarray, tau_max: np.ndarray) -> np.ndarray:

@@ -34,29 +34,33 @@ TINY = [
 ]  # fmt: skip
 
 
-def _blocked_env() -> ResidualActions:
+def _blocked_env(detour: bool | DetourParams = True) -> ResidualActions:
     """The benchmark path with one obstacle dead on it 40 m ahead, a weak current."""
     base = benchmark_scenario()
     c = base.path.point(40.0)
     sc = base.replace(obstacles=(Circle(float(c[0]), float(c[1]), 13.0),), U_c=0.3)
-    return ResidualActions(ActionRepeat(ASVFerryEnv(scenario=sc), 10), detour=True)
+    return ResidualActions(ActionRepeat(ASVFerryEnv(scenario=sc), 10), detour=detour)
 
 
-def test_zero_residual_is_the_detour_law() -> None:
+@pytest.mark.parametrize("params", [None, DetourParams(mode="level", upstream=6.0)])
+def test_zero_residual_is_the_detour_law(params: DetourParams | None) -> None:
     """With a = 0 the thruster action is the allocation of the PID law's saturated force
-    for the reference of asv_gym.detour.Detour (the one DetourPolicy passes on), step by
-    step along the trajectory; the detour is active on the way and changes the command."""
-    env = _blocked_env()
+    for the reference of asv_gym.detour.Detour (the one DetourPolicy passes on; the level
+    reference with the law's integral action as the current's force), step by step along
+    the trajectory; the detour is active on the way and changes the command."""
+    env = _blocked_env(True if params is None else params)
     env.reset(seed=0)
     b = env.unwrapped
-    law, detour = TrackingLaw(b.vessel, None, 0.1), Detour()
+    law, detour = TrackingLaw(b.vessel, None, 0.1), Detour(params)
     pid = TrackingLaw(b.vessel, None, 0.1)  # the plain law, for the difference
     alloc = ForceActions(env.env)
     zero = np.zeros(3, dtype=np.float32)
     differs = 0
     for _ in range(400):
         s, eta_d = b.s.copy(), b.eta_d.copy()
-        tau_0 = np.clip(law(s, detour(s, eta_d, b.obstacles)), -env.tau_max, env.tau_max)
+        push = np.clip(law.K_i * law.z, -law.tau_i_max, law.tau_i_max)[0:2]
+        ref = detour(s, eta_d, b.obstacles, push)
+        tau_0 = np.clip(law(s, ref), -env.tau_max, env.tau_max)
         want = alloc.action(tau_0 / env.tau_max)
         got = env.action(zero)
         np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-6)
@@ -123,21 +127,72 @@ def test_bad_residual_base_and_detour_raise() -> None:
     ResidualActions(ASVFerryEnv(), detour=DetourParams(margin=20.0))  # accepted
 
 
+def _detour_of(env: object) -> Detour | None:
+    """The detour of the ResidualActions layer in ``env``'s wrapper chain."""
+    while not isinstance(env, ResidualActions):
+        env = env.env  # type: ignore[attr-defined]
+    return env._residual.detour
+
+
+@pytest.mark.parametrize(
+    ("detour", "match"),
+    [
+        ({"margn": 20.0}, r"unknown detour key\(s\) \['margn'\]"),
+        ({"margin": -1.0}, "detour margin, preview, release, guard and upstream must be >= 0"),
+        ({"margin": "20"}, "detour margin must be a finite number, got '20'"),
+        ({"carrot": 10**400}, "detour carrot must be a finite number"),
+        ({"mode": "zigzag"}, "detour mode must be one of"),
+        ({"lead": 0.1, "lead_deg": 5.0}, "lead .* or lead_deg"),
+        ({"lead_deg": "x"}, "detour lead_deg must be a finite number"),
+        ([("margin", 20.0)], "detour must be a mapping"),
+    ],
+)
+def test_bad_detour_geometry_is_refused(detour: object, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        EnvSettings(actions="residual", residual_base="detour", detour=detour)
+
+
+def test_detour_geometry_needs_the_detour_base() -> None:
+    with pytest.raises(ConfigError, match="needs residual_base 'detour'"):
+        EnvSettings(actions="residual", detour={"margin": 20.0})
+
+
+def test_the_detour_geometry_reaches_the_base_law() -> None:
+    """EnvSettings.detour builds the base law's DetourParams (lead_deg in deg); None is the
+    default geometry, unchanged."""
+    base = EnvSettings(actions="residual", residual_base="detour")
+    assert base.detour is None and base.detour_params == DetourParams()
+    assert _detour_of(make_env(base, training=False)).params == DetourParams()
+    assert EnvSettings(actions="residual").detour_params is None
+    geo = base.replace(detour={"margin": 20.0, "carrot": 4.0, "lead_deg": 10.0})
+    want = DetourParams(margin=20.0, carrot=4.0, lead=np.radians(10.0))
+    assert geo.detour_params == want
+    assert _detour_of(make_env(geo, training=False)).params == want
+    level = base.replace(detour={"mode": "level", "margin": 12.0})
+    assert _detour_of(make_env(level)).params == DetourParams(mode="level", margin=12.0)
+
+
 def test_detour_run_trains_saves_loads_predicts(tmp_path: Path) -> None:
+    """A run with a detour geometry records it in the agent's metadata; the training stack
+    and the benchmark's rig rebuilt from the record use it."""
+    from benchmarks.agent import ppo_rig
+
     save = tmp_path / "agent.zip"
     argv = [
-        "--hyperparams-file", str(DETOUR_YML), "--hyperparams", *TINY, "--n-timesteps", "128",
+        "--hyperparams-file", str(DETOUR_YML), "--hyperparams", *TINY,
+        "env_wrapper.detour={mode: level, margin: 12.5, slope: 0.6}", "--n-timesteps", "128",
         "--log-dir", str(tmp_path / "log"), "--save-path", str(save), "--eval-freq", "0",
         "--checkpoint-freq", "0", "--no-progress-bar", "--seed", "3",
     ]  # fmt: skip
     assert main(argv) == 0
     model, meta = load_agent(save)
     assert meta["env_settings"]["residual_base"] == "detour"
+    assert meta["env_settings"]["detour"] == {"mode": "level", "margin": 12.5, "slope": 0.6}
+    want = DetourParams(mode="level", margin=12.5, slope=0.6)
     env = make_agent_env(meta)
-    residual = env
-    while not isinstance(residual, ResidualActions):
-        residual = residual.env
-    assert residual._residual.detour is not None
+    assert _detour_of(env).params == want
+    rig = ppo_rig(save, benchmark_scenario(), "full+lag")
+    assert rig.policy._residual.detour.params == want
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (3,) and np.all(np.abs(action) <= 1.0)
@@ -174,6 +229,8 @@ def test_saved_detour_agent_runs_on_its_detour_base() -> None:
     assert meta["env_settings"]["residual_base"] == "detour" and meta["robust"] == "full+lag"
     rig = ppo_rig(path, benchmark_scenario(), "full+lag")
     assert isinstance(rig.policy, ResidualPolicy) and rig.policy._residual.detour is not None
+    assert "detour" not in meta["env_settings"]  # recorded before the field: the default
+    assert rig.policy._residual.detour.params == DetourParams()
     obs, _ = rig.env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (3,) and np.all(np.abs(action) <= 1.0)
