@@ -32,7 +32,7 @@ import time
 import numpy as np
 
 from asv_gym.params import PRESETS, ThrusterParams
-from asv_gym.state import X_N, Y_E
+from asv_gym.state import PSI, X_N, Y_E, YAW_RATE
 from safety_filter.errors import ParameterError
 from safety_filter.invariant import InvariantFilter, InvariantParams
 from safety_filter.invariant.plant import plant_step
@@ -45,7 +45,7 @@ V0 = np.array([0.99543, 0.308032])
 
 
 def _at_obstacle(z: np.ndarray, t: float) -> np.ndarray:
-    a = math.atan2(-z[1], -z[0]) - z[2]
+    a = math.atan2(-z[Y_E], -z[X_N]) - z[PSI]
     return np.array([500.0, 500.0, a, a])
 
 
@@ -99,7 +99,7 @@ def regression(seconds: float) -> None:
             backup += f.in_backup
             plant_step(z, u, V, f.dt, f.plant)
             clr = min(clr, f.clearance(z))
-            r_max = max(r_max, abs(z[5]))
+            r_max = max(r_max, abs(z[YAW_RATE]))
         print(f"{name}: start margin of S {m0:.2f} m; {seconds:.0f} s: min hull clearance "
               f"{clr:.2f} m, min S_Vc margin (1 Hz) {m_min:.2f} m, max |r| {r_max:.2f} rad/s, "
               f"backup {backup / n:.0%} of steps; shield cost {_cost(timer.times)}")  # fmt: skip
@@ -190,7 +190,7 @@ def spin_sweep(episodes: int, seconds: float, seed: int) -> None:
             cmd = f.command(z, nominal(z, k * f.dt))
             plant_step(z, cmd, V, f.dt, f.plant)
             c = f.clearance(z)
-            clr_min, r_max = min(clr_min, c), max(r_max, abs(z[5]))
+            clr_min, r_max = min(clr_min, c), max(r_max, abs(z[YAW_RATE]))
             hit = hit or c < 0.0
         f.command = timer._cmd  # type: ignore[method-assign]
         times += timer.times

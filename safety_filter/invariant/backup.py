@@ -28,6 +28,7 @@ from numba import njit
 
 from asv_gym.model import wrap_angle
 from asv_gym.params import ALPHA_RATE, L_X, MU_MAX, MU_MIN, MU_RATE
+from asv_gym.state import ALPHA1, MU1, PSI, X_N, Y_E, YAW_RATE
 
 __all__ = ["backup_along", "backup_command", "escape_direction", "nearest_obstacle"]
 
@@ -47,8 +48,8 @@ def nearest_obstacle(x: float, y: float, obstacles: np.ndarray) -> int:
 def escape_direction(z: np.ndarray, obstacles: np.ndarray) -> tuple[float, float]:
     """The unit vector e (NED) from the nearest obstacle's centre to the ferry at z; (1, 0)
     at the centre itself."""
-    j = nearest_obstacle(z[0], z[1], obstacles)
-    ex, ey = z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]
+    j = nearest_obstacle(z[X_N], z[Y_E], obstacles)
+    ex, ey = z[X_N] - obstacles[j, 0], z[Y_E] - obstacles[j, 1]
     n = math.hypot(ex, ey)
     if n > 0.0:
         return ex / n, ey / n
@@ -81,7 +82,7 @@ def backup_along(
     """:func:`backup_command` for the unit escape direction (ex, ey) (NED), given: pi_b(z)
     with e the direction from the nearest obstacle's centre to the ferry ((1, 0) at the
     centre), as :func:`backup_command` computes it."""
-    psi, r = z[2], z[5]
+    psi, r = z[PSI], z[YAW_RATE]
     c, s = math.cos(psi), math.sin(psi)
     eb0 = c * ex + s * ey
     eb1 = -s * ex + c * ey
@@ -105,7 +106,7 @@ def backup_along(
             fx = half * eb0
             fy = half * eb1 + sign * q
             m = math.hypot(fx, fy)
-            a_now = z[8 + i]
+            a_now = z[ALPHA1 + i]
             if m <= 1e-9:
                 cmd[i] = 0.0
                 cmd[2 + i] = a_now
@@ -115,8 +116,8 @@ def backup_along(
             if p == 0:
                 m_rev = min(m, -mu_min)
                 err_r = wrap_angle(th + math.pi - a_now)
-                t_f = max(abs(err_f) / alpha_rate, abs(m - z[6 + i]) / mu_rate)
-                t_r = max(abs(err_r) / alpha_rate, abs(-m_rev - z[6 + i]) / mu_rate)
+                t_f = max(abs(err_f) / alpha_rate, abs(m - z[MU1 + i]) / mu_rate)
+                t_r = max(abs(err_r) / alpha_rate, abs(-m_rev - z[MU1 + i]) / mu_rate)
                 if i == 0:
                     rev0 = t_r < t_f
                 else:

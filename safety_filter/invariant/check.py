@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from asv_gym.params import MU_MAX, MU_MIN
+from asv_gym.state import ALPHA1, MU1, PSI, SURGE, SWAY, X_N, Y_E, YAW_RATE
 from safety_filter.invariant.backup import backup_along, nearest_obstacle
 from safety_filter.invariant.plant import plant_step
 from safety_filter.invariant.records import Rollout, Scratch
@@ -55,8 +56,8 @@ def far_closing(z: np.ndarray, roll: Rollout) -> float:
     r_bin; inf outside the table.
     """
     far = roll.far
-    i = int(math.hypot(z[3], z[4]) / roll.v_bin)
-    j = int(abs(z[5]) / roll.r_bin)
+    i = int(math.hypot(z[SURGE], z[SWAY]) / roll.v_bin)
+    j = int(abs(z[YAW_RATE]) / roll.r_bin)
     if i >= far.shape[0] or j >= far.shape[1]:
         return math.inf
     return far[i, j]
@@ -67,7 +68,7 @@ def hull_clearance(z: np.ndarray, obstacles: np.ndarray, r_hull: float) -> float
     """min_j |p - c_j| - r_j - R_hull (m): the hull disc's clearance from every obstacle."""
     best = math.inf
     for j in range(obstacles.shape[0]):
-        g = math.hypot(z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]) - obstacles[j, 2]
+        g = math.hypot(z[X_N] - obstacles[j, 0], z[Y_E] - obstacles[j, 1]) - obstacles[j, 2]
         best = min(best, g)
     return best - r_hull
 
@@ -88,9 +89,9 @@ def far_certificate(z: np.ndarray, n_hold: int, roll: Rollout) -> float:
     t_h = n_hold * roll.dt
     k_v = math.ceil(A_BAR * t_h / roll.v_bin)
     k_r = math.ceil(R_DOT_BAR * t_h / roll.r_bin)
-    speed = math.hypot(z[3], z[4])
+    speed = math.hypot(z[SURGE], z[SWAY])
     i = int(speed / roll.v_bin) + k_v
-    j = int(abs(z[5]) / roll.r_bin) + k_r
+    j = int(abs(z[YAW_RATE]) / roll.r_bin) + k_r
     if i >= far.shape[0] or j >= far.shape[1]:
         return -math.inf
     move = t_h * (speed + 0.5 * A_BAR * t_h)
@@ -106,11 +107,11 @@ def is_terminal(z: np.ndarray, roll: Rollout) -> bool:
     lies within acos(cos_T) of it (forward or reverse thrust); the ground speed along e is
     >= v_T.
     """
-    if abs(z[5]) > roll.r_T:
+    if abs(z[YAW_RATE]) > roll.r_T:
         return False
     obstacles = roll.obstacles
-    j = nearest_obstacle(z[0], z[1], obstacles)
-    ex, ey = z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]
+    j = nearest_obstacle(z[X_N], z[Y_E], obstacles)
+    ex, ey = z[X_N] - obstacles[j, 0], z[Y_E] - obstacles[j, 1]
     n = math.hypot(ex, ey)
     if n <= 0.0:
         return False
@@ -122,17 +123,17 @@ def _terminal_along(z: np.ndarray, ex: float, ey: float, roll: Rollout) -> bool:
     """The rest of :func:`is_terminal` for |r| <= r_T and the unit direction (ex, ey) from
     the nearest obstacle's centre to the ferry."""
     thr = roll.plant.thr
-    c, s = math.cos(z[2]), math.sin(z[2])
+    c, s = math.cos(z[PSI]), math.sin(z[PSI])
     eb0 = c * ex + s * ey
     eb1 = -s * ex + c * ey
     f_min = roll.mu_T * min(thr[MU_MAX], -thr[MU_MIN])
     for i in range(2):
-        mu = z[6 + i]
-        along = mu * (math.cos(z[8 + i]) * eb0 + math.sin(z[8 + i]) * eb1)
+        mu = z[MU1 + i]
+        along = mu * (math.cos(z[ALPHA1 + i]) * eb0 + math.sin(z[ALPHA1 + i]) * eb1)
         if along < f_min or along < roll.cos_T * abs(mu):
             return False
-    vx = c * z[3] - s * z[4]
-    vy = s * z[3] + c * z[4]
+    vx = c * z[SURGE] - s * z[SWAY]
+    vy = s * z[SURGE] + c * z[SWAY]
     return ex * vx + ey * vy >= roll.v_T
 
 
@@ -142,7 +143,7 @@ def _nearest(z: np.ndarray, obstacles: np.ndarray) -> tuple[float, float, float,
     pass, with the arithmetic of :func:`hull_clearance` and :func:`nearest_obstacle`."""
     best, bx, by, bn = math.inf, 0.0, 0.0, 0.0
     for j in range(obstacles.shape[0]):
-        ex, ey = z[0] - obstacles[j, 0], z[1] - obstacles[j, 1]
+        ex, ey = z[X_N] - obstacles[j, 0], z[Y_E] - obstacles[j, 1]
         n = math.hypot(ex, ey)
         g = n - obstacles[j, 2]
         if g < best:
@@ -153,7 +154,7 @@ def _nearest(z: np.ndarray, obstacles: np.ndarray) -> tuple[float, float, float,
 @njit(cache=True, inline="always")
 def _inter(z: np.ndarray, roll: Rollout) -> float:
     """Bound (m) on the hull's motion between two samples: 1.1 T (|v_g| + |r| R_hull)."""
-    return 1.1 * roll.dt * (math.hypot(z[3], z[4]) + abs(z[5]) * roll.r_hull)
+    return 1.1 * roll.dt * (math.hypot(z[SURGE], z[SWAY]) + abs(z[YAW_RATE]) * roll.r_hull)
 
 
 @njit(cache=True)
@@ -212,7 +213,7 @@ def rollout_value(
         m = min(m, (g_min - r_hull) - _inter(z, roll))
         if m < stop_below:
             return m
-        if abs(z[5]) <= r_T and n > 0.0 and _terminal_along(z, ex / n, ey / n, roll):
+        if abs(z[YAW_RATE]) <= r_T and n > 0.0 and _terminal_along(z, ex / n, ey / n, roll):
             return m
     return -math.inf
 

@@ -28,9 +28,17 @@ import math
 import numpy as np
 from numba import njit
 
+from asv_gym.state import PLANT, PSI
 from safety_filter.invariant.backup import backup_command, escape_direction
 from safety_filter.invariant.check import far_certificate, ordered_margin
-from safety_filter.invariant.records import Decision, InvariantCore, Rollout, Scratch
+from safety_filter.invariant.records import (
+    PLAN_HOLD,
+    PLAN_NEXT,
+    Decision,
+    InvariantCore,
+    Rollout,
+    Scratch,
+)
 
 __all__ = [
     "BACKUP", "FAR", "S_BACKUP", "S_BAD", "S_DECIDE", "S_FAR", "S_HELD", "blend", "decide",
@@ -58,7 +66,7 @@ def tangential(
     """Write into out (4,) u with each thruster's force component towards the nearest
     obstacle removed (keep: and the rest scaled to max(|mu_i|, slide_force) N)."""
     ex, ey = escape_direction(z, obstacles)
-    c, s = math.cos(z[2]), math.sin(z[2])
+    c, s = math.cos(z[PSI]), math.sin(z[PSI])
     eb0, eb1 = c * ex + s * ey, -s * ex + c * ey  # e in the body frame
     for k in range(4):
         out[k] = u[k]
@@ -126,12 +134,12 @@ def decide_sample(
     and the plan's command at z into out (4,). Returns (decision code, S_HELD or S_BACKUP)."""
     code = decide(z, u, core, cand)
     st = core.plan
-    st[1] = core.dec.decide_every - 1
+    st[PLAN_NEXT] = core.dec.decide_every - 1
     if code != BACKUP:
         held = core.held
         for k in range(4):
             held[k] = cand[k]
-        st[0] = core.dec.n_hold
+        st[PLAN_HOLD] = core.dec.n_hold
     return code, follow_plan(z, core, out)
 
 
@@ -148,13 +156,13 @@ def _passes(
 def sample(z: np.ndarray, u: np.ndarray, core: InvariantCore, out: np.ndarray) -> int:
     """One sample of the shield up to a decision: the code (S_*) and the command in out (4,).
 
-    The committed plan is "``core.held`` for core.plan[0] more samples, then pi_b" (plan
-    int64 (2,); plan[1]: samples until the next decision). If the one-sample far certificate
+    The committed plan is "``core.held`` for core.plan[PLAN_HOLD] more samples, then pi_b" (plan
+    int64 (2,); plan[PLAN_NEXT]: samples until the next decision). If the one-sample far certificate
     (I2) holds, u is applied, the plan becomes pi_b and the next sample decides (Lemma 3);
     else, before a decision is due, the plan's next command (``held`` or pi_b(z)); else
     S_DECIDE (out untouched, the plan unchanged).
     """
-    for k in range(10):
+    for k in range(PLANT.start, PLANT.stop):
         if not math.isfinite(z[k]):
             return S_BAD
     for k in range(4):
@@ -162,25 +170,25 @@ def sample(z: np.ndarray, u: np.ndarray, core: InvariantCore, out: np.ndarray) -
             return S_BAD
     roll, st, held = core.roll, core.plan, core.held
     if far_certificate(z, 1, roll) >= roll.far_exit + core.dec.delta_gap:
-        st[0] = 0
-        st[1] = 0
+        st[PLAN_HOLD] = 0
+        st[PLAN_NEXT] = 0
         for k in range(4):
             held[k] = u[k]
             out[k] = u[k]
         return S_FAR
-    if st[1] == 0:
+    if st[PLAN_NEXT] == 0:
         return S_DECIDE
-    st[1] -= 1
+    st[PLAN_NEXT] -= 1
     return follow_plan(z, core, out)
 
 
 @njit(cache=True)
 def follow_plan(z: np.ndarray, core: InvariantCore, out: np.ndarray) -> int:
-    """The committed plan's command at z into out: ``core.held`` while core.plan[0] > 0
+    """The committed plan's command at z into out: ``core.held`` while core.plan[PLAN_HOLD] > 0
     (counted down), then pi_b(z); S_HELD or S_BACKUP."""
     st = core.plan
-    if st[0] > 0:
-        st[0] -= 1
+    if st[PLAN_HOLD] > 0:
+        st[PLAN_HOLD] -= 1
         held = core.held
         for k in range(4):
             out[k] = held[k]

@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 from asv_gym.params import MU_MAX, MU_MIN, PRESETS, ThrusterParams, VesselParams
+from asv_gym.state import ALPHA1, ALPHA2, MU1, MU2, PSI, SURGE, SWAY, X_N, Y_E, YAW_RATE
 from safety_filter.invariant.check import candidate_margin
 from safety_filter.invariant.params import InvariantParams
 from safety_filter.invariant.records import R_BIN, V_BIN, Rollout, plant_of, rollout_of
@@ -72,37 +73,40 @@ def _closing_samples(
         bearing = np.random.uniform(-math.pi, math.pi)
         rho = r_o + roll.r_hull + c0
         obs[0, 0], obs[0, 1], obs[0, 2] = 0.0, 0.0, r_o
-        z[0], z[1] = rho * math.cos(bearing), rho * math.sin(bearing)
+        z[X_N], z[Y_E] = rho * math.cos(bearing), rho * math.sin(bearing)
         inward = bearing + math.pi
         family = k % 3  # 0: aligned at the obstacle, 1: spinning at full yaw moment, 2: random
         aligned = family != 2
         psi = inward if family == 0 else np.random.uniform(-math.pi, math.pi)
-        z[2] = psi
+        z[PSI] = psi
         sp = np.random.uniform(i_v * roll.v_bin, (i_v + 1) * roll.v_bin)
         dirv = inward if aligned else np.random.uniform(-math.pi, math.pi)
         vx, vy = sp * math.cos(dirv), sp * math.sin(dirv)
         c, s = math.cos(psi), math.sin(psi)
-        z[3], z[4] = c * vx + s * vy, -s * vx + c * vy
+        z[SURGE], z[SWAY] = c * vx + s * vy, -s * vx + c * vy
         r_abs = np.random.uniform(j_r * roll.r_bin, (j_r + 1) * roll.r_bin)
-        z[5] = r_abs * (1.0 if k % 2 == 0 else -1.0)
+        z[YAW_RATE] = r_abs * (1.0 if k % 2 == 0 else -1.0)
         if family == 0:
-            z[6], z[7] = thr[MU_MAX], thr[MU_MAX]
-            z[8], z[9] = 0.0, 0.0
+            z[MU1], z[MU2] = thr[MU_MAX], thr[MU_MAX]
+            z[ALPHA1], z[ALPHA2] = 0.0, 0.0
             bc = inward
             uc = U_c_hat
         elif family == 1:
             # both thrusters lateral and opposed, driving the present yaw rate
-            z[6], z[7] = thr[MU_MAX], thr[MU_MAX]
-            sgn = 1.0 if z[5] >= 0.0 else -1.0
-            z[8], z[9] = sgn * math.pi / 2, -sgn * math.pi / 2
+            z[MU1], z[MU2] = thr[MU_MAX], thr[MU_MAX]
+            sgn = 1.0 if z[YAW_RATE] >= 0.0 else -1.0
+            z[ALPHA1], z[ALPHA2] = sgn * math.pi / 2, -sgn * math.pi / 2
             bc = inward
             uc = U_c_hat
         else:
-            z[6], z[7] = (
+            z[MU1], z[MU2] = (
                 np.random.uniform(thr[MU_MIN], thr[MU_MAX]),
                 np.random.uniform(thr[MU_MIN], thr[MU_MAX]),
             )
-            z[8], z[9] = np.random.uniform(-math.pi, math.pi), np.random.uniform(-math.pi, math.pi)
+            z[ALPHA1], z[ALPHA2] = (
+                np.random.uniform(-math.pi, math.pi),
+                np.random.uniform(-math.pi, math.pi),
+            )
             bc = np.random.uniform(-math.pi, math.pi)
             uc = U_c_hat * math.sqrt(np.random.uniform(0.0, 1.0))
         V[0, 0], V[0, 1] = uc * math.cos(bc), uc * math.sin(bc)

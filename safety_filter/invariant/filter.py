@@ -25,6 +25,7 @@ import numpy as np
 
 from asv_gym.core import Plant
 from asv_gym.params import ThrusterParams, VesselParams
+from asv_gym.state import POS, X_N, Y_E
 from safety_filter.errors import CommandError, ParameterError, StateError
 from safety_filter.invariant.backup import backup_command
 from safety_filter.invariant.check import (
@@ -300,8 +301,8 @@ class InvariantFilter:
     def _initial_order(self, z: np.ndarray) -> np.ndarray:
         """The cover's first order: currents pushing towards the nearest obstacle first."""
         ob = self.obstacles
-        g = np.hypot(ob[:, 0] - z[0], ob[:, 1] - z[1]) - ob[:, 2]
-        e = ob[int(np.argmin(g)), :2] - z[:2]
+        g = np.hypot(ob[:, 0] - z[X_N], ob[:, 1] - z[Y_E]) - ob[:, 2]
+        e = ob[int(np.argmin(g)), :2] - z[POS]
         return np.ascontiguousarray(np.argsort(-(self.covers @ e)).astype(np.int64))
 
     @staticmethod

@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
+from asv_gym.state import PSI, SURGE, SWAY
 from safety_filter.invariant.backup import backup_along, nearest_obstacle
 from safety_filter.invariant.check import _inter, _terminal_along, far_closing, hull_clearance
 from safety_filter.invariant.plant import plant_step
@@ -62,9 +63,9 @@ def frozen_rollout(
     ob = roll.obstacles[j0]
     still = np.zeros(2)
     if water:
-        c, s = math.cos(z[2]), math.sin(z[2])
-        z[3] -= c * V0 + s * V1
-        z[4] -= -s * V0 + c * V1
+        c, s = math.cos(z[PSI]), math.sin(z[PSI])
+        z[SURGE] -= c * V0 + s * V1
+        z[SWAY] -= -s * V0 + c * V1
     for k in range(roll.n_max + 1):
         for i in range(10):
             g[i] = z[i]

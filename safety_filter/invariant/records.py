@@ -32,6 +32,8 @@ from asv_gym.params import ThrusterParams, VesselParams
 from safety_filter.invariant.params import InvariantParams
 
 __all__ = [
+    "PLAN_HOLD",
+    "PLAN_NEXT",
     "R_BIN",
     "V_BIN",
     "Decision",
@@ -42,6 +44,10 @@ __all__ = [
     "plant_of",
     "rollout_of",
 ]
+
+#: entries of ``InvariantCore.plan`` (int64 (2,)): samples the held command has left, and
+#: samples until the next decision
+PLAN_HOLD, PLAN_NEXT = 0, 1
 
 V_BIN = 0.5  # m/s, ground-speed bin width of the far-field table (A-F)
 R_BIN = 0.25  # rad/s, yaw-rate bin width of the far-field table
