@@ -76,6 +76,16 @@ _RAND_KEYS = frozenset(
 )
 
 
+def _refuse_unknown_keys(spec: Mapping, allowed: frozenset | set, what: str) -> None:
+    """ConfigError naming the keys of the mapping ``spec`` that are not in ``allowed``."""
+    unknown = set(spec) - set(allowed)
+    if unknown:
+        raise ConfigError(
+            f"unknown {what} key(s) {show(sorted(map(str, unknown)))}; "
+            f"expected some of {sorted(allowed)}"
+        )
+
+
 def _number(name: str, value: object) -> float:
     """A finite real number (no bool, string, array or int beyond the float range)."""
     if isinstance(value, np.ndarray):  # real_number takes 0-d arrays; a YAML value is none
@@ -106,12 +116,7 @@ def parse_randomization(spec: Mapping[str, Any] | Randomization | None) -> Rando
         return spec
     if not isinstance(spec, Mapping):
         raise ConfigError(f"randomization must be a mapping or null, got {show(spec)}")
-    unknown = set(spec) - _RAND_KEYS
-    if unknown:
-        raise ConfigError(
-            f"unknown randomization key(s) {show(sorted(map(str, unknown)))}; "
-            f"expected some of {sorted(_RAND_KEYS)}"
-        )
+    _refuse_unknown_keys(spec, _RAND_KEYS, "randomization")
     if "beta_c" in spec and "beta_c_deg" in spec:
         raise ConfigError("give randomization beta_c (rad) or beta_c_deg (deg), not both")
     if "start_heading" in spec and "start_heading_deg" in spec:
@@ -150,12 +155,7 @@ def parse_detour(spec: Mapping[str, Any] | None) -> DetourParams:
         raise ConfigError(
             f"detour must be a mapping of DetourParams fields or null, got {show(spec)}"
         )
-    unknown = set(spec) - _DETOUR_KEYS
-    if unknown:
-        raise ConfigError(
-            f"unknown detour key(s) {show(sorted(map(str, unknown)))}; "
-            f"expected some of {sorted(_DETOUR_KEYS)}"
-        )
+    _refuse_unknown_keys(spec, _DETOUR_KEYS, "detour")
     if "lead" in spec and "lead_deg" in spec:
         raise ConfigError("give detour lead (rad) or lead_deg (deg), not both")
     kw = dict(spec)
