@@ -26,7 +26,8 @@ import numpy as np
 
 from asv_gym.atomic import atomic_path, atomic_write_text
 from asv_gym.scenario import Scenario
-from asv_gym.state import THETA, X_N, Y_E
+from asv_gym.state import POS, THETA
+from asv_gym.tracking import position_error
 from train.envs import EnvSettings, make_env
 from train.errors import AgentError, one_line
 
@@ -183,7 +184,7 @@ def run_episode(
         collisions += float(info.get("cost", 0.0))
         min_d = min(min_d, float(info.get("d_min", math.inf)))
         cross.append(float(base.cross_track))
-        pos.append(float(np.hypot(base.s[X_N] - base.eta_d[0, 0], base.s[Y_E] - base.eta_d[0, 1])))
+        pos.append(float(position_error(base.s[POS], base.eta_d[0, 0:2])))
         if terminated or truncated:
             break
     c, p = np.asarray(cross), np.asarray(pos)
