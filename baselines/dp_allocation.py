@@ -13,7 +13,9 @@ least-squares solution f = B_e^+ tau of tau = B_e f, f = (f_1x, f_1y, f_2x, f_2y
 B_e = [[1, 0, 1, 0], [0, 1, 0, 1], [-l_y1, l_x1, -l_y2, l_x2]] (minimum-norm pseudo-inverse),
 then mu_i = |f_i|, alpha_i = atan2(f_iy, f_ix), reversing the force when that is the shorter
 turn; finally the force magnitude limits and the per-sample rate limits are applied. The
-law itself is :class:`asv_gym.residual.TrackingLaw`, which residual-action agents build on.
+law itself is :class:`asv_gym.residual.TrackingLaw`, which residual-action agents build on;
+each step runs its compiled kernel (:func:`asv_gym.residual.law_step`), the compiled
+allocation (:func:`asv_gym.allocation.allocate_into`) and the rate limits in one call.
 """
 
 from __future__ import annotations
@@ -21,19 +23,50 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-from asv_gym.allocation import allocate, extended_thrust_matrix
+from asv_gym.allocation import allocate_into, extended_thrust_matrix
 from asv_gym.model import wrap_angle
-from asv_gym.params import ThrusterParams, VesselParams
-from asv_gym.residual import TrackingGains, TrackingLaw
-from asv_gym.state import ALPHA, MU
+from asv_gym.params import ALPHA_RATE, MU_RATE, ThrusterParams, VesselParams
+from asv_gym.residual import TrackingGains, TrackingLaw, TrackingRecord, law_step
+from asv_gym.state import ALPHA1, ALPHA2, MU1, MU2
 from baselines.plant_policy import PlantPolicy
 from safety_filter.errors import ParameterError
 
 __all__ = ["DPAllocation"]
 
-#: asv_gym.model.wrap_angle as plain Python (the same rule, without numba's dispatch cost)
-_wrap = wrap_angle.py_func
+
+@njit(cache=True, inline="always")
+def _rate_limits(cmd: np.ndarray, mu0: tuple, alpha0: tuple, thr: np.ndarray, T: float) -> None:
+    """The per-sample rate limits on cmd (4,) in place, from the present (mu0 N, alpha0 rad)
+    over the period T (s)."""
+    dmu, dal = T * thr[MU_RATE], T * thr[ALPHA_RATE]
+    for i in range(2):
+        cmd[i] = mu0[i] + min(max(cmd[i] - mu0[i], -dmu), dmu)
+        cmd[2 + i] = wrap_angle(alpha0[i] + min(max(wrap_angle(cmd[2 + i] - alpha0[i]), -dal),
+                                                dal))  # fmt: skip
+
+
+@njit(cache=True)
+def _allocate_limited(tau: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray,
+                      B_e_pinv: np.ndarray, thr: np.ndarray, T: float, cmd: np.ndarray
+                      ) -> None:  # fmt: skip
+    a0 = (alpha0[0], alpha0[1])
+    allocate_into((tau[0], tau[1], tau[2]), a0, B_e_pinv, thr, cmd)
+    _rate_limits(cmd, (mu0[0], mu0[1]), a0, thr, T)
+
+
+@njit(cache=True)
+def _dp_command(law: TrackingRecord, z: np.ndarray, B_e_pinv: np.ndarray, thr: np.ndarray,
+                s: np.ndarray, eta_d: np.ndarray, tau: np.ndarray, cmd: np.ndarray
+                ) -> None:  # fmt: skip
+    """One step of the law (z in place; its force into tau), the allocation and the rate
+    limits over the law's period (the command into cmd)."""
+    t = law_step(law, z, s, eta_d)
+    tau[0], tau[1], tau[2] = t
+    a0 = (s[ALPHA1], s[ALPHA2])
+    allocate_into(t, a0, B_e_pinv, thr, cmd)
+    _rate_limits(cmd, (s[MU1], s[MU2]), a0, thr, law.T)
 
 
 class DPAllocation(PlantPolicy):
@@ -77,16 +110,16 @@ class DPAllocation(PlantPolicy):
         self.law.reset()
 
     def _command(self, s: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
-        self.tau = self.law(s, eta_d)
-        return self._allocate(self.tau, s[MU], s[ALPHA])
+        self.tau, cmd = np.empty(3), np.empty(4)
+        _dp_command(self.law.record, self.law.z, self.B_e_pinv, self.thr, s, eta_d, self.tau,
+                    cmd)  # fmt: skip
+        return cmd
 
     def _allocate(self, tau: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray) -> np.ndarray:
         """(mu1, mu2, alpha1, alpha2) for tau by the extended-thrust pseudo-inverse
-        (:func:`asv_gym.allocation.allocate`), then the per-sample rate limits."""
-        th = self.thrusters
-        cmd = allocate(tau, alpha0, self.B_e_pinv, th)
-        dmu, dal = self.T * th.mu_rate, self.T * th.alpha_rate
-        for i in range(2):
-            cmd[i] = mu0[i] + min(max(cmd[i] - mu0[i], -dmu), dmu)  # rate limits
-            cmd[2 + i] = _wrap(alpha0[i] + min(max(_wrap(cmd[2 + i] - alpha0[i]), -dal), dal))
+        (:func:`asv_gym.allocation.allocate_into`), then the per-sample rate limits."""
+        cmd = np.empty(4)
+        f = np.asarray
+        _allocate_limited(f(tau, dtype=float), f(mu0, dtype=float), f(alpha0, dtype=float),
+                          self.B_e_pinv, self.thr, self.T, cmd)  # fmt: skip
         return cmd
