@@ -211,6 +211,25 @@ class ASVFerryVectorEnv(VectorEnv):
             self._bind(i)
         self._gather_rows(np.ones(n, dtype=np.bool_))
 
+    # ------------------------------------------------------------------ the batch's rows
+    @property
+    def states(self) -> np.ndarray:
+        """(N, 13) each env's plant state s (layout in :mod:`asv_gym.state`) after the last
+        step or reset: the batch's own array, read it, never write it."""
+        return self._s
+
+    @property
+    def references(self) -> np.ndarray:
+        """(N, 3, 3) each env's reference rows eta_d, eta_d_dot, eta_d_ddot after the last
+        step or reset (the batch's own array, read only)."""
+        return self._eta_d
+
+    @property
+    def step_counts(self) -> np.ndarray:
+        """(N,) int64 each env's step count after the last step or reset (its time t is
+        this times dt; the batch's own array, read only)."""
+        return self._clocks[:, C_STEP]
+
     # ------------------------------------------------------------------ batch plumbing
     def _layout(self) -> None:
         """The batch arrays of the per-obstacle quantities: (N, n) when every env has n
