@@ -42,7 +42,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numba.typed import List
 
-from asv_gym.core import HULL_MIN
 from asv_gym.env import ASVFerryEnv
 from asv_gym.errors import ActionError, ConfigError, EpisodeOverError
 from asv_gym.vector_info import (
@@ -194,6 +193,10 @@ class ASVFerryVectorEnv(VectorEnv):
         self._tallies = np.tile(self._tally0, (n, 1))
         self._obs = np.zeros((n, *self.single_observation_space.shape), dtype=np.float32)
         self._s = np.zeros((n, b0.s.shape[0]))
+        self._hull = np.zeros(n)
+        #: all True (N,): the mask of the info keys every env reports (copied per key, never
+        #: handed out itself)
+        self._every = np.ones(n, dtype=np.bool_)
         self._eta_d = np.zeros((n, 3, 3))
         self._a, self._cmd, self._act = (np.zeros((n, 4)) for _ in range(3))
         self._counts = np.zeros((n, len(COUNTERS)), dtype=np.int64)
@@ -242,7 +245,7 @@ class ASVFerryVectorEnv(VectorEnv):
         self._dist = np.zeros((n, width))
         self._h = np.zeros((n, width))
         self._binding = np.zeros((n, width), dtype=np.int64)
-        out = Gathered(self._obs, self._s, self._eta_d, self._dist)
+        out = Gathered(self._obs, self._s, self._eta_d, self._dist, self._hull)
         shield = (
             ShieldRows(self._a, self._cmd, self._act, self._pens, self._h, self._binding,
                        self._counts)
@@ -496,7 +499,7 @@ class ASVFerryVectorEnv(VectorEnv):
             "distances": dist,
             "d_min": tal[:, T_DMIN].copy(),
             # the last substep's, as ActionRepeat passes the env's info on
-            "hull_clearance": np.array([b._aux[HULL_MIN] for b in self.base_envs]),
+            "hull_clearance": self._hull.copy(),
             "collision": tal[:, T_COLLISION] > 0.0,
             "termination": REASONS[code],
             "termination_code": code,
@@ -511,10 +514,12 @@ class ASVFerryVectorEnv(VectorEnv):
                 if key not in ("cost", "d_min", "collision"):  # ActionRepeat's sums
                     col[i] = info[key]
         cols["substeps"] = tal[:, T_SUBSTEPS].astype(np.int64)
-        masks = {key: np.ones(n, dtype=np.bool_) for key in cols}
+        every = self._every
+        masks = {key: every.copy() for key in cols}
         masks["substeps"] = stepped.copy()
-        infos = interleave(cols, masks, stepped.any() or not reset_infos)
-        if self.shields and self.shield_report and stepped.any():
+        any_stepped = bool(stepped.any())
+        infos = interleave(cols, masks, any_stepped or not reset_infos)
+        if self.shields and self.shield_report and any_stepped:
             infos[self.info_key] = self._shield_info(stepped, py, ragged)
             infos["_" + self.info_key] = stepped.copy()
         return self._obs.copy(), rewards, terminated, truncated, infos

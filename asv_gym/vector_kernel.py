@@ -26,6 +26,7 @@ from numba import njit, types
 from numba.experimental import structref
 from numba.typed import List
 
+from asv_gym.core import HULL_MIN
 from safety_filter.qp_arrays import buffer_views
 from safety_filter.repeat import plain_decision, shield_decision
 
@@ -67,6 +68,7 @@ class Gathered(NamedTuple):
     s: np.ndarray  # (N, 13) states, layout in asv_gym.state
     eta_d: np.ndarray  # (N, 3, 3) reference rows eta_d, eta_d_dot, eta_d_ddot
     dist: np.ndarray  # (N, n) d_j of eq. (57) (m); (N, 0) when the envs' n differ
+    hull: np.ndarray  # (N,) the last substep's least hull clearance (m, asv_gym.hull)
 
 
 class ShieldRows(NamedTuple):
@@ -111,8 +113,10 @@ def new_batch(
 
 @njit(cache=True)
 def _gather_env(env, i, out):
-    """Copy env i's observation, state, reference and distances into the batch rows."""
+    """Copy env i's observation, state, reference, distances and hull clearance into the
+    batch rows."""
     buf = env.buf
+    out.hull[i] = buf.aux[HULL_MIN]
     out.obs[i, :] = buf.obs
     out.s[i, :] = buf.s
     out.eta_d[i, :, :] = buf.eta_d

@@ -66,6 +66,9 @@ __all__ = [
 ]
 
 
+#: (key, column of the filter's counters) of info["safety"]'s copies of the shield's counters
+_SHIELD_COLUMNS = tuple((key, COUNTERS.index(key)) for key in SHIELD_COUNTERS)
+
 #: the SAME_STEP autoreset's keys of the batched info (not part of an env's reset info)
 _FINAL_KEYS = frozenset({"final_obs", "_final_obs", "final_info", "_final_info"})
 
@@ -80,20 +83,26 @@ def unbatch_infos(info: dict[str, Any], n: int) -> list[dict[str, Any]]:
 
 
 def _fill(info: dict[str, Any], out: list[dict[str, Any]], n: int) -> None:
+    get = info.get
     for key, val in info.items():
-        if key.startswith("_"):
+        if key[:1] == "_":
             continue
         if isinstance(val, dict):
             items: list[Any] = [{} for _ in range(n)]
             _fill(val, items, n)
-        elif isinstance(val, np.ndarray) and val.dtype != object:
+        elif isinstance(val, np.ndarray) and val.dtype.kind != "O":
             items = list(val.copy()) if val.ndim > 1 else val.tolist()
         else:
             items = list(val)
-        mask = info.get("_" + key)
-        rows = range(n) if mask is None or mask.all() else np.flatnonzero(mask).tolist()
-        for i in rows:
-            out[i][key] = items[i]
+        mask = get("_" + key)
+        on = None if mask is None else mask.tolist()
+        if on is None or False not in on:
+            for d, x in zip(out, items, strict=True):
+                d[key] = x
+        else:
+            for i, has in enumerate(on):
+                if has:
+                    out[i][key] = items[i]
 
 
 class SB3VectorEnv(VecEnv):
@@ -266,14 +275,17 @@ class TrainingVectorEnv(ASVFerryVectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:  # fmt: skip
         obs, rewards, terminated, truncated, infos = super()._results(stepped, py, reset_infos)
         n = self.num_envs
-        every = np.ones(n, dtype=np.bool_)  # (copied: each key its own mask, as Gymnasium's)
+        every = self._every  # (copied: each key its own mask, as Gymnasium's)
         tal = self._tallies
-        safety: dict[str, Any] = {key: np.zeros(n, dtype=np.int64) for key in SAFETY_COUNTERS}
+        safety: dict[str, Any] = dict.fromkeys(SAFETY_COUNTERS)
         for key, col, kind in TALLIED_STATS:
             safety[key] = tal[:, col].astype(np.int64 if kind is int else np.float64)
         if self.shields:
-            for key in SHIELD_COUNTERS:
-                safety[key] = self._counts[:, COUNTERS.index(key)].copy()
+            for key, col in _SHIELD_COLUMNS:
+                safety[key] = self._counts[:, col].copy()
+        for key, val in safety.items():
+            if val is None:  # a counter without a source here: 0
+                safety[key] = np.zeros(n, dtype=np.int64)
         infos["safety"] = interleave(safety, {key: every.copy() for key in safety}, True)
         infos["_safety"] = every.copy()
         infos["intervention_penalty"] = self._pens.copy()
