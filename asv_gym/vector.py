@@ -47,6 +47,7 @@ from asv_gym.errors import ActionError, ConfigError, EpisodeOverError
 from asv_gym.vector_info import (
     REASONS,
     TIME_LIMIT_CODE,
+    all_reported,
     inactive_report_columns,
     interleave,
     put_report,
@@ -194,9 +195,6 @@ class ASVFerryVectorEnv(VectorEnv):
         self._obs = np.zeros((n, *self.single_observation_space.shape), dtype=np.float32)
         self._s = np.zeros((n, b0.s.shape[0]))
         self._hull = np.zeros(n)
-        #: all True (N,): the mask of the info keys every env reports (copied per key, never
-        #: handed out itself)
-        self._every = np.ones(n, dtype=np.bool_)
         self._eta_d = np.zeros((n, 3, 3))
         self._a, self._cmd, self._act = (np.zeros((n, 4)) for _ in range(3))
         self._counts = np.zeros((n, len(COUNTERS)), dtype=np.int64)
@@ -514,8 +512,7 @@ class ASVFerryVectorEnv(VectorEnv):
                 if key not in ("cost", "d_min", "collision"):  # ActionRepeat's sums
                     col[i] = info[key]
         cols["substeps"] = tal[:, T_SUBSTEPS].astype(np.int64)
-        every = self._every
-        masks = {key: every.copy() for key in cols}
+        masks = all_reported(cols, n)
         masks["substeps"] = stepped.copy()
         any_stepped = bool(stepped.any())
         infos = interleave(cols, masks, any_stepped or not reset_infos)

@@ -18,6 +18,7 @@ from asv_gym.env import TERMINATION_REASONS
 __all__ = [
     "REASONS",
     "TIME_LIMIT_CODE",
+    "all_reported",
     "inactive_report_columns",
     "interleave",
     "put_report",
@@ -29,6 +30,13 @@ TIME_LIMIT_CODE = next(c for c, r in TERMINATION_REASONS.items() if r == "time_l
 
 #: the env's termination reasons by code, for a vectorised look-up
 REASONS = np.array([TERMINATION_REASONS[c] for c in range(len(TERMINATION_REASONS))], object)
+
+
+def all_reported(keys: Any, n: int) -> dict[str, np.ndarray]:
+    """``{key: mask}`` with every env reporting each key: a True (n,) bool array of its own
+    per key (the rows of one block)."""
+    keys = list(keys)
+    return dict(zip(keys, np.ones((len(keys), n), dtype=np.bool_), strict=True))
 
 
 def interleave(cols: dict[str, Any], masks: dict[str, np.ndarray], keep: bool) -> dict:

@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from asv_gym.vector import ASVFerryVectorEnv
 from asv_gym.vector_actions import VectorForceActions, VectorResidualActions
-from asv_gym.vector_info import interleave
+from asv_gym.vector_info import all_reported, interleave
 from safety_filter.core import COUNTERS
 from safety_filter.named import barrier_config
 from train.cost import cost_penalty
@@ -68,6 +68,9 @@ __all__ = [
 
 #: (key, column of the filter's counters) of info["safety"]'s copies of the shield's counters
 _SHIELD_COLUMNS = tuple((key, COUNTERS.index(key)) for key in SHIELD_COUNTERS)
+
+#: the info keys TrainingVectorEnv adds that every env reports
+_LAYER_KEYS = ("safety", "intervention_penalty", "tracking_bonus", "cost_penalty")
 
 #: the SAME_STEP autoreset's keys of the batched info (not part of an env's reset info)
 _FINAL_KEYS = frozenset({"final_obs", "_final_obs", "final_info", "_final_info"})
@@ -275,7 +278,7 @@ class TrainingVectorEnv(ASVFerryVectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:  # fmt: skip
         obs, rewards, terminated, truncated, infos = super()._results(stepped, py, reset_infos)
         n = self.num_envs
-        every = self._every  # (copied: each key its own mask, as Gymnasium's)
+        every = all_reported(_LAYER_KEYS, n)  # each key its own mask, as Gymnasium's
         tal = self._tallies
         safety: dict[str, Any] = dict.fromkeys(SAFETY_COUNTERS)
         for key, col, kind in TALLIED_STATS:
@@ -286,10 +289,10 @@ class TrainingVectorEnv(ASVFerryVectorEnv):
         for key, val in safety.items():
             if val is None:  # a counter without a source here: 0
                 safety[key] = np.zeros(n, dtype=np.int64)
-        infos["safety"] = interleave(safety, {key: every.copy() for key in safety}, True)
-        infos["_safety"] = every.copy()
+        infos["safety"] = interleave(safety, all_reported(safety, n), True)
+        infos["_safety"] = every["safety"]
         infos["intervention_penalty"] = self._pens.copy()
-        infos["_intervention_penalty"] = every.copy()
+        infos["_intervention_penalty"] = every["intervention_penalty"]
         # RewardScale, TrackingBonus (at the state after the step, before any reset)
         if self._scale != 1.0:
             rewards = scale_reward(rewards, self._scale)
@@ -298,7 +301,7 @@ class TrainingVectorEnv(ASVFerryVectorEnv):
             dy = self._s[:, 1] - self._eta_d[:, 0, 1]
             bonus = tracking_bonus(dx, dy, self._bonus, self._bonus_scale)
             rewards = rewards + bonus
-            infos["tracking_bonus"], infos["_tracking_bonus"] = bonus, every.copy()
+            infos["tracking_bonus"], infos["_tracking_bonus"] = bonus, every["tracking_bonus"]
         # SB3's Monitor (the return without the cost penalty)
         done = terminated | truncated
         for i, r in enumerate(rewards.tolist()):
@@ -316,7 +319,7 @@ class TrainingVectorEnv(ASVFerryVectorEnv):
         if self._cost_weight > 0.0:
             penalty = cost_penalty(infos["cost"], self._cost_weight)
             rewards = rewards - penalty
-            infos["cost_penalty"], infos["_cost_penalty"] = penalty, every.copy()
+            infos["cost_penalty"], infos["_cost_penalty"] = penalty, every["cost_penalty"]
         return obs, rewards, terminated, truncated, infos
 
 
