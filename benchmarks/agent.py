@@ -3,16 +3,21 @@
 The agent (default :data:`DEFAULT_AGENT`) is loaded with :func:`train.agent.load_agent` and
 run in the env stack of :func:`train.agent.make_agent_env` built from its metadata (the
 shield's barrier overridable: ``None`` for "ppo", "full+lag" as trained, "full", "paper"). The
-benchmark applies the metadata's action repeat itself (``ActionRepeat`` outside a per-step
-recorder, see :mod:`benchmarks.runner`), so the stack below it is built with
-``action_repeat=1``; it is otherwise the agent's stack. Two evaluation settings are made
+benchmark applies the metadata's action repeat itself (``ActionRepeat``, see
+:mod:`benchmarks.runner`), so the stack below it is built with ``action_repeat=1``; it is
+otherwise the agent's stack. Two evaluation settings are made
 common to every controller of the benchmark: the scenario's own operating area
 (``max_cross_track`` of the scenario, not the training value) and its own duration (the
 registered ``ASVFerry-v0`` adds a 42 000-step TimeLimit, 420 s; the benchmark builds the same
 env under :data:`BENCHMARK_ENV_ID`, registered without that cap: the env truncates itself
-at the scenario's duration). The stack's :class:`train.wrappers.SafetyInfo` is left out: it
-only adds training statistics to the infos (its intervention penalty is 0 here, so the
-reward and the trajectory are the same), and the benchmark's recorder counts for itself.
+at the scenario's duration). The intervention penalty is 0 (the env's reward). By default
+the stack keeps its fused decision loop (:mod:`safety_filter.repeat`): the runner wraps its
+:class:`train.wrappers.SafetyInfo`, the seat of the fused loop (built without the shield's
+per-step report: its statistics are not read), in the ``ActionRepeat``, and the loop writes
+the per-physics-step record (:mod:`safety_filter.step_log`). With ``fused=False`` the
+SafetyInfo is left out (it only adds training statistics to the infos) and the runner's
+recorder sits below the ``ActionRepeat`` and sees every physics step; the episode and its
+record are the same.
 """
 
 from __future__ import annotations
@@ -144,16 +149,21 @@ def _agent_settings(path: str) -> Any:
 
 
 @functools.lru_cache(maxsize=8)
-def _eval_settings(path: str, shield: str | None) -> Any:
+def _eval_settings(path: str, shield: str | None, fused: bool) -> Any:
     """The settings of the benchmark's stack for the agent (see the module docstring)."""
     return _agent_settings(path).replace(
         robust=shield, action_repeat=1, intervention_penalty=0.0, max_cross_track=None,
-        env_id=BENCHMARK_ENV_ID, actions="thrusters",
+        env_id=BENCHMARK_ENV_ID, actions="thrusters", fused=fused,
     )  # fmt: skip
 
 
-def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
-    """The agent's closed loop on ``scenario`` with the shield's robust term ``shield``."""
+def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None, fused: bool = True) -> Rig:
+    """The agent's closed loop on ``scenario`` with the shield's robust term ``shield``.
+
+    ``fused`` (the default) runs each decision's physics steps in the fused loop of
+    :mod:`safety_filter.repeat`, which writes the per-step record; False steps them one by
+    one under the runner's :class:`~benchmarks.runner.Recorder`. The episode is the same.
+    """
     from asv_gym.allocation import ForcePolicy
     from asv_gym.residual import ResidualPolicy
     from train.envs import make_env
@@ -162,9 +172,15 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
     _register()
     model, settings = _actor(str(path)), _agent_settings(str(path))
     # train.agent.make_agent_env(meta, scenario, **overrides), its settings checked once
-    env = make_env(_eval_settings(str(path), shield), scenario=scenario, training=False)
-    if isinstance(env, SafetyInfo):  # statistics only (see the module docstring)
-        env = env.env
+    env = make_env(_eval_settings(str(path), shield, bool(fused)), scenario=scenario,
+                   training=False)  # fmt: skip
+    chain = None
+    if isinstance(env, SafetyInfo):
+        chain = env.chain
+        if chain is None:  # statistics only (see the module docstring)
+            env = env.env
+        else:  # the fused loop's seat, its statistics unread: without the shield's report
+            env = SafetyInfo(env.env, 0.0, chain=chain, shield_report=False)
     # A force- or residual-action agent is allocated once per decision, as in training
     # (ForceActions / ResidualActions above the action repeat); the runner's ActionRepeat
     # sits above this env.
@@ -178,4 +194,4 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
         )  # fmt: skip
     else:
         policy = model
-    return Rig(env, policy, settings.action_repeat, None, shield is not None)
+    return Rig(env, policy, settings.action_repeat, None, shield is not None, chain=chain)

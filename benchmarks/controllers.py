@@ -30,7 +30,7 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -39,6 +39,9 @@ from asv_gym.env import ASVFerryEnv
 from asv_gym.scenario import Scenario
 from safety_filter.named import barrier_config
 from safety_filter.shield import Shield
+
+if TYPE_CHECKING:
+    from safety_filter.repeat import FusedChain
 
 __all__ = [
     "CONTROLLERS",
@@ -201,7 +204,10 @@ class Rig:
     """A built closed loop. ``env`` is the stack below the decision-rate wrapper (every step
     is one physics step); the runner applies ``ActionRepeat(repeat)`` when repeat > 1.
     ``qp`` is the nominal controller's QP (for solve times) or None; ``shielded`` says
-    whether ``info["shield"]`` is reported."""
+    whether ``info["shield"]`` is reported. ``chain``: the fused decision loop declared
+    below ``env`` (:class:`safety_filter.repeat.FusedChain`; ``env`` is then the
+    :class:`train.wrappers.SafetyInfo` it delegates through, always wrapped in the
+    ``ActionRepeat``, and the loop writes the per-step record), or None."""
 
     env: gym.Env
     policy: Any
@@ -209,6 +215,7 @@ class Rig:
     qp: Any = None
     shielded: bool = False
     counters: Callable[[], dict[str, int]] | None = None
+    chain: FusedChain | None = None
 
 
 def _model_based(spec: ControllerSpec, scenario: Scenario, seed: int) -> Rig:
@@ -251,16 +258,21 @@ def _model_based(spec: ControllerSpec, scenario: Scenario, seed: int) -> Rig:
 
 
 def build_rig(
-    spec: ControllerSpec, scenario: Scenario, seed: int, agent: str | Path | None = None
+    spec: ControllerSpec,
+    scenario: Scenario,
+    seed: int,
+    agent: str | Path | None = None,
+    fused: bool = True,
 ) -> Rig:
     """The closed loop of ``spec`` on ``scenario``; ``seed`` seeds the random policy;
-    ``agent`` is the PPO agent's path (PPO rows only)."""
+    ``agent`` is the PPO agent's path (PPO rows only), run in the fused decision loop
+    unless ``fused`` is False (:func:`benchmarks.agent.ppo_rig`; the same episode)."""
     if spec.needs_agent:
         from benchmarks.agent import ppo_rig
 
         if agent is None:
             raise ValueError(f"{spec.name!r} needs an agent path")
-        return ppo_rig(agent, scenario, spec.shield)
+        return ppo_rig(agent, scenario, spec.shield, fused)
     return _model_based(spec, scenario, seed)
 
 

@@ -1,10 +1,15 @@
-"""Running benchmark episodes: the per-physics-step recorder, one episode, and the jobs.
+"""Running benchmark episodes: the per-physics-step record, one episode, and the jobs.
 
-Every episode runs the stack ``[ActionRepeat(k)](Recorder(rig.env))``: the recorder sits
-below the decision-rate wrapper, so it sees every 0.01 s physics step even for an agent that
-decides every k steps. Episodes are independent jobs (controller x case) run on a
-:class:`benchmarks.backend.Backend` (local processes or Ray); each worker builds its own env
-and controller per job (numba's on-disk cache compiles each kernel once).
+Every episode records each 0.01 s physics step (:class:`safety_filter.step_log.StepLog`: time,
+plant state, reference, obstacle distances, cost, reward and the step's QP solve time), even
+for an agent that decides every k steps. A closed loop with a fused decision loop (the PPO
+rows, :attr:`benchmarks.controllers.Rig.chain`) runs ``ActionRepeat(k)(rig.env)`` and the
+loop writes the record (:mod:`safety_filter.repeat`); any other runs the stack
+``[ActionRepeat(k)](Recorder(rig.env))``, the :class:`Recorder` below the decision-rate
+wrapper. The record, and so every metric, is the same either way. Episodes are independent
+jobs (controller x case) run on a :class:`benchmarks.backend.Backend` (local processes or
+Ray); each worker builds its own env and controller per job (numba's on-disk cache compiles
+each kernel once).
 """
 
 from __future__ import annotations
@@ -27,8 +32,19 @@ from benchmarks.controllers import CONTROLLERS, INVARIANT, Rig, build_rig
 from benchmarks.journal import Journal
 from benchmarks.metrics import ControlLog, EpisodeMetrics, episode_metrics
 from benchmarks.suite import Case
+from safety_filter.step_log import StepLog, log_reset, new_step_log
 
-__all__ = ["EpisodeResult", "Job", "Recorder", "job_cost", "run_episode", "run_job", "run_jobs"]
+__all__ = [
+    "EpisodeResult",
+    "Job",
+    "RecordError",
+    "Recorder",
+    "job_cost",
+    "log_history",
+    "run_episode",
+    "run_job",
+    "run_jobs",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -36,11 +52,41 @@ logger = logging.getLogger(__name__)
 PLOT_PERIOD = 0.1
 
 
+class RecordError(RuntimeError):
+    """An episode's per-step record does not have one row per physics step."""
+
+
+def _new_log(base: Any) -> StepLog:
+    """An empty record for an episode of the env ``base`` (just reset): a row per physics
+    step of its scenario's duration, the reset's and one spare."""
+    n = math.ceil(base.scenario.duration / base.dt - 1e-9) + 2
+    return new_step_log(n, base.obstacles.shape[0])
+
+
+def log_history(log: StepLog, obstacles: np.ndarray, label: str, every: int = 1) -> History:
+    """The record ``log`` so far as a History (every ``every``-th sample)."""
+    sl = slice(0, int(log.n[0]), every)
+    t = log.t[sl].copy()
+    return History(
+        t=t,
+        state=log.state[sl].copy(),
+        eta_d=log.eta_d[sl].copy(),
+        distances=log.dist[sl].copy(),
+        cost=log.cost[sl].copy(),
+        reward=log.reward[sl].copy(),
+        action=np.full((len(t), 4), math.nan),
+        obstacles=np.asarray(obstacles, dtype=float).reshape(-1, 3),
+        label=label,
+    )
+
+
 class Recorder(gym.Wrapper):
-    """Records every step of the wrapped physics-step env into preallocated arrays: time,
-    plant state, reference, obstacle distances, and the QP solver time of the step (the
-    nominal controller's, set in :attr:`pending_qp_time` before the step, plus the shield's
-    from ``info["shield"]``).
+    """Records every step of the wrapped physics-step env into a
+    :class:`~safety_filter.step_log.StepLog` (:attr:`log`, also read through the attributes
+    ``t``, ``state``, ``eta_d``, ``dist``, ``cost``, ``reward``, ``qp_time`` and ``n``) from
+    the step's info: time, plant state, reference, obstacle distances, and the QP solver
+    time of the step (the nominal controller's, set in :attr:`pending_qp_time` before the
+    step, plus the shield's from ``info["shield"]``).
 
     With ``full_reports`` False, a shield inside (one with the substep protocol of
     :class:`asv_gym.wrappers.ActionRepeat`) is stepped as for a substep that another
@@ -55,36 +101,37 @@ class Recorder(gym.Wrapper):
         self._substep = getattr(type(env), "substep", None)  # the env's side of the protocol
         self.pending_qp_time = 0.0
         self.last_shield: dict[str, Any] | None = None
-        self._alloc(0)
+        self.log: StepLog = new_step_log(1, 0)
 
-    def _alloc(self, n_obs: int) -> None:
-        base = self.env.unwrapped
-        n = math.ceil(base.scenario.duration / base.dt - 1e-9) + 2
-        self.t = np.empty(n)
-        self.state = np.empty((n, 13))
-        self.eta_d = np.empty((n, 3, 3))
-        self.dist = np.empty((n, n_obs))
-        self.cost = np.empty(n)
-        self.reward = np.empty(n)
-        self.qp_time = np.zeros(n)
-        self.n = 0
+    t = property(lambda self: self.log.t)
+    state = property(lambda self: self.log.state)
+    eta_d = property(lambda self: self.log.eta_d)
+    dist = property(lambda self: self.log.dist)
+    cost = property(lambda self: self.log.cost)
+    reward = property(lambda self: self.log.reward)
+    qp_time = property(lambda self: self.log.qp_time)
+    n = property(lambda self: int(self.log.n[0]), doc="rows recorded")
 
-    def _put(self, info: dict[str, Any], reward: float) -> None:
-        i = self.n
-        self.t[i] = info["t"]
-        self.state[i] = info["state"]
-        self.eta_d[i] = info["eta_d"]
-        self.dist[i] = info["distances"]
-        self.cost[i] = info["cost"]
-        self.reward[i] = reward
-        self.n = i + 1
+    def _put(self, info: dict[str, Any], reward: float, qp_time: float) -> None:
+        log = self.log
+        i = int(log.n[0])
+        if i >= log.t.shape[0]:
+            raise RecordError(f"more steps than the {log.t.shape[0]} rows of the record")
+        log.t[i] = info["t"]
+        log.state[i] = info["state"]
+        log.eta_d[i] = info["eta_d"]
+        log.dist[i] = info["distances"]
+        log.cost[i] = info["cost"]
+        log.reward[i] = reward
+        log.qp_time[i] = qp_time
+        log.n[0] = i + 1
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
-        self._alloc(len(info["distances"]))
+        self.log = _new_log(self.env.unwrapped)
         self.last_shield = None
         self.pending_qp_time = 0.0
-        self._put(info, math.nan)
+        self._put(info, math.nan, 0.0)
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -111,67 +158,94 @@ class Recorder(gym.Wrapper):
         if rep is not None and "counters" in rep:  # a full report (see substep)
             qp += float(rep["solve_time"])
             self.last_shield = rep
-        self.qp_time[self.n] = qp
-        self._put(info, float(reward))
+        self._put(info, float(reward), qp)
         return obs, reward, terminated, truncated, info
 
     def history(self, obstacles: np.ndarray, label: str, every: int = 1) -> History:
         """The record so far as a History (every ``every``-th sample)."""
-        sl = slice(0, self.n, every)
-        return History(
-            t=self.t[sl].copy(),
-            state=self.state[sl].copy(),
-            eta_d=self.eta_d[sl].copy(),
-            distances=self.dist[sl].copy(),
-            cost=self.cost[sl].copy(),
-            reward=self.reward[sl].copy(),
-            action=np.full((len(self.t[sl]), 4), math.nan),
-            obstacles=np.asarray(obstacles, dtype=float).reshape(-1, 3),
-            label=label,
-        )
+        return log_history(self.log, obstacles, label, every)
 
 
-def run_episode(
-    rig: Rig, label: str = "", seed: int | None = None, keep_history: bool = False
-) -> tuple[EpisodeMetrics, np.ndarray, History | None]:
-    """One episode of ``rig``: (metrics, per-step QP solve times (s), plot history or None)."""
-    rec = Recorder(rig.env, full_reports=False)
-    env: gym.Env = ActionRepeat(rec, rig.repeat) if rig.repeat > 1 else rec
-    base = rec.unwrapped
-    obs, info = env.reset(seed=seed)
-    qp = rig.qp
+def _run_loop(env: gym.Env, rig: Rig, obs: Any, before_step: Any) -> tuple[dict[str, Any], float]:
+    """The closed loop from the reset's ``obs`` to the episode's end: (last info, wall s)."""
     predict = rig.policy.predict
     start: np.ndarray | None = np.ones(1, dtype=bool)
     t0 = time.perf_counter()
     while True:
         action, _ = predict(obs, None, start, True)
         start = None  # no episode start (SB3's default), without a per-step np.any
-        if qp is not None:
-            rec.pending_qp_time = qp.solve_time
+        if before_step is not None:
+            before_step()
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
-    wall = time.perf_counter() - t0
-    n_steps = rec.n - 1
+    return info, time.perf_counter() - t0
+
+
+def _run_fused(rig: Rig, seed: int | None) -> tuple[StepLog, Any, dict[str, Any], float, gym.Env]:
+    """One episode in the fused decision loop, which writes the record: (record, the
+    shield's counters or None, the last info, the loop's wall time (s), the env)."""
+    chain = rig.chain
+    if rig.qp is not None:
+        raise ValueError("a fused rig records no nominal QP's solve time: give qp=None")
+    env = ActionRepeat(rig.env, rig.repeat)
+    obs, _ = env.reset(seed=seed)
+    base = env.unwrapped
+    log = _new_log(base)
+    log_reset(log, base.core, base.t)
+    chain.log = log
+    try:
+        info, wall = _run_loop(env, rig, obs, None)
+    finally:
+        chain.log = None
+    rows = int(log.n[0])
+    if rows != base.step_count + 1:
+        raise RecordError(
+            f"the fused record has {rows} rows for {base.step_count} physics steps and the "
+            f"reset (of {log.t.shape[0]} rows): a decision ran outside the fused loop"
+        )
+    return log, chain.counters(), info, wall, env
+
+
+def run_episode(
+    rig: Rig, label: str = "", seed: int | None = None, keep_history: bool = False
+) -> tuple[EpisodeMetrics, np.ndarray, History | None]:
+    """One episode of ``rig``: (metrics, per-step QP solve times (s), plot history or None)."""
+    if rig.chain is not None:
+        log, counters, info, wall, env = _run_fused(rig, seed)
+    else:
+        rec = Recorder(rig.env, full_reports=False)
+        env = ActionRepeat(rec, rig.repeat) if rig.repeat > 1 else rec
+        obs, info = env.reset(seed=seed)
+        qp = rig.qp
+
+        def pending() -> None:
+            rec.pending_qp_time = qp.solve_time
+
+        info, wall = _run_loop(env, rig, obs, None if qp is None else pending)
+        log = rec.log
+        counters = None if rec.last_shield is None else rec.last_shield["counters"]
+    base = env.unwrapped
+    n = int(log.n[0])
+    n_steps = n - 1
     fallbacks = infeasible = interventions = shield_steps = 0
-    if rec.last_shield is not None:
-        c = rec.last_shield["counters"]
-        shield_steps, interventions = c["steps"], c["interventions"]
-        fallbacks, infeasible = c["fallbacks"], c["infeasible"]
+    if counters is not None:
+        shield_steps, interventions = counters["steps"], counters["interventions"]
+        fallbacks, infeasible = counters["fallbacks"], counters["infeasible"]
     if rig.counters is not None:
         c = rig.counters()
         fallbacks += c["fallback"]
         infeasible += c["infeasible"]
-    st = rec.qp_time[1 : rec.n]
+    st = log.qp_time[1:n]
     st = st[st > 0.0]
-    log = ControlLog(st, shield_steps, interventions, fallbacks, infeasible, n_steps, wall)
-    full = rec.history(base.obstacles, label)
+    control = ControlLog(st, shield_steps, interventions, fallbacks, infeasible, n_steps, wall)
+    full = log_history(log, base.obstacles, label)
     goal = base.scenario.waypoints[-1]
-    m = episode_metrics(full, log, goal, termination=str(info.get("termination")))
+    m = episode_metrics(full, control, goal, termination=str(info.get("termination")))
     hist = None
     if keep_history:
         every = max(1, round(PLOT_PERIOD / base.dt))
-        hist = rec.history(base.obstacles, label, every)
+        hist = log_history(log, base.obstacles, label, every)
     env.close()
     return m, st.astype(np.float32), hist
 

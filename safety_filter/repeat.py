@@ -58,7 +58,7 @@ from numba import njit
 
 from asv_gym.core import COLLIDED, D_MIN, REWARD, EnvCore
 from asv_gym.env import ASVFerryEnv, advance
-from safety_filter.core import INTERVENED, FilterCore
+from safety_filter.core import INTERVENED, SOLVE_TIME, FilterCore
 from safety_filter.errors import ParameterError
 from safety_filter.qp_arrays import buffer_views
 from safety_filter.shield import Shield
@@ -69,6 +69,7 @@ from safety_filter.solve import (
     CODE_INTERVENED,
     shield_step,
 )
+from safety_filter.step_log import StepLog, check_step_log, log_step
 
 __all__ = [
     "TALLY_SIZE",
@@ -116,13 +117,20 @@ def _gap(applied: np.ndarray, proposed: np.ndarray) -> float:
     return (d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3) / 16.0
 
 
+@njit(cache=True, inline="always")
+def _reward(aux: np.ndarray, code: int) -> float:
+    """The env's reward of a step with termination ``code`` (ASVFerryEnv.step_result): 0
+    after a non-finite state (code 4), else the evaluated one."""
+    return 0.0 if code == 4 else aux[REWARD]
+
+
 @njit(cache=True)
 def _account(
     aux: np.ndarray, code: int, h: np.ndarray, with_h: bool, intervened: bool, penalty: float,
     tally: np.ndarray,
 ) -> None:  # fmt: skip
     """One substep's sums (as ActionRepeat and SafetyInfo add them, in the same order)."""
-    r = 0.0 if code == 4 else aux[REWARD]
+    r = _reward(aux, code)
     d_min = aux[D_MIN]
     collision = aux[COLLIDED] > 0.0
     cost = 1.0 if collision else 0.0
@@ -165,11 +173,15 @@ def _tick(clock: np.ndarray) -> bool:
 
 
 @njit(cache=True)
-def plain_decision(n: int, a_in: np.ndarray, env: EnvCore, clock: np.ndarray,
-                  tally: np.ndarray) -> tuple[int, int, int]:  # fmt: skip
+def plain_decision(
+    n: int, a_in: np.ndarray, env: EnvCore, clock: np.ndarray, tally: np.ndarray,
+    log: StepLog | None = None,
+) -> tuple[int, int, int]:  # fmt: skip
     """Up to ``n`` env steps with the action a_in (no shield); see the module docstring.
 
-    Returns (substeps, stop, termination code); the clock is advanced in place."""
+    Each step is written to ``log`` (:mod:`safety_filter.step_log`; None, the default:
+    compiled without it). Returns (substeps, stop, termination code); the clock is advanced
+    in place."""
     tc = 0
     i = 0
     while i < n:
@@ -179,6 +191,8 @@ def plain_decision(n: int, a_in: np.ndarray, env: EnvCore, clock: np.ndarray,
         trunc = _tick(clock)
         aux = env.buf.aux
         _account(aux, tc, aux, False, False, 0.0, tally)
+        if log is not None:
+            log_step(log, env, clock[C_STEP] * env.cfg.dt, _reward(aux, tc), 0.0)
         i += 1
         if tc > 0 or trunc:
             break
@@ -188,7 +202,7 @@ def plain_decision(n: int, a_in: np.ndarray, env: EnvCore, clock: np.ndarray,
 @njit(cache=True)
 def shield_decision(
     n: int, a_in: np.ndarray, filt: FilterCore, env: EnvCore, io: tuple, clock: np.ndarray,
-    tally: np.ndarray, lam: float,
+    tally: np.ndarray, lam: float, log: StepLog | None = None,
 ) -> tuple[int, int, int, int, float]:  # fmt: skip
     """Up to ``n`` shielded env steps with the action a_in; see the module docstring.
 
@@ -197,7 +211,9 @@ def shield_decision(
     ``a``; one where the kernel intervened (CODE_INTERVENED: solved; CODE_FALLBACK_APPLIED,
     CODE_FAILED_APPLIED: the max-effort fallback applied) applies ``act`` and adds the
     penalty ``lam * gap(act, a)``. shield_step has booked the filter's counters. Any other
-    code stops the loop before that substep's env step (STOP_SHIELD).
+    code stops the loop before that substep's env step (STOP_SHIELD). Each substep run is
+    written to ``log`` with the kernel's solve time when it intervened, else 0 (as
+    :class:`~safety_filter.shield.Shield` reports it); None, the default: compiled without.
 
     Returns (substeps, stop, termination code, shield_step's code, penalty) of the substep
     that stopped the loop (STOP_SHIELD) or else of the last substep run."""
@@ -229,7 +245,11 @@ def shield_decision(
         trunc = _tick(clock)
         n_obs = filt.obs.shape[0]
         h = buffer_views(filt.w, 4, n_obs, n_obs).h
-        _account(env.buf.aux, tc, h, True, intervened, pen, tally)
+        aux = env.buf.aux
+        _account(aux, tc, h, True, intervened, pen, tally)
+        if log is not None:
+            qp = filt.dec[SOLVE_TIME] if intervened else 0.0
+            log_step(log, env, clock[C_STEP] * env.cfg.dt, _reward(aux, tc), qp)
         i += 1
         if tc > 0 or trunc:
             break
@@ -314,6 +334,27 @@ class FusedChain:
         self._act = np.empty(4)  # the kernel's mapped-back applied action (scratch)
         self._clock = np.zeros(4, dtype=np.int64)  # see C_STEP
         self._clock[C_MAX_STEPS] = 1 << 62  # no second step limit: the env's own only
+        self._log: StepLog | None = None
+
+    @property
+    def log(self) -> StepLog | None:
+        """The per-physics-step record the decisions write (:mod:`safety_filter.step_log`),
+        or None (the default: nothing is recorded, and the loop runs without it).
+
+        Every substep run through this chain is written to it, in the loop or, for a
+        substep handed back to Python, by :meth:`finish_shield`; a decision that runs
+        substep by substep (not :meth:`ready`, or a caller's stepwise loop) is not: compare
+        its row count ``n[0]`` with the env's step count. Set it after the reset that
+        starts the episode (the obstacles of the episode give its width), with its reset
+        row written (:func:`~safety_filter.step_log.log_reset`); a ValueError for a log of
+        other shapes."""
+        return self._log
+
+    @log.setter
+    def log(self, log: StepLog | None) -> None:
+        if log is not None:
+            check_step_log(log, self.base.obstacles.shape[0])
+        self._log = log
 
     def ready(self) -> bool:
         """Whether the loop may run the next decision (reset done, the episode not over, a
@@ -338,16 +379,26 @@ class FusedChain:
         clock[C_STEP], clock[C_N_STEPS] = base.step_count, base.episode_steps
         clock[C_ELAPSED] = 0
         sh = self.shield
+        log = self._log
         if sh is None:
-            k, stop, tc = plain_decision(n, src, base.core, clock, tally)
+            if log is None:
+                k, stop, tc = plain_decision(n, src, base.core, clock, tally)
+            else:
+                k, stop, tc = plain_decision(n, src, base.core, clock, tally, log)
             code, pen = CODE_INACTIVE, 0.0
         else:
             f = sh.filter
             a, cmd = np.empty(4), np.empty(4)  # fresh: reported with the last substep
             self._a, self._cmd = a, cmd
-            k, stop, tc, code, pen = shield_decision(
-                n, src, f.core, base.core, (a, cmd, self._act), clock, tally, lam
-            )
+            io = (a, cmd, self._act)
+            if log is None:
+                k, stop, tc, code, pen = shield_decision(
+                    n, src, f.core, base.core, io, clock, tally, lam
+                )
+            else:
+                k, stop, tc, code, pen = shield_decision(
+                    n, src, f.core, base.core, io, clock, tally, lam, log
+                )
             if k:
                 # the state of the last substep run (its counters are booked)
                 if stop == STOP_DONE and code != CODE_INACTIVE:
@@ -362,9 +413,15 @@ class FusedChain:
         """Finish the substep the shielded loop stopped at (STOP_SHIELD) as Shield.substep.
 
         Returns that substep's (obs, reward, terminated, truncated, info), with the shield's
-        full report, from the env's Python step.
+        full report, from the env's Python step, written to :attr:`log` (if any) as the
+        loop writes its substeps: the env's reward and the shield's solve time.
         """
-        return self.shield.finish_substep(action, out.code, self._a, self._cmd, self._act)
+        sh = self.shield
+        res = sh.finish_substep(action, out.code, self._a, self._cmd, self._act)
+        if self._log is not None:
+            base = self.base
+            log_step(self._log, base.core, base.t, float(res[1]), sh.filter.solve_time)
+        return res
 
     def counters(self) -> dict[str, int] | None:
         """The shield's cumulative counters (RobustCBFFilter.counters), None if unshielded."""
