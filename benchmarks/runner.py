@@ -20,7 +20,7 @@ import time
 import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, SupportsFloat
+from typing import Any, NamedTuple, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -35,12 +35,14 @@ from benchmarks.suite import Case
 from safety_filter.step_log import StepLog, log_reset, new_step_log
 
 __all__ = [
+    "EpisodeRecord",
     "EpisodeResult",
     "Job",
     "RecordError",
     "Recorder",
     "job_cost",
     "log_history",
+    "record_episode",
     "run_episode",
     "run_job",
     "run_jobs",
@@ -182,9 +184,18 @@ def _run_loop(env: gym.Env, rig: Rig, obs: Any, before_step: Any) -> tuple[dict[
     return info, time.perf_counter() - t0
 
 
-def _run_fused(rig: Rig, seed: int | None) -> tuple[StepLog, Any, dict[str, Any], float, gym.Env]:
-    """One episode in the fused decision loop, which writes the record: (record, the
-    shield's counters or None, the last info, the loop's wall time (s), the env)."""
+class EpisodeRecord(NamedTuple):
+    """What :func:`record_episode` keeps of one episode."""
+
+    log: StepLog  # one row per physics step (row 0: the reset)
+    counters: dict[str, int] | None  # the shield's counters at the end (None: no shield)
+    termination: str  # info["termination"] of the last step
+    wall: float  # wall time of the closed loop (s)
+    env: gym.Env  # the stack that ran it (its unwrapped env holds the episode's scenario)
+
+
+def _record_fused(rig: Rig, seed: int | None) -> EpisodeRecord:
+    """One episode in the fused decision loop, which writes the record."""
     chain = rig.chain
     if rig.qp is not None:
         raise ValueError("a fused rig records no nominal QP's solve time: give qp=None")
@@ -204,28 +215,37 @@ def _run_fused(rig: Rig, seed: int | None) -> tuple[StepLog, Any, dict[str, Any]
             f"the fused record has {rows} rows for {base.step_count} physics steps and the "
             f"reset (of {log.t.shape[0]} rows): a decision ran outside the fused loop"
         )
-    return log, chain.counters(), info, wall, env
+    return EpisodeRecord(log, chain.counters(), str(info.get("termination")), wall, env)
+
+
+def _record_stepwise(rig: Rig, seed: int | None) -> EpisodeRecord:
+    """One episode with the :class:`Recorder` below the decision-rate wrapper."""
+    rec = Recorder(rig.env, full_reports=False)
+    env = ActionRepeat(rec, rig.repeat) if rig.repeat > 1 else rec
+    obs, _ = env.reset(seed=seed)
+    qp = rig.qp
+
+    def pending() -> None:
+        rec.pending_qp_time = qp.solve_time
+
+    info, wall = _run_loop(env, rig, obs, None if qp is None else pending)
+    counters = None if rec.last_shield is None else rec.last_shield["counters"]
+    return EpisodeRecord(rec.log, counters, str(info.get("termination")), wall, env)
+
+
+def record_episode(rig: Rig, seed: int | None = None) -> EpisodeRecord:
+    """One episode of ``rig`` and its per-physics-step record: written by the fused loop
+    when the rig declares one (:attr:`~benchmarks.controllers.Rig.chain`), else by a
+    :class:`Recorder` (see the module docstring)."""
+    return _record_fused(rig, seed) if rig.chain is not None else _record_stepwise(rig, seed)
 
 
 def run_episode(
     rig: Rig, label: str = "", seed: int | None = None, keep_history: bool = False
 ) -> tuple[EpisodeMetrics, np.ndarray, History | None]:
     """One episode of ``rig``: (metrics, per-step QP solve times (s), plot history or None)."""
-    if rig.chain is not None:
-        log, counters, info, wall, env = _run_fused(rig, seed)
-    else:
-        rec = Recorder(rig.env, full_reports=False)
-        env = ActionRepeat(rec, rig.repeat) if rig.repeat > 1 else rec
-        obs, info = env.reset(seed=seed)
-        qp = rig.qp
-
-        def pending() -> None:
-            rec.pending_qp_time = qp.solve_time
-
-        info, wall = _run_loop(env, rig, obs, None if qp is None else pending)
-        log = rec.log
-        counters = None if rec.last_shield is None else rec.last_shield["counters"]
-    base = env.unwrapped
+    ep = record_episode(rig, seed)
+    log, counters, base = ep.log, ep.counters, ep.env.unwrapped
     n = int(log.n[0])
     n_steps = n - 1
     fallbacks = infeasible = interventions = shield_steps = 0
@@ -238,15 +258,15 @@ def run_episode(
         infeasible += c["infeasible"]
     st = log.qp_time[1:n]
     st = st[st > 0.0]
-    control = ControlLog(st, shield_steps, interventions, fallbacks, infeasible, n_steps, wall)
+    control = ControlLog(st, shield_steps, interventions, fallbacks, infeasible, n_steps, ep.wall)
     full = log_history(log, base.obstacles, label)
     goal = base.scenario.waypoints[-1]
-    m = episode_metrics(full, control, goal, termination=str(info.get("termination")))
+    m = episode_metrics(full, control, goal, termination=ep.termination)
     hist = None
     if keep_history:
         every = max(1, round(PLOT_PERIOD / base.dt))
         hist = log_history(log, base.obstacles, label, every)
-    env.close()
+    ep.env.close()
     return m, st.astype(np.float32), hist
 
 
