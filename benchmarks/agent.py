@@ -79,7 +79,13 @@ class MeanAction:
     distribution's mode): the observation as a float32 batch of one, the actor's features,
     latent and action net (the Gaussian's mean), then clipped to the action box, so it is the
     same float32 action. Any other call (stochastic, a batch, another policy) goes to
-    ``model.predict``."""
+    ``model.predict``.
+
+    When the actor is SB3's default MLP (a flatten extractor, then only ``Linear``, ``Tanh``
+    and ``ReLU`` layers and a ``Linear`` action net, no hooks), its layers are called as
+    the functions their ``forward`` calls (``F.linear(x, weight, bias)``, ``torch.tanh``,
+    ``F.relu``) on the same tensors, in the same order: the same operations without the
+    module call machinery, so the same float32 mean."""
 
     def __init__(self, model: Any) -> None:
         from gymnasium import spaces
@@ -99,6 +105,7 @@ class MeanAction:
         self._shape = obs_space.shape
         self._low, self._high = act_space.low, act_space.high
         p.set_training_mode(False)  # what SB3's predict sets on every call
+        self._layers = _mlp_layers(p) if self._fast else None
 
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None,
@@ -112,12 +119,53 @@ class MeanAction:
         from stable_baselines3.common.policies import BaseModel
 
         p = self.model.policy
+        layers = self._layers
         with torch.no_grad():
             x = torch.as_tensor(obs.reshape((1, *self._shape)), device=p.device)
-            features = BaseModel.extract_features(p, x, p.pi_features_extractor)
-            mean = p.action_net(p.mlp_extractor.forward_actor(features))
+            if layers is not None:
+                mean = x.float()  # preprocess_obs of a Box; flattening (1, n) is the identity
+                for f, args in layers:
+                    mean = f(mean, *args)
+            else:
+                features = BaseModel.extract_features(p, x, p.pi_features_extractor)
+                mean = p.action_net(p.mlp_extractor.forward_actor(features))
         a = mean.cpu().numpy().reshape((-1, *self._low.shape))
         return np.clip(a, self._low, self._high).squeeze(axis=0), state
+
+
+def _mlp_layers(policy: Any) -> list[tuple[Any, tuple]] | None:
+    """The actor of ``policy`` as (function, extra arguments) per layer, when it is SB3's
+    default MLP (see :class:`MeanAction`), else None."""
+    import torch
+    from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
+    from torch import nn
+    from torch.nn import functional as F
+    from torch.nn.modules import module
+
+    fe, mlp = policy.pi_features_extractor, policy.mlp_extractor
+    if type(fe) is not FlattenExtractor or type(fe.flatten) is not nn.Flatten:
+        return None
+    if type(mlp) is not MlpExtractor or type(mlp.policy_net) is not nn.Sequential:
+        return None
+    if module._global_forward_hooks or module._global_forward_pre_hooks:
+        return None
+    mods = [fe, fe.flatten, mlp, *mlp.policy_net, policy.action_net]
+    if any(m._forward_hooks or m._forward_pre_hooks for m in mods):
+        return None
+    out: list[tuple[Any, tuple]] = []
+    for m in [*mlp.policy_net, policy.action_net]:
+        t = type(m)
+        if t is nn.Linear:
+            out.append((F.linear, (m.weight, m.bias)))
+        elif t is nn.Tanh:
+            out.append((torch.tanh, ()))
+        elif t is nn.ReLU and not m.inplace:
+            out.append((F.relu, ()))
+        else:
+            return None
+    if type(policy.action_net) is not nn.Linear:
+        return None
+    return out
 
 
 @functools.lru_cache(maxsize=2)

@@ -231,3 +231,30 @@ def test_step_log_rows_and_checks() -> None:
         new_step_log(0, 1)
     chain.log = log
     assert chain.log is log
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu"])
+def test_mean_action_layers_are_sb3s_deterministic_action(activation: str) -> None:
+    """The actor's layers called as functions (the default MLP) give SB3's action bit for
+    bit; a network with a layer it does not know goes through the modules."""
+    pytest.importorskip("stable_baselines3")
+    import torch
+    from stable_baselines3 import PPO
+
+    from benchmarks.agent import MeanAction
+    from train.envs import EnvSettings, make_env
+
+    env = make_env(EnvSettings(robust=None, action_repeat=10, actions="residual"))
+    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[activation]
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=64, device="cpu", seed=1,
+                policy_kwargs={"net_arch": [32, 16], "activation_fn": act})  # fmt: skip
+    actor = MeanAction(model)
+    assert actor._layers is not None and len(actor._layers) == 5
+    rng = np.random.default_rng(1)
+    for _ in range(100):
+        obs = rng.uniform(-3.0, 3.0, env.observation_space.shape).astype(np.float32)
+        want, _ = model.predict(obs, deterministic=True)
+        got, _ = actor.predict(obs, None, None, True)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+    model.policy.mlp_extractor.policy_net.append(torch.nn.Identity())
+    assert MeanAction(model)._layers is None
