@@ -28,6 +28,13 @@ kernel's result back, and the caller finishes that substep in Python exactly as
 :meth:`safety_filter.shield.Shield.substep` would (:meth:`Shield.finish_substep`), then
 resumes the loop.
 
+Optionally the loop records every substep it runs (:attr:`FusedChain.log`, a
+:class:`safety_filter.step_log.StepLog`: time, plant state, reference, distances, cost,
+reward and the shield's solve time per physics step, for an evaluation that needs them, as
+the benchmark's PPO rows do); a substep handed back to Python is written by the same
+function (:func:`safety_filter.step_log.log_step`) in :meth:`FusedChain.finish_shield`.
+Without a log (training, the vector env) the kernels are compiled without those writes.
+
 The loop stops at the substep that terminates or truncates, as the step-by-step path does;
 the returned info of the decision is rebuilt from the env's buffers after the loop
 (:meth:`FusedChain.last_info`), with the shield's full report of the last substep.
@@ -78,6 +85,7 @@ __all__ = [
     "new_tally",
     "plain_decision",
     "shield_decision",
+    "shield_decision_logged",
 ]
 
 # tally: the running sums the kernels update in place (float64)
@@ -202,7 +210,7 @@ def plain_decision(
 @njit(cache=True)
 def shield_decision(
     n: int, a_in: np.ndarray, filt: FilterCore, env: EnvCore, io: tuple, clock: np.ndarray,
-    tally: np.ndarray, lam: float, log: StepLog | None = None,
+    tally: np.ndarray, lam: float,
 ) -> tuple[int, int, int, int, float]:  # fmt: skip
     """Up to ``n`` shielded env steps with the action a_in; see the module docstring.
 
@@ -211,12 +219,23 @@ def shield_decision(
     ``a``; one where the kernel intervened (CODE_INTERVENED: solved; CODE_FALLBACK_APPLIED,
     CODE_FAILED_APPLIED: the max-effort fallback applied) applies ``act`` and adds the
     penalty ``lam * gap(act, a)``. shield_step has booked the filter's counters. Any other
-    code stops the loop before that substep's env step (STOP_SHIELD). Each substep run is
-    written to ``log`` with the kernel's solve time when it intervened, else 0 (as
-    :class:`~safety_filter.shield.Shield` reports it); None, the default: compiled without.
+    code stops the loop before that substep's env step (STOP_SHIELD).
 
     Returns (substeps, stop, termination code, shield_step's code, penalty) of the substep
     that stopped the loop (STOP_SHIELD) or else of the last substep run."""
+    return shield_decision_logged(n, a_in, filt, env, io, (clock, tally, lam), None)
+
+
+@njit(cache=True)
+def shield_decision_logged(
+    n: int, a_in: np.ndarray, filt: FilterCore, env: EnvCore, io: tuple, sums: tuple,
+    log: StepLog | None,
+) -> tuple[int, int, int, int, float]:  # fmt: skip
+    """:func:`shield_decision` with ``sums`` = (clock, tally, lam), writing each substep run
+    to ``log`` (:mod:`safety_filter.step_log`) with the kernel's solve time when it
+    intervened, else 0 (as :class:`~safety_filter.shield.Shield` reports it). With ``log``
+    None the writes are compiled out (numba prunes the branch on a None argument)."""
+    clock, tally, lam = sums
     a, cmd, act = io
     tc = 0
     i = 0
@@ -396,8 +415,8 @@ class FusedChain:
                     n, src, f.core, base.core, io, clock, tally, lam
                 )
             else:
-                k, stop, tc, code, pen = shield_decision(
-                    n, src, f.core, base.core, io, clock, tally, lam, log
+                k, stop, tc, code, pen = shield_decision_logged(
+                    n, src, f.core, base.core, io, (clock, tally, lam), log
                 )
             if k:
                 # the state of the last substep run (its counters are booked)
