@@ -84,8 +84,9 @@ class MeanAction:
     When the actor is SB3's default MLP (a flatten extractor, then only ``Linear``, ``Tanh``
     and ``ReLU`` layers and a ``Linear`` action net, no hooks), its layers are called as
     the functions their ``forward`` calls (``F.linear(x, weight, bias)``, ``torch.tanh``,
-    ``F.relu``) on the same tensors, in the same order: the same operations without the
-    module call machinery, so the same float32 mean."""
+    ``F.relu``) on the same tensors (the weights detached: views of the same storage, so
+    no autograd graph is built and ``no_grad`` is not needed), in the same order: the same
+    operations without the module call machinery, so the same float32 mean."""
 
     def __init__(self, model: Any) -> None:
         from gymnasium import spaces
@@ -106,6 +107,10 @@ class MeanAction:
         self._low, self._high = act_space.low, act_space.high
         p.set_training_mode(False)  # what SB3's predict sets on every call
         self._layers = _mlp_layers(p) if self._fast else None
+        self._device = p.device
+        import torch
+
+        self._as_tensor = torch.as_tensor
 
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None,
@@ -115,18 +120,19 @@ class MeanAction:
         obs = np.asarray(observation)
         if not (self._fast and deterministic and obs.shape == self._shape):
             return self.model.predict(observation, state, episode_start, deterministic)
-        import torch
-        from stable_baselines3.common.policies import BaseModel
-
-        p = self.model.policy
         layers = self._layers
-        with torch.no_grad():
-            x = torch.as_tensor(obs.reshape((1, *self._shape)), device=p.device)
-            if layers is not None:
-                mean = x.float()  # preprocess_obs of a Box; flattening (1, n) is the identity
-                for f, args in layers:
-                    mean = f(mean, *args)
-            else:
+        if layers is not None:  # detached weights: no autograd graph, no no_grad needed
+            x = self._as_tensor(obs.reshape((1, *self._shape)), device=self._device)
+            mean = x.float()  # preprocess_obs of a Box; flattening (1, n) is the identity
+            for f, args in layers:
+                mean = f(mean, *args)
+        else:
+            import torch
+            from stable_baselines3.common.policies import BaseModel
+
+            p = self.model.policy
+            with torch.no_grad():
+                x = torch.as_tensor(obs.reshape((1, *self._shape)), device=p.device)
                 features = BaseModel.extract_features(p, x, p.pi_features_extractor)
                 mean = p.action_net(p.mlp_extractor.forward_actor(features))
         a = mean.cpu().numpy().reshape((-1, *self._low.shape))
@@ -156,7 +162,8 @@ def _mlp_layers(policy: Any) -> list[tuple[Any, tuple]] | None:
     for m in [*mlp.policy_net, policy.action_net]:
         t = type(m)
         if t is nn.Linear:
-            out.append((F.linear, (m.weight, m.bias)))
+            bias = None if m.bias is None else m.bias.detach()
+            out.append((F.linear, (m.weight.detach(), bias)))
         elif t is nn.Tanh:
             out.append((torch.tanh, ()))
         elif t is nn.ReLU and not m.inplace:
