@@ -216,8 +216,9 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None, fused: boo
     """The agent's closed loop on ``scenario`` with the shield's robust term ``shield``.
 
     ``fused`` (the default) runs each decision's physics steps in the fused loop of
-    :mod:`safety_filter.repeat`, which writes the per-step record; False steps them one by
-    one under the runner's :class:`~benchmarks.runner.Recorder`. The episode is the same.
+    :mod:`safety_filter.repeat`, which writes the per-step record; False (or a filter
+    without the compiled core, which the loop cannot run) steps them one by one under the
+    runner's :class:`~benchmarks.runner.Recorder`. The episode is the same.
     """
     from asv_gym.allocation import ForcePolicy
     from asv_gym.residual import ResidualPolicy
@@ -232,6 +233,8 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None, fused: boo
     chain = None
     if isinstance(env, SafetyInfo):
         chain = env.chain
+        if chain is not None and chain.shield is not None and chain.shield.filter.core is None:
+            chain = None  # no compiled filter (no native DAQP): every decision in Python
         if chain is None:  # statistics only (see the module docstring)
             env = env.env
         else:  # the fused loop's seat, its statistics unread: without the shield's report

@@ -258,3 +258,20 @@ def test_mean_action_layers_are_sb3s_deterministic_action(activation: str) -> No
         assert got.dtype == want.dtype and np.array_equal(got, want)
     model.policy.mlp_extractor.policy_net.append(torch.nn.Identity())
     assert MeanAction(model)._layers is None
+
+
+def test_a_filter_without_the_compiled_core_runs_step_by_step(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Without the compiled filter (no native DAQP) the loop cannot run the decisions: the
+    PPO rig is built for the Recorder, with the same metrics."""
+    agent = _need()
+    from safety_filter.filter import RobustCBFFilter
+
+    sc = _obstacle_ahead(3.0)
+    spec = CONTROLLERS["shield(full)+ppo"]
+    m_fused = run_episode(build_rig(spec, sc, 0, agent), spec.name, 0)[0]
+    monkeypatch.setattr(RobustCBFFilter, "core", property(lambda self: None))
+    rig = build_rig(spec, sc, 0, agent)
+    assert rig.chain is None and isinstance(rig.env, Shield)
+    _same_metrics(run_episode(rig, spec.name, 0)[0], m_fused)
