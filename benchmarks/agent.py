@@ -3,16 +3,21 @@
 The agent (default :data:`DEFAULT_AGENT`) is loaded with :func:`train.agent.load_agent` and
 run in the env stack of :func:`train.agent.make_agent_env` built from its metadata (the
 shield's barrier overridable: ``None`` for "ppo", "full+lag" as trained, "full", "paper"). The
-benchmark applies the metadata's action repeat itself (``ActionRepeat`` outside a per-step
-recorder, see :mod:`benchmarks.runner`), so the stack below it is built with
-``action_repeat=1``; it is otherwise the agent's stack. Two evaluation settings are made
+benchmark applies the metadata's action repeat itself (``ActionRepeat``, see
+:mod:`benchmarks.runner`), so the stack below it is built with ``action_repeat=1``; it is
+otherwise the agent's stack. Two evaluation settings are made
 common to every controller of the benchmark: the scenario's own operating area
 (``max_cross_track`` of the scenario, not the training value) and its own duration (the
 registered ``ASVFerry-v0`` adds a 42 000-step TimeLimit, 420 s; the benchmark builds the same
 env under :data:`BENCHMARK_ENV_ID`, registered without that cap: the env truncates itself
-at the scenario's duration). The stack's :class:`train.wrappers.SafetyInfo` is left out: it
-only adds training statistics to the infos (its intervention penalty is 0 here, so the
-reward and the trajectory are the same), and the benchmark's recorder counts for itself.
+at the scenario's duration). The intervention penalty is 0 (the env's reward). By default
+the stack keeps its fused decision loop (:mod:`safety_filter.repeat`): the runner wraps its
+:class:`train.wrappers.SafetyInfo`, the seat of the fused loop (built without the shield's
+per-step report: its statistics are not read), in the ``ActionRepeat``, and the loop writes
+the per-physics-step record (:mod:`safety_filter.step_log`). With ``fused=False`` the
+SafetyInfo is left out (it only adds training statistics to the infos) and the runner's
+recorder sits below the ``ActionRepeat`` and sees every physics step; the episode and its
+record are the same.
 """
 
 from __future__ import annotations
@@ -74,7 +79,14 @@ class MeanAction:
     distribution's mode): the observation as a float32 batch of one, the actor's features,
     latent and action net (the Gaussian's mean), then clipped to the action box, so it is the
     same float32 action. Any other call (stochastic, a batch, another policy) goes to
-    ``model.predict``."""
+    ``model.predict``.
+
+    When the actor is SB3's default MLP (a flatten extractor, then only ``Linear``, ``Tanh``
+    and ``ReLU`` layers and a ``Linear`` action net, no hooks), its layers are called as
+    the functions their ``forward`` calls (``F.linear(x, weight, bias)``, ``torch.tanh``,
+    ``F.relu``) on the same tensors (the weights detached: views of the same storage, so
+    no autograd graph is built and ``no_grad`` is not needed), in the same order: the same
+    operations without the module call machinery, so the same float32 mean."""
 
     def __init__(self, model: Any) -> None:
         from gymnasium import spaces
@@ -94,6 +106,11 @@ class MeanAction:
         self._shape = obs_space.shape
         self._low, self._high = act_space.low, act_space.high
         p.set_training_mode(False)  # what SB3's predict sets on every call
+        self._layers = _mlp_layers(p) if self._fast else None
+        self._device = p.device
+        import torch
+
+        self._as_tensor = torch.as_tensor
 
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None,
@@ -103,16 +120,59 @@ class MeanAction:
         obs = np.asarray(observation)
         if not (self._fast and deterministic and obs.shape == self._shape):
             return self.model.predict(observation, state, episode_start, deterministic)
-        import torch
-        from stable_baselines3.common.policies import BaseModel
+        layers = self._layers
+        if layers is not None:  # detached weights: no autograd graph, no no_grad needed
+            x = self._as_tensor(obs.reshape((1, *self._shape)), device=self._device)
+            mean = x.float()  # preprocess_obs of a Box; flattening (1, n) is the identity
+            for f, args in layers:
+                mean = f(mean, *args)
+        else:
+            import torch
+            from stable_baselines3.common.policies import BaseModel
 
-        p = self.model.policy
-        with torch.no_grad():
-            x = torch.as_tensor(obs.reshape((1, *self._shape)), device=p.device)
-            features = BaseModel.extract_features(p, x, p.pi_features_extractor)
-            mean = p.action_net(p.mlp_extractor.forward_actor(features))
+            p = self.model.policy
+            with torch.no_grad():
+                x = torch.as_tensor(obs.reshape((1, *self._shape)), device=p.device)
+                features = BaseModel.extract_features(p, x, p.pi_features_extractor)
+                mean = p.action_net(p.mlp_extractor.forward_actor(features))
         a = mean.cpu().numpy().reshape((-1, *self._low.shape))
         return np.clip(a, self._low, self._high).squeeze(axis=0), state
+
+
+def _mlp_layers(policy: Any) -> list[tuple[Any, tuple]] | None:
+    """The actor of ``policy`` as (function, extra arguments) per layer, when it is SB3's
+    default MLP (see :class:`MeanAction`), else None."""
+    import torch
+    from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
+    from torch import nn
+    from torch.nn import functional as F
+    from torch.nn.modules import module
+
+    fe, mlp = policy.pi_features_extractor, policy.mlp_extractor
+    if type(fe) is not FlattenExtractor or type(fe.flatten) is not nn.Flatten:
+        return None
+    if type(mlp) is not MlpExtractor or type(mlp.policy_net) is not nn.Sequential:
+        return None
+    if module._global_forward_hooks or module._global_forward_pre_hooks:
+        return None
+    mods = [fe, fe.flatten, mlp, *mlp.policy_net, policy.action_net]
+    if any(m._forward_hooks or m._forward_pre_hooks for m in mods):
+        return None
+    out: list[tuple[Any, tuple]] = []
+    for m in [*mlp.policy_net, policy.action_net]:
+        t = type(m)
+        if t is nn.Linear:
+            bias = None if m.bias is None else m.bias.detach()
+            out.append((F.linear, (m.weight.detach(), bias)))
+        elif t is nn.Tanh:
+            out.append((torch.tanh, ()))
+        elif t is nn.ReLU and not m.inplace:
+            out.append((F.relu, ()))
+        else:
+            return None
+    if type(policy.action_net) is not nn.Linear:
+        return None
+    return out
 
 
 @functools.lru_cache(maxsize=2)
@@ -144,16 +204,22 @@ def _agent_settings(path: str) -> Any:
 
 
 @functools.lru_cache(maxsize=8)
-def _eval_settings(path: str, shield: str | None) -> Any:
+def _eval_settings(path: str, shield: str | None, fused: bool) -> Any:
     """The settings of the benchmark's stack for the agent (see the module docstring)."""
     return _agent_settings(path).replace(
         robust=shield, action_repeat=1, intervention_penalty=0.0, max_cross_track=None,
-        env_id=BENCHMARK_ENV_ID, actions="thrusters",
+        env_id=BENCHMARK_ENV_ID, actions="thrusters", fused=fused,
     )  # fmt: skip
 
 
-def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
-    """The agent's closed loop on ``scenario`` with the shield's robust term ``shield``."""
+def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None, fused: bool = True) -> Rig:
+    """The agent's closed loop on ``scenario`` with the shield's robust term ``shield``.
+
+    ``fused`` (the default) runs each decision's physics steps in the fused loop of
+    :mod:`safety_filter.repeat`, which writes the per-step record; False (or a filter
+    without the compiled core, which the loop cannot run) steps them one by one under the
+    runner's :class:`~benchmarks.runner.Recorder`. The episode is the same.
+    """
     from asv_gym.allocation import ForcePolicy
     from asv_gym.residual import ResidualPolicy
     from train.envs import make_env
@@ -162,9 +228,17 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
     _register()
     model, settings = _actor(str(path)), _agent_settings(str(path))
     # train.agent.make_agent_env(meta, scenario, **overrides), its settings checked once
-    env = make_env(_eval_settings(str(path), shield), scenario=scenario, training=False)
-    if isinstance(env, SafetyInfo):  # statistics only (see the module docstring)
-        env = env.env
+    env = make_env(_eval_settings(str(path), shield, bool(fused)), scenario=scenario,
+                   training=False)  # fmt: skip
+    chain = None
+    if isinstance(env, SafetyInfo):
+        chain = env.chain
+        if chain is not None and chain.shield is not None and chain.shield.filter.core is None:
+            chain = None  # no compiled filter (no native DAQP): every decision in Python
+        if chain is None:  # statistics only (see the module docstring)
+            env = env.env
+        else:  # the fused loop's seat, its statistics unread: without the shield's report
+            env = SafetyInfo(env.env, 0.0, chain=chain, shield_report=False)
     # A force- or residual-action agent is allocated once per decision, as in training
     # (ForceActions / ResidualActions above the action repeat); the runner's ActionRepeat
     # sits above this env.
@@ -178,4 +252,4 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None) -> Rig:
         )  # fmt: skip
     else:
         policy = model
-    return Rig(env, policy, settings.action_repeat, None, shield is not None)
+    return Rig(env, policy, settings.action_repeat, None, shield is not None, chain=chain)
