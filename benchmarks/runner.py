@@ -103,7 +103,7 @@ class Recorder(gym.Wrapper):
         self._substep = getattr(type(env), "substep", None)  # the env's side of the protocol
         self.pending_qp_time = 0.0
         self.last_shield: dict[str, Any] | None = None
-        self.log: StepLog = new_step_log(1, 0)
+        self._bind(new_step_log(1, 0))
 
     t = property(lambda self: self.log.t)
     state = property(lambda self: self.log.state)
@@ -114,23 +114,33 @@ class Recorder(gym.Wrapper):
     qp_time = property(lambda self: self.log.qp_time)
     n = property(lambda self: int(self.log.n[0]), doc="rows recorded")
 
+    def _bind(self, log: StepLog) -> None:
+        """Record into ``log`` from its row count on (the hot path keeps its columns and row
+        index as plain attributes: NamedTuple and 1-element array reads cost more)."""
+        self.log = log
+        self._rows = log.t.shape[0]
+        self._i = int(log.n[0])
+        self._n = log.n
+        self._cols = (log.t, log.state, log.eta_d, log.dist, log.cost, log.reward, log.qp_time)
+
     def _put(self, info: dict[str, Any], reward: float, qp_time: float) -> None:
-        log = self.log
-        i = int(log.n[0])
-        if i >= log.t.shape[0]:
-            raise RecordError(f"more steps than the {log.t.shape[0]} rows of the record")
-        log.t[i] = info["t"]
-        log.state[i] = info["state"]
-        log.eta_d[i] = info["eta_d"]
-        log.dist[i] = info["distances"]
-        log.cost[i] = info["cost"]
-        log.reward[i] = reward
-        log.qp_time[i] = qp_time
-        log.n[0] = i + 1
+        i = self._i
+        if i >= self._rows:
+            raise RecordError(f"more steps than the {self._rows} rows of the record")
+        t, state, eta_d, dist, cost, rew, qpt = self._cols
+        t[i] = info["t"]
+        state[i] = info["state"]
+        eta_d[i] = info["eta_d"]
+        dist[i] = info["distances"]
+        cost[i] = info["cost"]
+        rew[i] = reward
+        qpt[i] = qp_time
+        self._i = i + 1
+        self._n[0] = i + 1
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
-        self.log = _new_log(self.env.unwrapped)
+        self._bind(_new_log(self.env.unwrapped))
         self.last_shield = None
         self.pending_qp_time = 0.0
         self._put(info, math.nan, 0.0)
