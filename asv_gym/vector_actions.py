@@ -17,7 +17,7 @@ detour=...)``) has no vector layer.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium.vector import VectorActionWrapper
@@ -29,7 +29,14 @@ from asv_gym.errors import ActionError, ConfigError
 from asv_gym.residual import ResidualActions, TrackingGains, TrackingLaw, residual_force
 from asv_gym.state import ALPHA1, ALPHA2
 
-__all__ = ["VectorForceActions", "VectorResidualActions", "force_batch", "residual_batch"]
+__all__ = [
+    "ForceMap",
+    "LawRows",
+    "VectorForceActions",
+    "VectorResidualActions",
+    "force_batch",
+    "residual_batch",
+]
 
 
 def _vector_base(env: Any) -> Any:
@@ -45,39 +52,53 @@ def _vector_base(env: Any) -> Any:
     return base
 
 
+class ForceMap(NamedTuple):
+    """The force layer's constants as the compiled batches read them."""
+
+    tau_max: np.ndarray  # (3,) N, N, N m: the force of a normalised action of 1
+    B_e_pinv: np.ndarray  # (4, 3) pseudo-inverse of the extended thrust matrix
+    thr: np.ndarray  # the thrusters' parameter array (ThrusterParams.array())
+
+
+class LawRows(NamedTuple):
+    """The envs' rows the residual batch reads (states, references, time) and updates (the
+    laws' integral states and the time each was last stepped at)."""
+
+    s: np.ndarray  # (N, 13) plant states
+    eta_d: np.ndarray  # (N, 3, 3) references
+    steps: np.ndarray  # (N,) each env's physics step count
+    dt: float  # s, the physics step
+    t_last: np.ndarray  # (N,) s, each law's last step time
+    z: np.ndarray  # (N, 3) the laws' integral states (m s, m s, rad s)
+
+
 @njit(cache=True)
-def force_batch(
-    a: np.ndarray, tau_max: np.ndarray, B_e_pinv: np.ndarray, thr: np.ndarray,
-    s: np.ndarray, out: np.ndarray,
-) -> None:  # fmt: skip
+def force_batch(a: np.ndarray, fm: ForceMap, s: np.ndarray, out: np.ndarray) -> None:
     """Row i of ``out`` (N, 4): the thruster action of env i's normalised force a[i] (3,) at
     the azimuths of its state s[i] (13,), as :class:`~asv_gym.allocation.ForceActions`."""
     cmd = np.empty(4)
     for i in range(a.shape[0]):
-        tau = normalised_force_of((a[i, 0], a[i, 1], a[i, 2]), tau_max)
-        tau_to_action_into(tau, (s[i, ALPHA1], s[i, ALPHA2]), B_e_pinv, thr, cmd, out[i])
+        tau = normalised_force_of((a[i, 0], a[i, 1], a[i, 2]), fm.tau_max)
+        tau_to_action_into(tau, (s[i, ALPHA1], s[i, ALPHA2]), fm.B_e_pinv, fm.thr, cmd, out[i])
 
 
 @njit(cache=True)
-def residual_batch(
-    a: np.ndarray, tau_max: np.ndarray, B_e_pinv: np.ndarray, thr: np.ndarray, law: Any,
-    s: np.ndarray, eta_d: np.ndarray, steps: np.ndarray, dt: float, t_last: np.ndarray,
-    z: np.ndarray, out: np.ndarray,
-) -> None:  # fmt: skip
+def residual_batch(a: np.ndarray, fm: ForceMap, law: Any, rows: LawRows, out: np.ndarray) -> None:
     """Row i of ``out`` (N, 4): the thruster action of env i's normalised residual a[i] (3,)
-    on the tracking law ``law`` (:class:`~asv_gym.residual.TrackingRecord`) at its state s[i]
-    and reference eta_d[i], as :class:`~asv_gym.residual.ResidualActions`: z[i] (the law's
-    integral state) is reset when env i's time steps[i] dt went back below t_last[i] (s),
-    then stepped once."""
+    on the tracking law ``law`` (:class:`~asv_gym.residual.TrackingRecord`) at its state
+    rows.s[i] and reference rows.eta_d[i], as :class:`~asv_gym.residual.ResidualActions`:
+    rows.z[i] (the law's integral state) is reset when env i's time steps[i] dt went back
+    below rows.t_last[i] (s), then stepped once."""
     cmd = np.empty(4)
+    s, z, t_last = rows.s, rows.z, rows.t_last
     for i in range(a.shape[0]):
-        t = steps[i] * dt
+        t = rows.steps[i] * rows.dt
         if t < t_last[i]:
             z[i, :] = 0.0
         t_last[i] = t
-        r = normalised_force_of((a[i, 0], a[i, 1], a[i, 2]), tau_max)
-        tau = residual_force(law, z[i], s[i], eta_d[i], r, tau_max)
-        tau_to_action_into(tau, (s[i, ALPHA1], s[i, ALPHA2]), B_e_pinv, thr, cmd, out[i])
+        r = normalised_force_of((a[i, 0], a[i, 1], a[i, 2]), fm.tau_max)
+        tau = residual_force(law, z[i], s[i], rows.eta_d[i], r, fm.tau_max)
+        tau_to_action_into(tau, (s[i, ALPHA1], s[i, ALPHA2]), fm.B_e_pinv, fm.thr, cmd, out[i])
 
 
 class VectorForceActions(VectorActionWrapper):
@@ -98,6 +119,7 @@ class VectorForceActions(VectorActionWrapper):
         self.tau_max: np.ndarray = layer.tau_max
         self._pinv = layer._pinv
         self._thr = np.ascontiguousarray(b0.thruster_params.array())
+        self._fm = ForceMap(self.tau_max, self._pinv, self._thr)
         self._out = np.zeros((self.num_envs, 4), dtype=np.float32)
         self.single_action_space = layer.action_space
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -125,8 +147,7 @@ class VectorForceActions(VectorActionWrapper):
         return a
 
     def actions(self, actions: Any) -> np.ndarray:
-        force_batch(self._checked(actions), self.tau_max, self._pinv, self._thr,
-                    self._vec.states, self._out)  # fmt: skip
+        force_batch(self._checked(actions), self._fm, self._vec.states, self._out)
         return self._out
 
 
@@ -156,7 +177,7 @@ class VectorResidualActions(VectorForceActions):
 
     def actions(self, actions: Any) -> np.ndarray:
         vec = self._vec
-        residual_batch(self._checked(actions), self.tau_max, self._pinv, self._thr,
-                       self.law.record, vec.states, vec.references, vec.step_counts, vec.dt,
-                       self._t_last, self.z, self._out)  # fmt: skip
+        rows = LawRows(vec.states, vec.references, vec.step_counts, float(vec.dt), self._t_last,
+                       self.z)  # fmt: skip
+        residual_batch(self._checked(actions), self._fm, self.law.record, rows, self._out)
         return self._out
