@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import signal
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +19,8 @@ import pytest
 
 import asv_gym
 from asv_gym.env import ASVFerryEnv
+from asv_gym.obstacles import Circle
+from asv_gym.scenario import Scenario
 from train.errors import RL_MODULES
 
 matplotlib.use("Agg")  # headless: the suite must not need a display
@@ -82,6 +85,21 @@ def env() -> ASVFerryEnv:
     e.reset(seed=0)
     yield e
     e.close()
+
+
+@pytest.fixture
+def obstacle_ahead() -> Callable[[float], Scenario]:
+    """A factory: the paper scenario of ``duration`` s with its obstacle 16 m ahead on the
+    path (d = 3 m at the start), so that a shield acts within seconds."""
+
+    def make(duration: float) -> Scenario:
+        from benchmarks.suite import paper_case
+
+        sc = paper_case(duration).scenario
+        p = sc.path.point(16.0)
+        return sc.replace(obstacles=(Circle(float(p[0]), float(p[1]), sc.obstacles[0].radius),))
+
+    return make
 
 
 @pytest.fixture

@@ -13,20 +13,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-from asv_gym.obstacles import Circle
 from asv_gym.scenario import Scenario
 from asv_gym.state import SURGE
 from benchmarks.agent import BENCHMARK_ENV_ID, DEFAULT_AGENT, agent_unavailable
 from benchmarks.controllers import CONTROLLERS, RandomPolicy, Rig, build_rig
 from benchmarks.metrics import EpisodeMetrics
 from benchmarks.runner import RecordError, record_episode, run_episode
-from benchmarks.suite import paper_case
 from safety_filter.params import ShieldParams
 from safety_filter.repeat import FusedChain
 from safety_filter.shield import Shield
@@ -45,15 +44,6 @@ def _need(agent: Any = DEFAULT_AGENT) -> str:
     if why is not None:
         pytest.skip(why)
     return str(agent)
-
-
-def _obstacle_ahead(duration: float) -> Scenario:
-    """The paper scenario with its obstacle 16 m ahead on the path (d = 3 m at the start),
-    so the shield acts within seconds."""
-    sc = paper_case(duration).scenario
-    p = sc.path.point(16.0)
-    r = sc.obstacles[0].radius
-    return sc.replace(obstacles=(Circle(float(p[0]), float(p[1]), r),))
 
 
 def _same_log(a: StepLog, b: StepLog) -> None:
@@ -108,13 +98,15 @@ def _handbacks(monkeypatch: pytest.MonkeyPatch) -> list[int]:
 @pytest.mark.slow
 @pytest.mark.parametrize("lose_fix", [None, 70])
 def test_fused_ppo_record_is_the_recorders(
-    lose_fix: int | None, monkeypatch: pytest.MonkeyPatch
+    obstacle_ahead: Callable[[float], Scenario],
+    lose_fix: int | None,
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """shield(full+lag)+ppo (the agent as trained) at an obstacle: interventions inside the
     loop's decisions; with ``lose_fix`` a substep handed back to Python that ends the
     episode (a non-finite state: reward 0, the env's termination)."""
     agent = _need()
-    sc = _obstacle_ahead(12.0)
+    sc = obstacle_ahead(12.0)
     spec = CONTROLLERS["shield(full+lag)+ppo"]
     handed = _handbacks(monkeypatch)
     eps = []
@@ -142,9 +134,11 @@ def test_fused_ppo_record_is_the_recorders(
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["ppo", "shield(full)+ppo", "shield(full+lag)+ppo",
                                   "shield(paper)+ppo"])  # fmt: skip
-def test_ppo_rows_metrics_are_the_same_both_ways(name: str) -> None:
+def test_ppo_rows_metrics_are_the_same_both_ways(
+    obstacle_ahead: Callable[[float], Scenario], name: str
+) -> None:
     agent = _need()
-    sc = _obstacle_ahead(15.0)
+    sc = obstacle_ahead(15.0)
     ms = [run_episode(build_rig(CONTROLLERS[name], sc, 0, agent, fused=f), name, 0, True)
           for f in (False, True)]  # fmt: skip
     (m_step, st_step, h_step), (m_fused, st_fused, h_fused) = ms
@@ -156,10 +150,12 @@ def test_ppo_rows_metrics_are_the_same_both_ways(name: str) -> None:
 
 
 @pytest.mark.slow
-def test_detour_agent_runs_fused_with_the_same_metrics() -> None:
+def test_detour_agent_runs_fused_with_the_same_metrics(
+    obstacle_ahead: Callable[[float], Scenario],
+) -> None:
     """The agent trained on the detour reference (``residual_base: detour``)."""
     agent = _need(DETOUR_AGENT)
-    sc = _obstacle_ahead(10.0)
+    sc = obstacle_ahead(10.0)
     spec = CONTROLLERS["shield(full+lag)+ppo"]
     rigs = [build_rig(spec, sc, 0, agent, fused=f) for f in (False, True)]
     assert rigs[1].chain is not None
@@ -182,8 +178,10 @@ def _always_solve_rig(sc: Scenario, fused: bool) -> Rig:
     return Rig(env, policy, 10, shielded=True, chain=chain)
 
 
-def test_substeps_handed_back_are_recorded_as_the_loops(monkeypatch: pytest.MonkeyPatch) -> None:
-    sc = _obstacle_ahead(4.0)
+def test_substeps_handed_back_are_recorded_as_the_loops(
+    obstacle_ahead: Callable[[float], Scenario], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sc = obstacle_ahead(4.0)
     handed = _handbacks(monkeypatch)
     step = record_episode(_always_solve_rig(sc, False), 0)
     assert not handed
@@ -197,10 +195,12 @@ def test_substeps_handed_back_are_recorded_as_the_loops(monkeypatch: pytest.Monk
     _same_metrics(*ms)
 
 
-def test_a_decision_outside_the_fused_loop_is_an_error() -> None:
+def test_a_decision_outside_the_fused_loop_is_an_error(
+    obstacle_ahead: Callable[[float], Scenario],
+) -> None:
     """A decision the fused loop cannot take (here a list action) runs substep by substep,
     unrecorded: the runner says so instead of returning a short record."""
-    rig = _always_solve_rig(_obstacle_ahead(1.0), True)
+    rig = _always_solve_rig(obstacle_ahead(1.0), True)
     inner = rig.policy
 
     class ListActions:
@@ -213,8 +213,8 @@ def test_a_decision_outside_the_fused_loop_is_an_error() -> None:
         record_episode(rig, 0)
 
 
-def test_step_log_rows_and_checks() -> None:
-    env = gym.make(BENCHMARK_ENV_ID, disable_env_checker=True, scenario=_obstacle_ahead(1.0))
+def test_step_log_rows_and_checks(obstacle_ahead: Callable[[float], Scenario]) -> None:
+    env = gym.make(BENCHMARK_ENV_ID, disable_env_checker=True, scenario=obstacle_ahead(1.0))
     env.reset(seed=0)
     base = env.unwrapped
     log = new_step_log(2, 1)
@@ -261,6 +261,7 @@ def test_mean_action_layers_are_sb3s_deterministic_action(activation: str) -> No
 
 
 def test_a_filter_without_the_compiled_core_runs_step_by_step(
+    obstacle_ahead: Callable[[float], Scenario],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """Without the compiled filter (no native DAQP) the loop cannot run the decisions: the
@@ -268,7 +269,7 @@ def test_a_filter_without_the_compiled_core_runs_step_by_step(
     agent = _need()
     from safety_filter.filter import RobustCBFFilter
 
-    sc = _obstacle_ahead(3.0)
+    sc = obstacle_ahead(3.0)
     spec = CONTROLLERS["shield(full)+ppo"]
     m_fused = run_episode(build_rig(spec, sc, 0, agent), spec.name, 0)[0]
     monkeypatch.setattr(RobustCBFFilter, "core", property(lambda self: None))

@@ -4,26 +4,17 @@ the jobs (results in job order)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from asv_gym.obstacles import Circle
 from asv_gym.scenario import Scenario
 from benchmarks import runner
 from benchmarks.controllers import CONTROLLERS, build_rig
 from benchmarks.runner import EpisodeResult, Job, Recorder, job_cost, run_jobs
-from benchmarks.suite import make_cases, paper_case
-
-
-def _obstacle_ahead(duration: float) -> Scenario:
-    """The paper scenario with its obstacle 16 m ahead on the path (d = 3 m at the start),
-    so the shield acts within seconds."""
-    sc = paper_case(duration).scenario
-    p = sc.path.point(16.0)
-    r = sc.obstacles[0].radius
-    return sc.replace(obstacles=(Circle(float(p[0]), float(p[1]), r),))
+from benchmarks.suite import make_cases
 
 
 def _record(name: str, scenario: Scenario, full_reports: bool) -> Recorder:
@@ -43,8 +34,10 @@ def _record(name: str, scenario: Scenario, full_reports: bool) -> Recorder:
 
 
 @pytest.mark.parametrize("name", ["shield(full)+clf-qp", "shield(paper)+random"])
-def test_short_shield_reports_record_the_same_episode(name: str) -> None:
-    sc = _obstacle_ahead(12.0)
+def test_short_shield_reports_record_the_same_episode(
+    obstacle_ahead: Callable[[float], Scenario], name: str
+) -> None:
+    sc = obstacle_ahead(12.0)
     full, short = _record(name, sc, True), _record(name, sc, False)
     assert short.n == full.n == 1201
     for key in ("t", "state", "eta_d", "dist", "cost", "reward"):
