@@ -80,6 +80,12 @@ def test_mismatched_plant_runs_under_a_set_a_shield(degrade: str) -> None:
     assert inv.unwrapped.vessel == plant_vessel(degrade)
     np.testing.assert_array_equal(inv.filter.M, SET_A.M)
     assert inv.filter.far.size > 0  # the Set A far-field table: the shield believes Set A
+    # the refine barrier's CBF-QP (the first candidate of every decision) is there, as in
+    # the exact setting, and it models Set A too
+    exact = make_shield("invariant", "none")
+    exact.reset(options=START)
+    assert exact._qp is not None and inv._qp is not None
+    assert inv._qp.model.vessel == SET_A
 
 
 def _run(env, n: int) -> list[np.ndarray]:

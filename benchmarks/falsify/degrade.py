@@ -40,7 +40,6 @@ from asv_gym.state import ETA_NU, PSI
 from benchmarks.falsify.errors import FalsifyError
 from benchmarks.falsify.space import StartBox
 from safety_filter import Shield
-from safety_filter.invariant.filter import InvariantFilter
 from safety_filter.invariant.wrapper import InvariantShield
 
 __all__ = [
@@ -207,7 +206,5 @@ class ModelInvariantShield(InvariantShield):
         self.model_vessel = model
         super().__init__(env, params)
 
-    def _build(self) -> InvariantFilter:
-        u = self.env.unwrapped
-        return InvariantFilter(self.model_vessel, u.thruster_params, u.obstacles, self.params,
-                               u.dt)  # fmt: skip
+    def _model(self) -> SimpleNamespace:
+        return _modelled(self.env.unwrapped, self.model_vessel)

@@ -51,8 +51,14 @@ class InvariantShield(gym.Wrapper):
         self.filter: InvariantFilter | None = None
         self._qp: RobustCBFFilter | None = None
 
+    def _model(self) -> Any:
+        """What the shield models: the env's vessel, thrusters, obstacles and ``dt`` (a
+        subclass may model another vessel than the plant's)."""
+        return self.env.unwrapped
+
     def _build(self) -> InvariantFilter:
-        u = self.env.unwrapped
+        """The filter and the ``refine`` barrier's QP, both on :meth:`_model`."""
+        u = self._model()
         self._qp = refine_qp(u, self.params)
         return InvariantFilter(u.vessel, u.thruster_params, u.obstacles, self.params, u.dt)
 
