@@ -4,26 +4,62 @@ Each sample: Delta_u from :class:`safety_filter.unified_qp.UnifiedQP` at u0 = th
 thruster state (equal to the previous command while commands respect the rates), the
 command u = u0 + Delta_u (azimuths wrapped), then the integral states z_i (43) advance by
 T y_i (forward Euler). As in the paper there is no anti-windup by default;
-``CLFParams(integrate_below=(e_p, e_psi))`` enables conditional integration.
+``CLFParams(integrate_below=(e_p, e_psi))`` enables conditional integration. The command
+and the integration are one compiled function, :func:`advance_command` (of an
+:class:`IntegralLaw`), which the Python sample and the compiled closed loop
+(:mod:`baselines.closed_loop`) both call.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from asv_gym.params import ThrusterParams, VesselParams
-from asv_gym.state import MU1, MU2
+from asv_gym.state import ALPHA, MU1, MU2
 from baselines.plant_policy import PlantPolicy
 from safety_filter.params import CBFParams, CLFParams, QPWeights, RobustParams
 from safety_filter.robust import RobustTerm
 from safety_filter.solvers import DEFAULT_SOLVER, QPBackend
 from safety_filter.unified_qp import UnifiedQP
 
-__all__ = ["CLFCBFQP", "NonRobustCLFCBFQP"]
+__all__ = ["CLFCBFQP", "IntegralLaw", "NonRobustCLFCBFQP", "advance_command"]
 
 _TWO_PI = 2.0 * math.pi
+
+
+class IntegralLaw(NamedTuple):
+    """The integral states' update (43) of one sample: the period and the conditional
+    integration (``CLFParams.integrate_below``; off: always integrate)."""
+
+    T: float  # control period (s)
+    conditional: bool  # integrate only while the errors are below e_p and e_psi
+    e_p: float  # |(y_1, y_2)| bound of the position integral (m)
+    e_psi: float  # |y_3| bound of the heading integral (rad)
+
+
+@njit(cache=True)
+def advance_command(
+    law: IntegralLaw, s: np.ndarray, du: np.ndarray, y: np.ndarray, z: np.ndarray,
+    cmd: np.ndarray,
+) -> None:  # fmt: skip
+    """The command u = u0 + Delta_u of the sample into ``cmd`` (4,) (mu1 N, mu2 N, alpha1
+    rad, alpha2 rad; u0 the thruster state of s, the azimuths wrapped to (-pi, pi]), then the
+    integral states z (3,) advanced in place by T y (z_dot = y, (43); forward Euler), y the
+    sample's configuration error (41) (m, m, rad)."""
+    cmd[0] = s[MU1] + du[0]
+    cmd[1] = s[MU2] + du[1]
+    for i in range(2):
+        a = s[ALPHA.start + i] + du[2 + i]
+        cmd[2 + i] = a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
+    if not law.conditional or math.hypot(y[0], y[1]) <= law.e_p:
+        z[0] += law.T * y[0]  # z_dot = y (43)
+        z[1] += law.T * y[1]
+    if not law.conditional or abs(y[2]) <= law.e_psi:
+        z[2] += law.T * y[2]
 
 
 class CLFCBFQP(PlantPolicy):
@@ -55,28 +91,22 @@ class CLFCBFQP(PlantPolicy):
             robust=robust, weights=weights, solver=solver, use_barrier=self.use_barrier,
         )  # fmt: skip
         aw = self.qp.clf_params.integrate_below
-        self._aw_p, self._aw_psi = (None, None) if aw is None else (float(aw[0]), float(aw[1]))
+        self.law = IntegralLaw(float(self.T), aw is not None, *(
+            (0.0, 0.0) if aw is None else (float(aw[0]), float(aw[1]))))  # fmt: skip
         self.z = np.zeros(3)  # integral states (z_1 m s, z_1 m s, z_2 rad s) of (43)
-        self._cmd = np.zeros(4)
 
     def _reset(self) -> None:
         self.z[:] = 0.0
         self.qp.set_obstacles(self.obstacles)
 
     def _command(self, s: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
-        du = self.qp.step(s, eta_d, self.z)
+        return self.finish_command(s, self.qp.step(s, eta_d, self.z))
+
+    def finish_command(self, s: np.ndarray, du: np.ndarray) -> np.ndarray:
+        """The command (4,) of the sample at s whose QP gave Delta_u ``du``; the integral
+        states advanced (:func:`advance_command`)."""
         cmd = np.empty(4)
-        cmd[0] = s[MU1] + du[0]
-        cmd[1] = s[MU2] + du[1]
-        for i in (2, 3):
-            a = s[6 + i] + du[i]
-            cmd[i] = a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
-        y = self.qp.y
-        if self._aw_p is None or math.hypot(y[0], y[1]) <= self._aw_p:
-            self.z[0] += self.T * y[0]  # z_dot = y (43)
-            self.z[1] += self.T * y[1]
-        if self._aw_psi is None or abs(y[2]) <= self._aw_psi:
-            self.z[2] += self.T * y[2]
+        advance_command(self.law, s, du, self.qp.y, self.z, cmd)
         return cmd
 
     @property

@@ -41,6 +41,7 @@ from safety_filter.named import barrier_config
 from safety_filter.shield import Shield
 
 if TYPE_CHECKING:
+    from baselines.closed_loop import ClosedLoop
     from safety_filter.repeat import FusedChain
 
 __all__ = [
@@ -207,7 +208,9 @@ class Rig:
     whether ``info["shield"]`` is reported. ``chain``: the fused decision loop declared
     below ``env`` (:class:`safety_filter.repeat.FusedChain`; ``env`` is then the
     :class:`train.wrappers.SafetyInfo` it delegates through, always wrapped in the
-    ``ActionRepeat``, and the loop writes the per-step record), or None."""
+    ``ActionRepeat``, and the loop writes the per-step record), or None. ``loop``: the
+    compiled closed loop of a CLF-(CBF-)QP controller on ``env``
+    (:class:`baselines.closed_loop.ClosedLoop`, which writes the record), or None."""
 
     env: gym.Env
     policy: Any
@@ -216,14 +219,16 @@ class Rig:
     shielded: bool = False
     counters: Callable[[], dict[str, int]] | None = None
     chain: FusedChain | None = None
+    loop: ClosedLoop | None = None
 
 
-def _model_based(spec: ControllerSpec, scenario: Scenario, seed: int) -> Rig:
+def _model_based(spec: ControllerSpec, scenario: Scenario, seed: int, fused: bool) -> Rig:
     from baselines.clf_cbf_qp import CLFCBFQP
     from baselines.clf_qp import CLFQP
     from baselines.dp_allocation import DPAllocation
 
-    env: gym.Env = ASVFerryEnv(scenario=scenario)
+    base = ASVFerryEnv(scenario=scenario)
+    env: gym.Env = base
     if spec.shield == INVARIANT:
         from safety_filter.invariant import InvariantShield
 
@@ -247,13 +252,19 @@ def _model_based(spec: ControllerSpec, scenario: Scenario, seed: int) -> Rig:
         raise ValueError(f"{spec.name!r} is not a model-based controller")
     qp = getattr(pol, "qp", None)
     counters = getattr(type(pol), "counters", None)
+    loop = None
+    if fused and isinstance(pol, CLFCBFQP) and spec.shield != INVARIANT:
+        from baselines.closed_loop import ClosedLoop
+
+        loop = ClosedLoop(pol, base, env if spec.shield else None)
     return Rig(
         env,
         pol,
         1,
-        qp,
+        None if loop is not None else qp,
         spec.shield is not None,
         (lambda: pol.counters) if counters is not None else None,
+        loop=loop,
     )
 
 
@@ -266,14 +277,16 @@ def build_rig(
 ) -> Rig:
     """The closed loop of ``spec`` on ``scenario``; ``seed`` seeds the random policy;
     ``agent`` is the PPO agent's path (PPO rows only), run in the fused decision loop
-    unless ``fused`` is False (:func:`benchmarks.agent.ppo_rig`; the same episode)."""
+    unless ``fused`` is False (:func:`benchmarks.agent.ppo_rig`; the same episode); a
+    CLF-(CBF-)QP controller (without the invariant shield) likewise runs in its compiled
+    closed loop (:class:`baselines.closed_loop.ClosedLoop`) unless ``fused`` is False."""
     if spec.needs_agent:
         from benchmarks.agent import ppo_rig
 
         if agent is None:
             raise ValueError(f"{spec.name!r} needs an agent path")
         return ppo_rig(agent, scenario, spec.shield, fused)
-    return _model_based(spec, scenario, seed)
+    return _model_based(spec, scenario, seed, fused)
 
 
 def names_needing_agent(specs: Sequence[ControllerSpec]) -> list[str]:

@@ -4,7 +4,9 @@ Every episode records each 0.01 s physics step (:class:`safety_filter.step_log.S
 plant state, reference, obstacle distances, cost, reward and the step's QP solve time), even
 for an agent that decides every k steps. A closed loop with a fused decision loop (the PPO
 rows, :attr:`benchmarks.controllers.Rig.chain`) runs ``ActionRepeat(k)(rig.env)`` and the
-loop writes the record (:mod:`safety_filter.repeat`); any other runs the stack
+loop writes the record (:mod:`safety_filter.repeat`); a CLF-(CBF-)QP controller's compiled
+closed loop (:attr:`benchmarks.controllers.Rig.loop`, :mod:`baselines.closed_loop`) runs
+the episode and writes the record; any other runs the stack
 ``[ActionRepeat(k)](Recorder(rig.env))``, the :class:`Recorder` below the decision-rate
 wrapper. The record, and so every metric, is the same either way. Episodes are independent
 jobs (controller x case) run on a :class:`benchmarks.backend.Backend` (local processes or
@@ -228,6 +230,29 @@ def _record_fused(rig: Rig, seed: int | None) -> EpisodeRecord:
     return EpisodeRecord(log, chain.counters(), str(info.get("termination")), wall, env)
 
 
+def _record_closed(rig: Rig, seed: int | None) -> EpisodeRecord:
+    """One episode in the controller's compiled closed loop, which writes the record."""
+    loop = rig.loop
+    if rig.qp is not None or rig.repeat != 1:
+        raise ValueError("a closed-loop rig decides every step and records its QP: give "
+                         "qp=None, repeat=1")  # fmt: skip
+    _, _ = rig.env.reset(seed=seed)
+    base = rig.env.unwrapped
+    log = _new_log(base)
+    log_reset(log, base.core, base.t)
+    t0 = time.perf_counter()
+    info = loop.run_episode(log)
+    wall = time.perf_counter() - t0
+    rows = int(log.n[0])
+    if rows != base.step_count + 1:
+        raise RecordError(
+            f"the closed loop's record has {rows} rows for {base.step_count} physics steps "
+            f"and the reset (of {log.t.shape[0]} rows)"
+        )
+    return EpisodeRecord(log, loop.chain.counters(), str(info.get("termination")), wall,
+                         rig.env)  # fmt: skip
+
+
 def _record_stepwise(rig: Rig, seed: int | None) -> EpisodeRecord:
     """One episode with the :class:`Recorder` below the decision-rate wrapper."""
     rec = Recorder(rig.env, full_reports=False)
@@ -245,9 +270,14 @@ def _record_stepwise(rig: Rig, seed: int | None) -> EpisodeRecord:
 
 def record_episode(rig: Rig, seed: int | None = None) -> EpisodeRecord:
     """One episode of ``rig`` and its per-physics-step record: written by the fused loop
-    when the rig declares one (:attr:`~benchmarks.controllers.Rig.chain`), else by a
-    :class:`Recorder` (see the module docstring)."""
-    return _record_fused(rig, seed) if rig.chain is not None else _record_stepwise(rig, seed)
+    when the rig declares one (:attr:`~benchmarks.controllers.Rig.chain`), by the compiled
+    closed loop (:attr:`~benchmarks.controllers.Rig.loop`), else by a :class:`Recorder`
+    (see the module docstring)."""
+    if rig.chain is not None:
+        return _record_fused(rig, seed)
+    if rig.loop is not None:
+        return _record_closed(rig, seed)
+    return _record_stepwise(rig, seed)
 
 
 def run_episode(

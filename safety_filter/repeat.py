@@ -84,8 +84,10 @@ __all__ = [
     "RunResult",
     "new_tally",
     "plain_decision",
+    "plain_substep",
     "shield_decision",
     "shield_decision_logged",
+    "shield_substep",
 ]
 
 # tally: the running sums the kernels update in place (float64)
@@ -180,6 +182,26 @@ def _tick(clock: np.ndarray) -> bool:
     return clock[C_STEP] >= clock[C_N_STEPS] or clock[C_ELAPSED] >= clock[C_MAX_STEPS]
 
 
+@njit(cache=True, inline="always")
+def plain_substep(
+    a_in: np.ndarray, env: EnvCore, clock: np.ndarray, tally: np.ndarray, log: StepLog | None,
+    qp: float,
+) -> tuple[int, int, bool]:  # fmt: skip
+    """One env step with the action a_in, its sums and its row of ``log`` (recorded with the
+    solve time ``qp``, s): the body of :func:`plain_decision`, and of any compiled loop that
+    steps the env without a shield. Returns (stop, termination code, end): STOP_ACTION
+    (nothing changed) or STOP_DONE, and whether the step terminated or truncated."""
+    tc = advance(env, a_in)
+    if tc < 0:
+        return STOP_ACTION, tc, False
+    trunc = _tick(clock)
+    aux = env.buf.aux
+    _account(aux, tc, aux, False, False, 0.0, tally)
+    if log is not None:
+        log_step(log, env, clock[C_STEP] * env.cfg.dt, _reward(aux, tc), qp)
+    return STOP_DONE, tc, tc > 0 or trunc
+
+
 @njit(cache=True)
 def plain_decision(
     n: int, a_in: np.ndarray, env: EnvCore, clock: np.ndarray, tally: np.ndarray,
@@ -193,16 +215,11 @@ def plain_decision(
     tc = 0
     i = 0
     while i < n:
-        tc = advance(env, a_in)
-        if tc < 0:
-            return i, STOP_ACTION, tc
-        trunc = _tick(clock)
-        aux = env.buf.aux
-        _account(aux, tc, aux, False, False, 0.0, tally)
-        if log is not None:
-            log_step(log, env, clock[C_STEP] * env.cfg.dt, _reward(aux, tc), 0.0)
+        stop, tc, end = plain_substep(a_in, env, clock, tally, log, 0.0)
+        if stop != STOP_DONE:
+            return i, stop, tc
         i += 1
-        if tc > 0 or trunc:
+        if end:
             break
     return i, STOP_DONE, tc
 
@@ -226,6 +243,49 @@ def shield_decision(
     return shield_decision_logged(n, a_in, filt, env, io, (clock, tally, lam), None)
 
 
+@njit(cache=True, inline="always")
+def shield_substep(
+    a_in: np.ndarray, filt: FilterCore, env: EnvCore, io: tuple, sums: tuple,
+    log: StepLog | None, qp: float,
+) -> tuple[int, int, int, float, bool]:  # fmt: skip
+    """One shielded env step with the action a_in (``io``, ``sums`` as for
+    :func:`shield_decision_logged`), its sums and its row of ``log``, recorded with the solve
+    time ``qp`` (s) plus the kernel's when it intervened: the body of
+    :func:`shield_decision_logged`, and of any compiled loop that steps the env under the
+    shield. Returns (stop, termination code, shield_step's code, penalty, end): STOP_SHIELD
+    (before the env step: Python finishes it), STOP_ACTION or STOP_DONE, and whether the
+    step terminated or truncated."""
+    clock, tally, lam = sums
+    a, cmd, act = io
+    code = shield_step(filt, a_in, env.buf.s, a, cmd, act)
+    pen = 0.0
+    if code == CODE_INACTIVE:
+        src = a
+        intervened = False
+    elif filt.dec[INTERVENED] > 0.0 and (
+        code == CODE_INTERVENED or code == CODE_FALLBACK_APPLIED or code == CODE_FAILED_APPLIED
+    ):
+        src = act
+        intervened = True
+        if lam > 0.0:
+            pen = lam * _gap(act, a)
+    else:
+        return STOP_SHIELD, 0, code, pen, False
+    tc = advance(env, src)
+    if tc < 0:  # cannot happen: a and act are finite
+        return STOP_ACTION, tc, code, pen, False
+    trunc = _tick(clock)
+    n_obs = filt.obs.shape[0]
+    h = buffer_views(filt.w, 4, n_obs, n_obs).h
+    aux = env.buf.aux
+    _account(aux, tc, h, True, intervened, pen, tally)
+    if log is not None:
+        if intervened:
+            qp = qp + filt.dec[SOLVE_TIME]
+        log_step(log, env, clock[C_STEP] * env.cfg.dt, _reward(aux, tc), qp)
+    return STOP_DONE, tc, code, pen, tc > 0 or trunc
+
+
 @njit(cache=True)
 def shield_decision_logged(
     n: int, a_in: np.ndarray, filt: FilterCore, env: EnvCore, io: tuple, sums: tuple,
@@ -235,42 +295,19 @@ def shield_decision_logged(
     to ``log`` (:mod:`safety_filter.step_log`) with the kernel's solve time when it
     intervened, else 0 (as :class:`~safety_filter.shield.Shield` reports it). With ``log``
     None the writes are compiled out (numba prunes the branch on a None argument)."""
-    clock, tally, lam = sums
-    a, cmd, act = io
     tc = 0
     i = 0
     code = CODE_INACTIVE
     pen = 0.0
-    s = env.buf.s
-    h = filt.w[0:0]
     while i < n:
-        code = shield_step(filt, a_in, s, a, cmd, act)
-        pen = 0.0
-        if code == CODE_INACTIVE:
-            src = a
-            intervened = False
-        elif filt.dec[INTERVENED] > 0.0 and (
-            code == CODE_INTERVENED or code == CODE_FALLBACK_APPLIED or code == CODE_FAILED_APPLIED
-        ):
-            src = act
-            intervened = True
-            if lam > 0.0:
-                pen = lam * _gap(act, a)
-        else:
-            return i, STOP_SHIELD, tc, code, pen
-        tc = advance(env, src)
-        if tc < 0:  # cannot happen: a and act are finite
-            return i, STOP_ACTION, tc, code, pen
-        trunc = _tick(clock)
-        n_obs = filt.obs.shape[0]
-        h = buffer_views(filt.w, 4, n_obs, n_obs).h
-        aux = env.buf.aux
-        _account(aux, tc, h, True, intervened, pen, tally)
-        if log is not None:
-            qp = filt.dec[SOLVE_TIME] if intervened else 0.0
-            log_step(log, env, clock[C_STEP] * env.cfg.dt, _reward(aux, tc), qp)
+        stop, tc_i, code, pen, end = shield_substep(a_in, filt, env, io, sums, log, 0.0)
+        if stop == STOP_SHIELD:
+            return i, stop, tc, code, pen
+        tc = tc_i
+        if stop != STOP_DONE:
+            return i, stop, tc, code, pen
         i += 1
-        if tc > 0 or trunc:
+        if end:
             break
     return i, STOP_DONE, tc, code, pen
 
@@ -394,9 +431,7 @@ class FusedChain:
         :meth:`last_info` gives the last substep's result.
         """
         base = self.base
-        clock = self._clock
-        clock[C_STEP], clock[C_N_STEPS] = base.step_count, base.episode_steps
-        clock[C_ELAPSED] = 0
+        clock = self.start_clock()
         sh = self.shield
         log = self._log
         if sh is None:
@@ -407,9 +442,7 @@ class FusedChain:
             code, pen = CODE_INACTIVE, 0.0
         else:
             f = sh.filter
-            a, cmd = np.empty(4), np.empty(4)  # fresh: reported with the last substep
-            self._a, self._cmd = a, cmd
-            io = (a, cmd, self._act)
+            io = self.shield_io()
             if log is None:
                 k, stop, tc, code, pen = shield_decision(
                     n, src, f.core, base.core, io, clock, tally, lam
@@ -418,15 +451,38 @@ class FusedChain:
                 k, stop, tc, code, pen = shield_decision_logged(
                     n, src, f.core, base.core, io, (clock, tally, lam), log
                 )
-            if k:
-                # the state of the last substep run (its counters are booked)
-                if stop == STOP_DONE and code != CODE_INACTIVE:
-                    self._applied = f.note(base.s, cmd, code)
-                else:
-                    f.note(base.s, cmd, CODE_INACTIVE)
+        return self.sync(RunResult(k, stop, tc, False, code, pen))
+
+    def start_clock(self) -> np.ndarray:
+        """The clock a compiled run reads (see C_STEP), set to the env's step count and
+        episode length, with no second limit (the env's own only)."""
+        clock, base = self._clock, self.base
+        clock[C_STEP], clock[C_N_STEPS] = base.step_count, base.episode_steps
+        clock[C_ELAPSED] = 0
+        return clock
+
+    def shield_io(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``io`` = (a, cmd, act) for a shielded compiled run: fresh nominal action and
+        command arrays (reported with its last substep) and the mapped-back action scratch."""
+        self._a, self._cmd = np.empty(4), np.empty(4)
+        return self._a, self._cmd, self._act
+
+    def sync(self, out: RunResult) -> RunResult:
+        """Sync the Python state after a compiled run of ``out.substeps`` substeps over
+        :meth:`start_clock` and :meth:`shield_io` (the filter's last decision, the env's
+        step count); ``out`` with its ``truncated`` field set from the clock."""
+        k, base, sh = out.substeps, self.base, self.shield
+        if k and sh is not None:
+            # the state of the last substep run (its counters are booked)
+            f = sh.filter
+            if out.stop == STOP_DONE and out.code != CODE_INACTIVE:
+                self._applied = f.note(base.s, self._cmd, out.code)
+            else:
+                f.note(base.s, self._cmd, CODE_INACTIVE)
         if k:
             base.count_steps(k)
-        return RunResult(k, stop, tc, bool(clock[C_STEP] >= clock[C_N_STEPS]), code, pen)
+        clock = self._clock
+        return out._replace(truncated=bool(clock[C_STEP] >= clock[C_N_STEPS]))
 
     def finish_shield(self, action: Any, out: RunResult) -> tuple:
         """Finish the substep the shielded loop stopped at (STOP_SHIELD) as Shield.substep.

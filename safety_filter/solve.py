@@ -69,6 +69,8 @@ __all__ = [
     "shield_step",
     "solve_arrays",
     "solve_qp",
+    "unified_applied",
+    "unified_book",
     "unified_build",
     "unified_constants",
     "unified_finish",
@@ -438,3 +440,23 @@ def unified_step(core: FilterCore, s: np.ndarray, eta_d: np.ndarray, z: np.ndarr
 def unified_finish(core: FilterCore):
     """The solve half of :func:`unified_step` after Python added the robust margins."""
     return _solve_built(core.w, 6, 2, core.obs.shape[0], core.mem)
+
+
+@njit(cache=True, inline="always")
+def unified_applied(code: int) -> bool:
+    """Whether :func:`unified_step`'s code leaves nothing to Python: the change it applied
+    (solved and clipped, or the kernel's fallback or hold) is in ``du``."""
+    return code == CODE_SOLVED or code == CODE_FALLBACK_APPLIED or code == CODE_FAILED_APPLIED
+
+
+@njit(cache=True)
+def unified_book(core: FilterCore, code: int, flag: int) -> None:
+    """Book one sample of the unified QP (code CODE_SOLVED ... CODE_FAILED_APPLIED, DAQP's
+    exitflag) in the core's counters by :func:`book`'s rules: a step; without a solution a
+    fallback when there are barrier rows, and infeasible (a row unmet in the box, or
+    exitflag -1) or a solver failure. The controller has no nominal command to keep, so no
+    sample intervenes."""
+    dec = core.dec
+    dec[SAFE] = 1.0
+    dec[FLAG] = flag
+    book(core.counts, dec, code, core.obs.shape[0])

@@ -12,7 +12,16 @@ import numpy as np
 from asv_gym.params import ThrusterParams, VesselParams
 from safety_filter._config import check_T, obstacle_rows, resolve_robust
 from safety_filter.clf import IntegralCLF
-from safety_filter.core import COUNTERS, DEC_SIZE, FilterCore, new_filter_core
+from safety_filter.core import (
+    COUNTERS,
+    DEC_SIZE,
+    FAILED,
+    FALLBACKS,
+    INFEASIBLE,
+    STEPS,
+    FilterCore,
+    new_filter_core,
+)
 from safety_filter.design_model import DesignModel
 from safety_filter.errors import ParameterError
 from safety_filter.params import CBFParams, CLFParams, QPWeights, RobustParams
@@ -28,12 +37,14 @@ from safety_filter.qp_arrays import AUX_Y
 from safety_filter.robust import RobustTerm, kernel_term
 from safety_filter.solution import STATUS_FALLBACK, QPSolution
 from safety_filter.solve import (
+    CODE_FAILED,
     CODE_FAILED_APPLIED,
     CODE_FALLBACK,
     CODE_FALLBACK_APPLIED,
     CODE_SOLVED,
     fallback_change,
     solve_arrays,
+    unified_book,
     unified_build,
     unified_constants,
     unified_finish,
@@ -94,11 +105,18 @@ class UnifiedQP(RebindsOnUnpickle):
         self._wts = np.array(
             [self.weights.H1, self.weights.Omega_mu, self.weights.Omega_alpha, self.weights.W]
         )
-        self.n_steps = 0
-        self.n_fallback = 0  # samples where the fallback was applied
-        self.n_infeasible = 0  # samples whose barrier rows were infeasible in the box
-        self.n_failed = 0  # samples where the solver failed otherwise
+        # samples, fallbacks, infeasible samples, solver failures (safety_filter.core's
+        # COUNTERS layout; booked by safety_filter.solve.unified_book alone)
+        self.counts = np.zeros(len(COUNTERS), dtype=np.int64)
         self.set_obstacles(obstacles)
+
+    n_steps = property(lambda self: int(self.counts[STEPS]), doc="samples so far")
+    n_fallback = property(lambda self: int(self.counts[FALLBACKS]),
+                          doc="samples where the fallback was applied")  # fmt: skip
+    n_infeasible = property(lambda self: int(self.counts[INFEASIBLE]),
+                            doc="samples whose barrier rows were infeasible in the box")  # fmt: skip
+    n_failed = property(lambda self: int(self.counts[FAILED]),
+                        doc="samples where the solver failed otherwise")  # fmt: skip
 
     def set_obstacles(self, obstacles: object) -> None:
         """Replace the obstacle rows (x m, y m, r_obs m) (ignored without barrier)."""
@@ -141,12 +159,24 @@ class UnifiedQP(RebindsOnUnpickle):
         self._core = self._new_core(self._mem)
 
     def _new_core(self, mem: np.ndarray) -> FilterCore:
-        """The records of the compiled steps over this controller's buffers (counters and
-        decision unused: the controller keeps its own)."""
+        """The records of the compiled steps over this controller's buffers and its counters
+        (:attr:`counts`, booked by :func:`~safety_filter.solve.unified_book`)."""
         b = self.buf
         return new_filter_core(self._cst, self.obstacles, self._estimates, self._full, b.work,
-                               b.binding, mem, np.zeros(len(COUNTERS), dtype=np.int64),
-                               np.zeros(DEC_SIZE), self._term)  # fmt: skip
+                               b.binding, mem, self.counts, np.zeros(DEC_SIZE),
+                               self._term)  # fmt: skip
+
+    @property
+    def core(self) -> FilterCore | None:
+        """The records of the compiled sample (:func:`~safety_filter.solve.unified_step`),
+        or None when the sample is solved from Python (another backend, no native DAQP)."""
+        return self._core
+
+    @property
+    def python_margins(self) -> bool:
+        """Whether the robust margins are added in Python between build and solve (then a
+        sample is not one compiled call)."""
+        return bool(self._python_margin and self.buf.n_obs)
 
     @property
     def y(self) -> np.ndarray:
@@ -165,7 +195,18 @@ class UnifiedQP(RebindsOnUnpickle):
             code, flag, dt, viol = unified_finish(core)
         else:
             code, flag, dt, viol = unified_step(core, s, eta_d, z, False)
-        self.n_steps += 1
+        return self.finish_step(code, flag, dt, viol)
+
+    def finish_step(
+        self, code: int, flag: int, dt: float, viol: float, booked: bool = False
+    ) -> np.ndarray:
+        """The rest of :meth:`step` after the compiled sample returned (code, exitflag,
+        solve time s, violation): book it (unless ``booked``: a compiled loop did, by the
+        same rule), the fallback in Python when the kernel left it, and this sample's
+        record (Delta_u, slack, status, ...). Returns Delta_u (4,)."""
+        b = self.buf
+        if not booked:
+            unified_book(self._core, code, flag)
         if code == CODE_SOLVED:
             du = b.du.copy()
             self.Delta_u, self.slack = du, b.rest.copy()
@@ -188,10 +229,17 @@ class UnifiedQP(RebindsOnUnpickle):
         unified_build(self._build_core, s, eta_d, z)
         if self._python_margin and b.n_obs:
             apply_python_margins(self.robust, s, b, self.obstacles)
-        self.n_steps += 1
         du, rest, status, found, fb, dt, viol = solve_arrays(
             b.Hq, b.f, b.A, b.bu, b.bl, b.feas, N_CLF_ROWS, self.backend
         )
+        # the kernel's code and exitflag of this outcome, booked by the one rule
+        if found:
+            code, flag = CODE_SOLVED, 1
+        elif status == STATUS_FALLBACK:
+            code, flag = CODE_FALLBACK, 0
+        else:
+            code, flag = CODE_FAILED, -1 if status == STATUS_INFEASIBLE else 0
+        unified_book(self._build_core, code, flag)
         self._record(du, rest, status, found, fb, dt, viol)
         return du
 
@@ -202,12 +250,6 @@ class UnifiedQP(RebindsOnUnpickle):
         self.Delta_u, self.slack = du, rest
         self.status, self.found, self.fallback = status, found, fb
         self.solve_time, self.violation = dt, viol
-        self.n_fallback += fb
-        if not found:
-            if status in (STATUS_FALLBACK, STATUS_INFEASIBLE):
-                self.n_infeasible += 1
-            else:
-                self.n_failed += 1
 
     def solution(self) -> QPSolution:
         """The last sample's result as a record (allocates; not for the hot path)."""
