@@ -171,9 +171,7 @@ class ClosedLoop:
     :class:`~safety_filter.errors.ParameterError` naming the part).
     """
 
-    def __init__(
-        self, policy: CLFCBFQP, base: ASVFerryEnv, shield: Shield | None = None
-    ) -> None:
+    def __init__(self, policy: CLFCBFQP, base: ASVFerryEnv, shield: Shield | None = None) -> None:
         if not isinstance(policy, CLFCBFQP):
             raise ParameterError(
                 f"ClosedLoop: policy must be a CLFCBFQP, got {type(policy).__name__}"
@@ -258,7 +256,7 @@ class ClosedLoop:
         pol._t_last = (base.step_count - 1) * base.dt
         if stop != STOP_DONE:  # STOP_ACTION: cannot happen (the action map is finite)
             raise ParameterError(f"ClosedLoop: the env refused the action {ctl.a.tolist()}")
-        obs, _, terminated, _, info = base.step_result(tc)
+        _, _, terminated, _, info = base.step_result(tc)
         return terminated or out.truncated, info
 
     def _python_step(self, log: StepLog | None, action: np.ndarray | None) -> tuple[bool, dict]:

@@ -114,7 +114,7 @@ class UnifiedQP(RebindsOnUnpickle):
     n_fallback = property(lambda self: int(self.counts[FALLBACKS]),
                           doc="samples where the fallback was applied")  # fmt: skip
     n_infeasible = property(lambda self: int(self.counts[INFEASIBLE]),
-                            doc="samples whose barrier rows were infeasible in the box")  # fmt: skip
+                            doc="samples with a barrier row infeasible in the box")  # fmt: skip
     n_failed = property(lambda self: int(self.counts[FAILED]),
                         doc="samples where the solver failed otherwise")  # fmt: skip
 

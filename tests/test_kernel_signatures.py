@@ -1,10 +1,11 @@
 """Compiled kernels take a few named records, never long positional lists.
 
-Scans (``ast``, nothing imported or compiled) every function of ``asv_gym`` and
-``safety_filter`` decorated with numba's ``njit``/``jit`` or ``overload`` (bare, called or
-as ``numba.njit``) and requires at most :data:`MAX_POSITIONAL` positional parameters: a kernel
-that needs more reads a record (a NamedTuple or a structref, as :class:`asv_gym.core.EnvCore`,
-:class:`safety_filter.core.FilterCore` and :class:`asv_gym.vector_kernel.BatchCore` are).
+Scans (``ast``, nothing imported or compiled) every function of ``asv_gym``,
+``safety_filter`` and ``baselines`` decorated with numba's ``njit``/``jit`` or ``overload``
+(bare, called or as ``numba.njit``) and requires at most :data:`MAX_POSITIONAL` positional
+parameters: a kernel that needs more reads a record (a NamedTuple or a structref, as
+:class:`asv_gym.core.EnvCore`, :class:`safety_filter.core.FilterCore` and
+:class:`asv_gym.vector_kernel.BatchCore` are).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("asv_gym", "safety_filter")
+PACKAGES = ("asv_gym", "safety_filter", "baselines")
 MAX_POSITIONAL = 8
 #: decorator names (the last dotted part) that make a function a compiled kernel
 COMPILERS = frozenset({"njit", "jit", "overload"})
