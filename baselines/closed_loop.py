@@ -1,15 +1,17 @@
-"""The closed loop of a CLF-(CBF-)QP controller, many physics steps in one compiled call.
+"""The closed loop of a model-based controller, many physics steps in one compiled call.
 
 A model-based controller decides every physics step; stepped from Python, each step crosses
 :meth:`~baselines.plant_policy.PlantPolicy.predict`, the controller's sample, the action
 map, [the :class:`~safety_filter.shield.Shield`] and the env's ``step``, each around one
 compiled kernel. :class:`ClosedLoop` runs those steps in one numba loop
-(:func:`clf_loop`) that calls, per step, the same compiled functions the Python path calls:
+(:func:`loop_steps`) that calls, per step, the same compiled functions the Python path calls:
 
-- the controller's sample (:func:`clf_sample`): the unified QP (61)
+- the controller's sample (:func:`controller_sample`, by the type of its record): for the
+  CLF-(CBF-)QP (:class:`ClfSample`, :func:`clf_sample`) the unified QP (61)
   (:func:`safety_filter.solve.unified_step`), its booking
   (:func:`safety_filter.solve.unified_book`), the command and the integral states (43)
-  (:func:`baselines.clf_cbf_qp.advance_command`) and the action map
+  (:func:`baselines.clf_cbf_qp.advance_command`); for the DP PID and allocation
+  (:class:`DpSample`) :func:`baselines.dp_allocation.dp_command`; then the action map
   (:func:`asv_gym.actions.command_to_action_into`);
 - the shield's step, if any, and the env's physics step with its row of the record
   (:func:`safety_filter.repeat.shield_substep`, :func:`safety_filter.repeat.plain_substep`:
@@ -38,11 +40,14 @@ import math
 from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from asv_gym.actions import command_to_action, command_to_action_into
 from asv_gym.env import ASVFerryEnv
+from asv_gym.residual import TrackingRecord
 from baselines.clf_cbf_qp import CLFCBFQP, IntegralLaw, advance_command
+from baselines.dp_allocation import DPAllocation, dp_command
 from baselines.plant_policy import PlantPolicy
 from safety_filter.core import FilterCore
 from safety_filter.errors import ParameterError
@@ -66,9 +71,17 @@ from safety_filter.solve import (
 )
 from safety_filter.step_log import StepLog, check_step_log, log_step
 
-__all__ = ["STOP_CONTROLLER", "ClfSample", "ClosedLoop", "clf_loop", "clf_sample"]
+__all__ = [
+    "STOP_CONTROLLER",
+    "ClfSample",
+    "ClosedLoop",
+    "DpSample",
+    "clf_sample",
+    "controller_sample",
+    "loop_steps",
+]
 
-#: stop reason of :func:`clf_loop` beside those of :mod:`safety_filter.repeat`: the
+#: stop reason of :func:`loop_steps` beside those of :mod:`safety_filter.repeat`: the
 #: controller's sample needs Python (before that step's shield and env step)
 STOP_CONTROLLER = 3
 
@@ -86,6 +99,18 @@ class ClfSample(NamedTuple):
     cmd: np.ndarray  # (4,) the sample's command (mu1 N, mu2 N, alpha1 rad, alpha2 rad)
     a: np.ndarray  # (4,) its normalised action (written)
     res: np.ndarray  # (4,) unified_step's code, exitflag, solve time (s), violation (written)
+
+
+class DpSample(NamedTuple):
+    """What the DP PID and allocation's compiled sample reads and writes."""
+
+    law: TrackingRecord  # the PID law's constants (TrackingLaw.record)
+    z: np.ndarray  # (3,) its integral state (m s, m s, rad s), the law's own (written)
+    B_e_pinv: np.ndarray  # (4, 3) the extended-thrust pseudo-inverse
+    thr: np.ndarray  # (9,) ThrusterParams.array()
+    tau: np.ndarray  # (3,) the sample's demanded force (N, N, N m) (written)
+    cmd: np.ndarray  # (4,) the sample's command (mu1 N, mu2 N, alpha1 rad, alpha2 rad)
+    a: np.ndarray  # (4,) its normalised action (written)
 
 
 @njit(cache=True, inline="always")
@@ -121,9 +146,50 @@ def clf_sample(ctl: ClfSample, s: np.ndarray, eta_d: np.ndarray) -> bool:
     return True
 
 
+def controller_sample(ctl: tuple, s: np.ndarray, eta_d: np.ndarray) -> tuple[bool, float]:
+    """One sample of the controller record ``ctl`` at plant state s, reference eta_d: its
+    action into ``ctl.a``; (done, the QP solve time to record, s), done False when Python
+    must finish the sample. Compiled code only: an implementation per record type
+    (``numba.extending.overload``)."""
+    raise NotImplementedError("controller_sample is called from compiled code only")
+
+
+def _is(ty: types.Type, cls: type) -> bool:
+    return isinstance(ty, types.BaseNamedTuple) and ty.instance_class is cls
+
+
+@overload(controller_sample, jit_options={"cache": True})
+def _clf_controller_sample(ctl, s, eta_d):
+    """controller_sample of a :class:`ClfSample`: :func:`clf_sample`, DAQP's solve time."""
+    if _is(ctl, ClfSample):
+
+        def impl(ctl, s, eta_d):
+            return clf_sample(ctl, s, eta_d), ctl.res[R_TIME]
+
+        return impl
+    return None
+
+
+@overload(controller_sample, jit_options={"cache": True})
+def _dp_controller_sample(ctl, s, eta_d):
+    """controller_sample of a :class:`DpSample`: :meth:`DPAllocation.predict`'s arithmetic
+    (no QP: solve time 0); not done at a non-finite s (the controller's StateError)."""
+    if _is(ctl, DpSample):
+
+        def impl(ctl, s, eta_d):
+            if not _finite(s):
+                return False, 0.0
+            dp_command(ctl.law, ctl.z, ctl.B_e_pinv, ctl.thr, s, eta_d, ctl.tau, ctl.cmd)
+            command_to_action_into(ctl.cmd, ctl.thr, ctl.a)
+            return True, 0.0
+
+        return impl
+    return None
+
+
 @njit(cache=True)
-def clf_loop(
-    n: int, ctl: ClfSample, filt: FilterCore | None, env: Any, io: tuple, sums: tuple,
+def loop_steps(
+    n: int, ctl: ClfSample | DpSample, filt: FilterCore | None, env: Any, io: tuple, sums: tuple,
     log: StepLog | None,
 ) -> tuple[int, int, int, int]:  # fmt: skip
     """Up to ``n`` closed-loop physics steps of the controller ``ctl`` [under the shield
@@ -142,9 +208,9 @@ def clf_loop(
     code = CODE_INACTIVE
     i = 0
     while i < n:
-        if not clf_sample(ctl, s, eta_d):
+        done, qp = controller_sample(ctl, s, eta_d)
+        if not done:
             return i, STOP_CONTROLLER, tc, code
-        qp = ctl.res[R_TIME]
         if filt is None:
             stop, tc_i, end = plain_substep(ctl.a, env, clock, tally, log, qp)
         else:
@@ -160,25 +226,38 @@ def clf_loop(
     return i, STOP_DONE, tc, code
 
 
+#: the samples the loop replaces, per controller class: (class, its methods that must not be
+#: overridden)
+_SAMPLES = (
+    (CLFCBFQP, ("_command", "finish_command")),
+    (DPAllocation, ("_command",)),
+)
+
+
 class ClosedLoop:
-    """A CLF-(CBF-)QP controller's closed loop on its env, run by :func:`clf_loop`.
+    """A model-based controller's closed loop on its env, run by :func:`loop_steps`.
 
     ``policy`` is a :class:`~baselines.clf_cbf_qp.CLFCBFQP` (or :class:`~baselines.clf_qp.
-    CLFQP`, ...) that does not override the sample, bound to ``shield`` if given (a
-    :class:`~safety_filter.shield.Shield` directly around ``base``), else to ``base`` (the
-    :class:`~asv_gym.env.ASVFerryEnv`); :attr:`top` is the env it steps. The parts are
-    checked as :class:`~safety_filter.repeat.FusedChain` checks its own (a
+    CLFQP`, ...) or a :class:`~baselines.dp_allocation.DPAllocation` that does not override
+    the sample, bound to ``shield`` if given (a :class:`~safety_filter.shield.Shield`
+    directly around ``base``), else to ``base`` (the :class:`~asv_gym.env.ASVFerryEnv`);
+    :attr:`top` is the env it steps. The parts are checked as
+    :class:`~safety_filter.repeat.FusedChain` checks its own (a
     :class:`~safety_filter.errors.ParameterError` naming the part).
     """
 
-    def __init__(self, policy: CLFCBFQP, base: ASVFerryEnv, shield: Shield | None = None) -> None:
-        if not isinstance(policy, CLFCBFQP):
+    def __init__(
+        self, policy: CLFCBFQP | DPAllocation, base: ASVFerryEnv, shield: Shield | None = None
+    ) -> None:
+        kind = next((k for k in _SAMPLES if isinstance(policy, k[0])), None)
+        if kind is None:
             raise ParameterError(
-                f"ClosedLoop: policy must be a CLFCBFQP, got {type(policy).__name__}"
+                "ClosedLoop: policy must be a CLFCBFQP or a DPAllocation, got "
+                f"{type(policy).__name__}"
             )
-        t = type(policy)
-        if (t._command is not CLFCBFQP._command or t.finish_command is not
-                CLFCBFQP.finish_command or t.predict is not PlantPolicy.predict
+        t, (cls, methods) = type(policy), kind
+        if (any(getattr(t, m) is not getattr(cls, m) for m in methods)
+                or t.predict is not PlantPolicy.predict
                 or t.command is not PlantPolicy.command):  # fmt: skip
             raise ParameterError(
                 f"ClosedLoop: {t.__name__} overrides the sample or predict, which the "
@@ -196,12 +275,28 @@ class ClosedLoop:
                 f"dt = {base.dt!r} s (one sample per physics step)"
             )
         self.policy, self.base, self.shield = policy, base, shield
+        self._clf = isinstance(policy, CLFCBFQP)
         self._tally = new_tally()  # scratch: the loop's sums are not read
 
     def ready(self) -> bool:
         """Whether the compiled loop may run the next steps (else they run in Python)."""
-        qp = self.policy.qp
-        return self.chain.ready() and qp.core is not None and not qp.python_margins
+        if not self.chain.ready():
+            return False
+        qp = self.policy.qp if self._clf else None
+        return qp is None or (qp.core is not None and not qp.python_margins)
+
+    def _record(self) -> ClfSample | DpSample:
+        """The controller's record for a run (over its own state arrays)."""
+        pol = self.policy
+        cmd, a = np.empty(4), np.empty(4)
+        if self._clf:
+            return ClfSample(pol.qp.core, pol.law, pol.z, pol.thr, cmd, a, np.zeros(4))
+        return DpSample(pol.law.record, pol.law.z, pol.B_e_pinv, pol.thr, np.empty(3), cmd, a)
+
+    def _solve_time(self) -> float:
+        """The controller's QP solve time of its last sample (s; 0 without a QP), as the
+        step-by-step runner records it."""
+        return self.policy.qp.solve_time if self._clf else 0.0
 
     def run_episode(self, log: StepLog | None = None) -> dict[str, Any]:
         """Run the episode from the env's reset (just done) to its end, as the step-by-step
@@ -223,37 +318,43 @@ class ClosedLoop:
     def _run(self, log: StepLog | None) -> tuple[bool, dict[str, Any]]:
         """One run of the compiled loop and the Python step it stopped at, if any."""
         base, pol, chain = self.base, self.policy, self.chain
-        qp = pol.qp
-        ctl = ClfSample(qp.core, pol.law, pol.z, pol.thr, np.empty(4), np.empty(4), np.zeros(4))
+        ctl = self._record()
         clock = chain.start_clock()
         sh = self.shield
         sums = (clock, self._tally, 0.0)
         n = base.episode_steps - base.step_count
         if sh is None:
             io = (ctl.a, ctl.a, ctl.a)  # unused
-            k, stop, tc, code = clf_loop(n, ctl, None, base.core, io, sums, log)
+            k, stop, tc, code = loop_steps(n, ctl, None, base.core, io, sums, log)
         else:
             io = chain.shield_io()
-            k, stop, tc, code = clf_loop(n, ctl, sh.filter.core, base.core, io, sums, log)
+            k, stop, tc, code = loop_steps(n, ctl, sh.filter.core, base.core, io, sums, log)
         out = chain.sync(RunResult(k, stop, tc, False, code, 0.0))
-        res = ctl.res
-        sample = (int(res[R_CODE]), int(res[R_FLAG]), float(res[R_TIME]), float(res[R_VIOLATION]))
-        if stop == STOP_CONTROLLER:
-            if k:
-                pol._t_last = (base.step_count - 1) * base.dt  # the last sample run's t
-            if sample[0] == CODE_NON_FINITE_STATE:
+        if k:
+            pol._t_last = (base.step_count - 1) * base.dt  # the last sample run's t
+        if not self._clf:
+            if k or stop == STOP_SHIELD:
+                pol.tau = ctl.tau  # the last sample's force (DPAllocation._command)
+            if stop == STOP_CONTROLLER:  # a non-finite state: predict raises
                 return self._python_step(log, None)
-            pol._t_last = base.t  # this sample's (PlantPolicy.command)
-            s = base.s
-            cmd = pol.finish_command(s, qp.finish_step(*sample))
-            return self._python_step(log, command_to_action(cmd[0:2], cmd[2:4], pol.thr))
-        # the controller's record of its last sample (booked in the loop)
-        qp.finish_step(*sample, booked=True)
+            qp_time = 0.0
+        else:
+            qp = pol.qp
+            res = ctl.res
+            sample = (int(res[R_CODE]), int(res[R_FLAG]), float(res[R_TIME]),
+                      float(res[R_VIOLATION]))  # fmt: skip
+            if stop == STOP_CONTROLLER:
+                if sample[0] == CODE_NON_FINITE_STATE:
+                    return self._python_step(log, None)
+                pol._t_last = base.t  # this sample's (PlantPolicy.command)
+                cmd = pol.finish_command(base.s, qp.finish_step(*sample))
+                return self._python_step(log, command_to_action(cmd[0:2], cmd[2:4], pol.thr))
+            # the controller's record of its last sample (booked in the loop)
+            qp.finish_step(*sample, booked=True)
+            qp_time = sample[2]
         if stop == STOP_SHIELD:
             pol._t_last = base.t
-            res_step = sh.finish_substep(ctl.a, code, *io)
-            return self._logged(log, res_step, sample[2])
-        pol._t_last = (base.step_count - 1) * base.dt
+            return self._logged(log, sh.finish_substep(ctl.a, code, *io), qp_time)
         if stop != STOP_DONE:  # STOP_ACTION: cannot happen (the action map is finite)
             raise ParameterError(f"ClosedLoop: the env refused the action {ctl.a.tolist()}")
         _, _, terminated, _, info = base.step_result(tc)
@@ -265,7 +366,7 @@ class ClosedLoop:
         pol = self.policy
         if action is None:
             action, _ = pol.predict(None, None, None, True)
-        return self._logged(log, self.top.step(action), pol.qp.solve_time)
+        return self._logged(log, self.top.step(action), self._solve_time())
 
     def _logged(self, log: StepLog | None, res: tuple, qp: float) -> tuple[bool, dict]:
         """A step's (obs, reward, terminated, truncated, info) written to ``log`` with the

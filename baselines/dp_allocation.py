@@ -33,7 +33,7 @@ from asv_gym.state import ALPHA1, ALPHA2, MU1, MU2
 from baselines.plant_policy import PlantPolicy
 from safety_filter.errors import ParameterError
 
-__all__ = ["DPAllocation"]
+__all__ = ["DPAllocation", "dp_command"]
 
 
 @njit(cache=True, inline="always")
@@ -57,7 +57,7 @@ def _allocate_limited(tau: np.ndarray, mu0: np.ndarray, alpha0: np.ndarray,
 
 
 @njit(cache=True)
-def _dp_command(law: TrackingRecord, z: np.ndarray, B_e_pinv: np.ndarray, thr: np.ndarray,
+def dp_command(law: TrackingRecord, z: np.ndarray, B_e_pinv: np.ndarray, thr: np.ndarray,
                 s: np.ndarray, eta_d: np.ndarray, tau: np.ndarray, cmd: np.ndarray
                 ) -> None:  # fmt: skip
     """One step of the law (z in place; its force into tau), the allocation and the rate
@@ -111,7 +111,7 @@ class DPAllocation(PlantPolicy):
 
     def _command(self, s: np.ndarray, eta_d: np.ndarray) -> np.ndarray:
         self.tau, cmd = np.empty(3), np.empty(4)
-        _dp_command(self.law.record, self.law.z, self.B_e_pinv, self.thr, s, eta_d, self.tau,
+        dp_command(self.law.record, self.law.z, self.B_e_pinv, self.thr, s, eta_d, self.tau,
                     cmd)  # fmt: skip
         return cmd
 

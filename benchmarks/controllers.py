@@ -253,7 +253,7 @@ def _model_based(spec: ControllerSpec, scenario: Scenario, seed: int, fused: boo
     qp = getattr(pol, "qp", None)
     counters = getattr(type(pol), "counters", None)
     loop = None
-    if fused and isinstance(pol, CLFCBFQP) and spec.shield != INVARIANT:
+    if fused and isinstance(pol, (CLFCBFQP, DPAllocation)) and spec.shield != INVARIANT:
         from baselines.closed_loop import ClosedLoop
 
         loop = ClosedLoop(pol, base, env if spec.shield else None)
@@ -278,7 +278,7 @@ def build_rig(
     """The closed loop of ``spec`` on ``scenario``; ``seed`` seeds the random policy;
     ``agent`` is the PPO agent's path (PPO rows only), run in the fused decision loop
     unless ``fused`` is False (:func:`benchmarks.agent.ppo_rig`; the same episode); a
-    CLF-(CBF-)QP controller (without the invariant shield) likewise runs in its compiled
+    CLF-(CBF-)QP or DP controller (without the invariant shield) likewise runs in its compiled
     closed loop (:class:`baselines.closed_loop.ClosedLoop`) unless ``fused`` is False."""
     if spec.needs_agent:
         from benchmarks.agent import ppo_rig

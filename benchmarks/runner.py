@@ -378,11 +378,11 @@ def run_jobs(
 #: Relative wall time of one physics step of a closed loop (clf-qp alone: 1), by nominal
 #: policy and by shield, measured on the default benchmark; only the order of the jobs
 #: depends on it (:func:`job_cost`), never a result.
-NOMINAL_STEP_COST = {"clf-cbf-qp": 1.1, "clf-qp": 1.0, "dp-allocation": 2.3, "ppo": 1.45,
-                     "random": 0.3}  # fmt: skip
-SHIELD_STEP_COST = {None: 0.0, INVARIANT: 20.0}
+NOMINAL_STEP_COST = {"clf-cbf-qp": 1.4, "clf-qp": 1.0, "dp-allocation": 4.4, "ppo": 3.7,
+                     "random": 2.8}  # fmt: skip
+SHIELD_STEP_COST = {None: 0.0, INVARIANT: 140.0}
 #: The step cost added by a CBF-QP shield (every barrier).
-CBF_SHIELD_STEP_COST = 0.3
+CBF_SHIELD_STEP_COST = 0.7
 
 
 def job_cost(job: Job) -> float:

@@ -18,7 +18,7 @@ from benchmarks.suite import make_cases
 
 
 def _record(name: str, scenario: Scenario, full_reports: bool) -> Recorder:
-    rig = build_rig(CONTROLLERS[name], scenario, 0)
+    rig = build_rig(CONTROLLERS[name], scenario, 0, fused=False)
     rec = Recorder(rig.env, full_reports=full_reports)
     obs, _ = rec.reset(seed=0)
     start: np.ndarray | None = np.ones(1, dtype=bool)
@@ -67,7 +67,7 @@ def test_jobs_run_longest_first_and_return_in_job_order(monkeypatch: pytest.Monk
     costs = [job_cost(j) for j in ran]
     assert costs == sorted(costs, reverse=True) and sorted(map(id, ran)) == sorted(map(id, jobs))
     assert ran[0].controller == "shield(full+lag)+dp-allocation"
-    assert ran[-1].controller == "shield(paper)+random"
+    assert ran[-1].controller == "clf-qp"  # its compiled closed loop
 
 
 def test_mean_action_is_sb3s_deterministic_action(tmp_path: Path) -> None:

@@ -1,13 +1,14 @@
-"""The CLF-(CBF-)QP rows' compiled closed loop records what the step-by-step Recorder records.
+"""The model-based rows' compiled closed loop records what the step-by-step Recorder records.
 
 A model-based rig with a compiled closed loop (:attr:`benchmarks.controllers.Rig.loop`,
 :mod:`baselines.closed_loop`) runs the controller's sample (the unified QP (61), the command
-and the integral states (43)), the shield and the env's step in one numba loop that writes
-the per-physics-step record; the same controller under :class:`benchmarks.runner.Recorder`
-(``fused=False``) is stepped from Python. Both must give the same record bit for bit (time,
-plant state, reference, distances (57), cost, reward; the QP solve time is measured
-wall-clock time, so only the steps with a solve must be the same), the same counters of the
-controller and the shield, the same integral states and the same metrics.
+and the integral states (43); or the DP PID and allocation), the shield and the env's step
+in one numba loop that writes the per-physics-step record; the same controller under
+:class:`benchmarks.runner.Recorder` (``fused=False``) is stepped from Python. Both must give
+the same record bit for bit (time, plant state, reference, distances (57), cost, reward; the
+QP solve time is measured wall-clock time, so only the steps with a solve must be the same),
+the same counters of the controller and the shield, the same integral states and the same
+metrics.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from asv_gym.state import SURGE
 from baselines.clf_cbf_qp import CLFCBFQP
 from baselines.clf_qp import CLFQP
 from baselines.closed_loop import ClosedLoop
+from baselines.dp_allocation import DPAllocation
 from benchmarks.controllers import CONTROLLERS, Rig, build_rig
 from benchmarks.runner import record_episode, run_episode
 from safety_filter.errors import ParameterError, StateError
@@ -35,8 +37,8 @@ from safety_filter.solvers.daqp_backend import DaqpBackend
 from safety_filter.step_log import StepLog
 
 #: the benchmark's rows run in the compiled closed loop
-ROWS = [n for n, s in CONTROLLERS.items() if s.nominal in ("clf-cbf-qp", "clf-qp")
-        and s.shield != "invariant"]  # fmt: skip
+ROWS = [n for n, s in CONTROLLERS.items() if s.nominal in ("clf-cbf-qp", "clf-qp",
+        "dp-allocation") and s.shield != "invariant"]  # fmt: skip
 #: the record's fields compared bit for bit
 EXACT = ("t", "state", "eta_d", "dist", "cost", "reward")
 #: metrics of measured wall-clock time (not comparable between two runs)
@@ -55,23 +57,27 @@ def _same_log(a: StepLog, b: StepLog) -> int:
 
 
 def _qp_record(rig: Rig) -> tuple:
-    """The controller's state after the episode: counters, z, the last sample's record."""
-    q = rig.policy.qp
-    return (rig.policy.counters, rig.policy.z.tolist(), q.Delta_u.tolist(), q.slack.tolist(),
+    """The controller's state after the episode: counters, z, the last sample's record
+    (the CLF-QP's; DPAllocation's last force)."""
+    pol = rig.policy
+    if isinstance(pol, DPAllocation):
+        return pol.z.tolist(), pol.tau.tolist()
+    q = pol.qp
+    return (pol.counters, pol.z.tolist(), q.Delta_u.tolist(), q.slack.tolist(),
             q.status, q.found, q.fallback, q.violation)  # fmt: skip
 
 
 def test_every_clf_row_of_the_benchmark_has_a_closed_loop(
     obstacle_ahead: Callable[[float], Scenario],
 ) -> None:
-    assert len(ROWS) == 9
+    assert len(ROWS) == 11
     sc = obstacle_ahead(2.0)
     for name in ROWS:
         rig = build_rig(CONTROLLERS[name], sc, 0)
         assert rig.loop is not None and rig.qp is None, name
         step = build_rig(CONTROLLERS[name], sc, 0, fused=False)
-        assert step.loop is None and step.qp is step.policy.qp
-    for name in ("dp-allocation", "shield(full)+random", "shield(invariant)+clf-qp"):
+        assert step.loop is None and step.qp is getattr(step.policy, "qp", None)
+    for name in ("shield(full)+random", "shield(invariant)+clf-qp"):
         assert build_rig(CONTROLLERS[name], sc, 0).loop is None, name
 
 
@@ -92,12 +98,13 @@ def test_closed_loop_record_is_the_recorders(
     assert _same_log(step.log, loop.log) == 401
     assert step.counters == loop.counters and step.termination == loop.termination
     assert qps[0] == qps[1]
-    assert qps[1][0]["steps"] == 400
+    assert CONTROLLERS[name].nominal == "dp-allocation" or qps[1][0]["steps"] == 400
     if CONTROLLERS[name].shield is not None:
         assert loop.counters["interventions"] > 0  # the shield acted inside the loop
 
 
-@pytest.mark.parametrize("name", ["clf-cbf-qp/full+aw", "shield(full+lag)+clf-qp"])
+@pytest.mark.parametrize("name", ["clf-cbf-qp/full+aw", "shield(full+lag)+clf-qp",
+                                  "shield(full+lag)+dp-allocation"])  # fmt: skip
 def test_closed_loop_metrics_are_the_stepwise_ones(
     obstacle_ahead: Callable[[float], Scenario], name: str
 ) -> None:
@@ -111,7 +118,7 @@ def test_closed_loop_metrics_are_the_stepwise_ones(
             same = x[k] == y[k] or (isinstance(x[k], float) and math.isnan(x[k])
                                     and math.isnan(y[k]))  # fmt: skip
             assert same, f"{k}: {x[k]!r} (step by step) != {y[k]!r} (closed loop)"
-    assert len(st_step) == len(st_loop) == m_loop.qp_solves > 400  # the steps with a solve
+    assert len(st_step) == len(st_loop) == m_loop.qp_solves > 0  # the steps with a solve
 
 
 def _always_solve_rig(sc: Scenario, fused: bool) -> Rig:
@@ -201,7 +208,7 @@ def test_the_loop_refuses_what_it_cannot_run(obstacle_ahead: Callable[[float], S
         ClosedLoop(CLFQP(ASVFerryEnv(scenario=sc)), base)
     with pytest.raises(ParameterError, match="period T"):
         ClosedLoop(CLFQP(base, T=0.02), base)
-    with pytest.raises(ParameterError, match="must be a CLFCBFQP"):
+    with pytest.raises(ParameterError, match="must be a CLFCBFQP or a DPAllocation"):
         ClosedLoop(object(), base)  # type: ignore[arg-type]
     shield = Shield(base, barrier="full")
     with pytest.raises(ParameterError, match="bound to"):
