@@ -33,7 +33,7 @@ from gymnasium.envs.registration import register, registry
 from asv_gym.scenario import Scenario
 from benchmarks.controllers import Rig
 
-__all__ = ["BENCHMARK_ENV_ID", "DEFAULT_AGENT", "agent_unavailable", "ppo_rig"]
+__all__ = ["BENCHMARK_ENV_ID", "DEFAULT_AGENT", "agent_unavailable", "ppo_rig", "qp_residual_rig"]
 
 #: The agent the PPO rows evaluate: PPO trained under the "full+lag" shield (residual actions).
 DEFAULT_AGENT = Path(__file__).resolve().parent.parent / "agents" / "ppo_residual_full_lag.zip"
@@ -227,6 +227,8 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None, fused: boo
 
     _register()
     model, settings = _actor(str(path)), _agent_settings(str(path))
+    if settings.qp_params is not None:
+        return qp_residual_rig(settings, scenario, shield, model)
     # train.agent.make_agent_env(meta, scenario, **overrides), its settings checked once
     env = make_env(_eval_settings(str(path), shield, bool(fused)), scenario=scenario,
                    training=False)  # fmt: skip
@@ -253,3 +255,29 @@ def ppo_rig(path: str | Path, scenario: Scenario, shield: str | None, fused: boo
     else:
         policy = model
     return Rig(env, policy, settings.action_repeat, None, shield is not None, chain=chain)
+
+
+def qp_residual_rig(settings: Any, scenario: Scenario, shield: str | None, model: Any) -> Rig:
+    """The closed loop of an agent on the QP base (``residual_base: qp``,
+    :class:`train.qp_residual.QPResidual`) with the agent's :class:`train.envs.EnvSettings`
+    ``settings``, its policy ``model`` (SB3's ``predict`` seam; e.g. one that always returns
+    a = 0) and the shield's barrier ``shield`` (None: no shield). The QP runs every physics
+    step below the runner's ``ActionRepeat``, so the decisions are stepped substep by
+    substep under the runner's recorder (no fused loop); its fallbacks and infeasible
+    samples are added to the shield's (``Rig.counters``)."""
+    from train.envs import make_env
+    from train.qp_residual import QPResidual
+    from train.wrappers import SafetyInfo
+
+    _register()
+    params = settings.qp_params
+    env = make_env(settings.replace(
+        robust=shield, action_repeat=1, intervention_penalty=0.0, max_cross_track=None,
+        env_id=BENCHMARK_ENV_ID, actions="thrusters", fused=False,
+    ), scenario=scenario, training=False)  # fmt: skip
+    if isinstance(env, SafetyInfo):  # statistics only (see the module docstring)
+        env = env.env
+    env = QPResidual(env, params)
+    qp = env.qp
+    return Rig(env, model, settings.action_repeat, None, shield is not None,
+               lambda: qp.counters)  # fmt: skip

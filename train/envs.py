@@ -43,6 +43,7 @@ from asv_gym.validate import real_number
 from asv_gym.wrappers import ActionRepeat
 from train.decision import make_safety_env
 from train.errors import ConfigError, show
+from train.qp_residual import QPResidual, QPResidualParams
 from train.wrappers import RewardScale, TrackingBonus
 
 __all__ = [
@@ -52,6 +53,7 @@ __all__ = [
     "episode_setup",
     "make_env",
     "parse_detour",
+    "parse_qp_residual",
     "parse_randomization",
 ]
 
@@ -59,7 +61,7 @@ __all__ = [
 #: Action spaces the trainer offers (EnvSettings.actions).
 ACTION_KINDS = ("thrusters", "force", "residual")
 #: Base tracking laws of residual actions (EnvSettings.residual_base).
-RESIDUAL_BASES = ("pid", "detour")
+RESIDUAL_BASES = ("pid", "detour", "qp")
 
 #: Shield barriers the trainer accepts (:func:`safety_filter.named.barrier_config` names):
 #: the robust term, optionally with the thrust-lag barrier ("+lag").
@@ -167,6 +169,31 @@ def parse_detour(spec: Mapping[str, Any] | None) -> DetourParams:
         raise ConfigError(str(exc)) from None
 
 
+#: Keys of the ``qp_residual`` mapping: the QPResidualParams fields.
+_QP_KEYS = frozenset(QPResidualParams.__dataclass_fields__)
+
+
+def parse_qp_residual(spec: Mapping[str, Any] | None) -> QPResidualParams:
+    """The :class:`~train.qp_residual.QPResidualParams` of the ``qp_residual`` mapping (the
+    YAML form): ``barrier`` (the QP's barrier name), ``offset_max`` ([along, lateral] m),
+    ``detour`` (a ``detour`` mapping of :func:`parse_detour`, or null: the QP tracks p_d) and
+    ``detour_after_stuck`` (s, or null: the detour always). None or an empty mapping is
+    ``QPResidualParams()``: the QP on the path reference, offsets up to 10 m / 20 m."""
+    if spec is None:
+        return QPResidualParams()
+    if not isinstance(spec, Mapping):
+        raise ConfigError(
+            f"qp_residual must be a mapping of QPResidualParams fields or null, got {show(spec)}"
+        )
+    _refuse_unknown_keys(spec, _QP_KEYS, "qp_residual")
+    kw = dict(spec)
+    if kw.get("detour") is not None:
+        kw["detour"] = parse_detour(kw["detour"])
+    if "offset_max" in kw and isinstance(kw["offset_max"], list):
+        kw["offset_max"] = tuple(kw["offset_max"])
+    return QPResidualParams(**kw)
+
+
 @dataclass(frozen=True)
 class EnvSettings:
     """Everything :func:`make_env` needs; the ``env_wrapper`` block of the hyperparameters.
@@ -194,7 +221,13 @@ class EnvSettings:
       force of a fixed PD tracking law, :class:`asv_gym.residual.ResidualActions`).
     - ``residual_base``: (actions "residual") the base law: "pid" tracks the path reference;
       "detour" tracks the detoured reference round a blocking obstacle
-      (:class:`asv_gym.residual.ResidualActions` with ``detour=True``).
+      (:class:`asv_gym.residual.ResidualActions` with ``detour=True``); "qp" is the unified
+      CLF-CBF-QP run every physics step, the agent's action a reference offset
+      (:class:`train.qp_residual.QPResidual`, below the action repeat; its substeps run
+      through the Python wrappers, not the fused loop).
+    - ``qp_residual``: (residual_base "qp", else a ConfigError) the mapping of
+      :func:`parse_qp_residual`; None keeps ``QPResidualParams()``. :attr:`qp_params` is
+      what it gives.
     - ``detour``: (residual_base "detour", else a ConfigError) the detour's geometry as a mapping of
       :class:`asv_gym.detour.DetourParams` fields to change (:func:`parse_detour`; ``lead_deg``
       for the lead in deg), e.g. ``{margin: 20.0, carrot: 4.0}``; None keeps
@@ -227,6 +260,7 @@ class EnvSettings:
     shield_report: bool = True
     residual_base: str = "pid"
     detour: dict[str, Any] | None = field(default=None)
+    qp_residual: dict[str, Any] | None = field(default=None)
 
     def __post_init__(self) -> None:
         if self.residual_base not in RESIDUAL_BASES:
@@ -294,6 +328,13 @@ class EnvSettings:
                     f"detour {show(self.detour)} needs residual_base 'detour' (with actions "
                     f"'residual'), got residual_base {show(self.residual_base)}"
                 )
+        if self.qp_residual is not None:
+            parse_qp_residual(self.qp_residual)  # the keys and values, named
+            if self.residual_base != "qp":
+                raise ConfigError(
+                    f"qp_residual {show(self.qp_residual)} needs residual_base 'qp' (with "
+                    f"actions 'residual'), got residual_base {show(self.residual_base)}"
+                )
         # validate now, not in a subprocess: the ranges, and that they fit the base scenario
         scenario, randomization = episode_setup(self)
         if randomization is not None:
@@ -312,6 +353,13 @@ class EnvSettings:
         if self.actions != "residual" or self.residual_base != "detour":
             return None
         return parse_detour(self.detour)
+
+    @property
+    def qp_params(self) -> QPResidualParams | None:
+        """The QP base's settings (None: the base law is not the QP)."""
+        if self.actions != "residual" or self.residual_base != "qp":
+            return None
+        return parse_qp_residual(self.qp_residual)
 
     @property
     def effective_reward_scale(self) -> float:
@@ -371,18 +419,21 @@ def make_env(
     elif overrides:
         settings = settings.replace(**overrides)
     scenario, randomization = episode_setup(settings, scenario, training)
+    qp = settings.qp_params
     # No TimeLimit: the env ends itself at scenario.duration (ASVFerry-v0 registers no
     # max_episode_steps), so a scenario longer than 420 s runs to its end.
     env: gym.Env = make_safety_env(
         barrier=settings.robust,
         intervention_penalty=settings.intervention_penalty if training else 0.0,
         shield_report=bool(settings.shield_report) or not training,
-        fused=bool(settings.fused) and render_mode is None,
+        fused=bool(settings.fused) and render_mode is None and qp is None,
         env_id=settings.env_id,
         scenario=scenario,
         randomization=randomization,
         render_mode=render_mode,
     )
+    if qp is not None:  # the QP every physics step, below the action repeat
+        env = QPResidual(env, qp)
     if settings.action_repeat > 1:
         env = ActionRepeat(env, settings.action_repeat)
     scale = settings.effective_reward_scale if training else 1.0
@@ -392,7 +443,7 @@ def make_env(
         env = TrackingBonus(env, settings.tracking_bonus, settings.tracking_scale)
     if settings.actions == "force":
         env = ForceActions(env)
-    elif settings.actions == "residual":
+    elif settings.actions == "residual" and qp is None:
         detour = settings.detour_params
         env = ResidualActions(env, detour=False if detour is None else detour)
     return env
