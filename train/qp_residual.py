@@ -125,9 +125,10 @@ class QPResidual(gym.Wrapper):
             raise ConfigError(f"params must be QPResidualParams, got {show(params)}")
         super().__init__(env)
         self.params = params
+        self._base = env.unwrapped
         robust, cbf = barrier_config(params.barrier)
         self.qp = CLFCBFQP(env, robust=robust, cbf=cbf)
-        self._L = np.asarray(params.offset_max, dtype=float)
+        self._L = tuple(float(v) for v in params.offset_max)  # m
         self._detour = None if params.detour is None else Detour(params.detour)
         self._after = params.detour_after_stuck
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -149,7 +150,7 @@ class QPResidual(gym.Wrapper):
     def reference(self) -> np.ndarray:
         """The reference (3, 3) the QP tracks before the agent's offset: eta_d, or the
         detour's (one step of the detour and of the stuck trigger)."""
-        b = self.env.unwrapped
+        b = self._base
         eta_d = b.eta_d
         d = self._detour
         if d is None:
@@ -169,14 +170,15 @@ class QPResidual(gym.Wrapper):
     def command(self, action: Any) -> np.ndarray:
         """The normalised thruster action (4,) of the QP at the env's present state for the
         agent's ``action`` (one step of the QP's integral states)."""
-        a = np.asarray(action, dtype=float)
-        if a.shape not in ((2,), (1, 2)) or not np.all(np.isfinite(a)):
-            raise ActionError(f"a reference offset action must be 2 finite numbers, got {a!r}")
-        a = np.clip(a.reshape(2), -1.0, 1.0)
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (2,) or not (math.isfinite(a[0]) and math.isfinite(a[1])):
+            raise ActionError(f"a reference offset action must be 2 finite numbers, got {action!r}")
+        along = min(max(float(a[0]), -1.0), 1.0) * self._L[0]
+        lateral = min(max(float(a[1]), -1.0), 1.0) * self._L[1]
         eta = self.reference()
-        if a[0] != 0.0 or a[1] != 0.0:
-            eta = offset_reference(eta, a[0] * self._L[0], a[1] * self._L[1])
-        b = self.env.unwrapped
+        if along != 0.0 or lateral != 0.0:
+            eta = offset_reference(eta, along, lateral)
+        b = self._base
         cmd = self.qp.command(b.s, eta, float(b.t))
         return command_to_action(cmd[0:2], cmd[2:4], self.qp.thr)
 

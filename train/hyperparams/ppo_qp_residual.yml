@@ -1,8 +1,9 @@
 # Residual PPO on the unified CLF-CBF-QP: the agent's action offsets the reference point the
 # QP tracks (along-track up to 10 m, lateral up to 20 m); the QP (baselines.clf_cbf_qp.CLFCBFQP,
 # barrier "full+lag") runs every physics step below the action repeat, the "full+lag" shield
-# below it (train/qp_residual.py). With a = 0 the ferry runs the benchmark row
-# clf-cbf-qp/full+lag (train/README.md, "Residual learning on the CLF-CBF-QP").
+# below it (train/qp_residual.py). The QP tracks the level detour reference (margin 15 m);
+# with qp_residual.detour null, a = 0 is the benchmark row clf-cbf-qp/full+lag
+# (train/README.md, "Residual learning on the CLF-CBF-QP").
 #   python -m train --hyperparams-file train/hyperparams/ppo_qp_residual.yml --log-dir runs/qp
 ASVFerry-v0:
   n_envs: 4
@@ -30,8 +31,10 @@ ASVFerry-v0:
     qp_residual:           # train.qp_residual.QPResidualParams
       barrier: full+lag    # the QP's own barrier, as the benchmark row clf-cbf-qp/full+lag
       offset_max: [10.0, 20.0]  # m, along-track and lateral offset at |a| = 1
-      detour: null         # deadlock remedy: see train/README.md
-      detour_after_stuck: null
+      # the QP tracks the level detour reference (margin 15 m): a = 0 finishes every case of
+      # the validation suite (20261218) with a lower median pos RMSE than the QP on p_d
+      detour: {mode: level, margin: 15.0, slope: 0.7, smooth: 4.0, guard: 12.0}
+      detour_after_stuck: null  # the detour always (a stuck trigger never fired: README)
     obstacles: 3           # obstacles per training episode, each placed by the randomisation
     episode_seconds: 420   # the whole path, so the progress feature covers [0, 1]
     max_cross_track: 40.0  # m: end hopeless episodes early
