@@ -87,6 +87,25 @@ NOT_RUN = {
             "--out results/detour_base/heldout_level.json",
         )
     },
+    **{
+        c: "a sweep of the QP base (a = 0) over a 32-case suite per setting (minutes each); "
+        "tests/test_qp_residual.py checks the base and its options"
+        for c in (
+            "python results/qp_base/sweep.py --suite-seed 20261218 --config qp "
+            "--config detour=level,slope=0.7,smooth=4,guard=12,margin=20,after=5 "
+            "--config detour=level,slope=0.7,smooth=4,guard=12,margin=20,after=10 "
+            "--config detour=level,slope=0.7,smooth=4,guard=12,margin=20 "
+            "--config detour=level,slope=0.7,smooth=4,guard=12,margin=15 "
+            "--config detour=level,slope=0.7,smooth=4,guard=12,margin=10 "
+            "--out results/qp_base/val_qp.json",
+            "python results/qp_base/sweep.py --suite-seed 20261218 --shield none --config qp "
+            "--out results/qp_base/val_qp_noshield.json",
+            "python results/qp_base/sweep.py --suite-seed 20261218 "
+            "--config detour=level,slope=0.7,smooth=4,guard=12,margin=17.5 "
+            "--config detour=level,slope=0.7,smooth=4,guard=12,margin=12.5 "
+            "--out results/qp_base/val_qp_margins.json",
+        )
+    },
     "python -m train.seeds --config ppo --seeds 0 1 2 3 --grid learning_rate=1e-4 "
     "learning_rate=3e-4 --backend ray --address auto": (
         "needs a running Ray cluster; tests/test_ray.py runs a Tune grid on a local instance"

@@ -4,10 +4,13 @@
 
     ForceActions           actions "force": normalised body forces, allocated; for "residual"
                            ResidualActions: the same added to a tracking law's force
-                           (omitted: "thrusters")
+                           (omitted: "thrusters"; for residual_base "qp" see QPResidual)
     TrackingBonus          training only: + w max(0, 1 - |p - p_d| / scale) (omitted: w = 0)
     RewardScale            training only: reward * reward_scale (omitted when 1)
     ActionRepeat(k)        one agent decision per k physics steps (asv_gym.wrappers)
+    QPResidual             residual_base "qp": the CLF-CBF-QP every physics step on the
+                           agent's reference offset (train.qp_residual; the layers below
+                           are then stepped substep by substep, not fused)
     SafetyInfo             every physics step: info["safety"], intervention penalty
     Shield(robust)         every physics step: the robust CBF-QP filter (omitted: no shield)
     ASVFerry-v0            gymnasium.make, scenario / randomisation / episode length (the env
