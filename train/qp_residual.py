@@ -46,6 +46,7 @@ from asv_gym.errors import ActionError
 from asv_gym.state import SURGE, SWAY, X_N, Y_E
 from baselines.clf_cbf_qp import CLFCBFQP
 from benchmarks.metrics import AHEAD_TOLERANCE, STUCK_SPEED
+from safety_filter.errors import ParameterError
 from safety_filter.named import barrier_config
 from train.errors import ConfigError, show
 
@@ -72,7 +73,7 @@ class QPResidualParams:
             raise ConfigError(f"barrier must be a barrier name, got {show(self.barrier)}")
         try:
             barrier_config(self.barrier)
-        except Exception as exc:  # safety_filter.errors.ParameterError
+        except ParameterError as exc:
             raise ConfigError(str(exc)) from None
         om = self.offset_max
         if not isinstance(om, (tuple, list)) or len(om) != 2:
