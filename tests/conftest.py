@@ -8,10 +8,12 @@ skips the training commands); everything else runs.
 from __future__ import annotations
 
 import importlib.util
+import math
 import signal
 import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -100,6 +102,58 @@ def obstacle_ahead() -> Callable[[float], Scenario]:
         return sc.replace(obstacles=(Circle(float(p[0]), float(p[1]), sc.obstacles[0].radius),))
 
     return make
+
+
+#: The fields of a per-physics-step record (:class:`safety_filter.step_log.StepLog`) that
+#: two paths through one closed loop give bit for bit (not the measured solve time).
+EXACT_LOG_FIELDS = ("t", "state", "eta_d", "dist", "cost", "reward")
+
+
+@pytest.fixture
+def same_step_log() -> Callable[[Any, Any], int]:
+    """A check: two StepLogs of one closed loop are equal bit for bit in
+    :data:`EXACT_LOG_FIELDS`, and of the measured solve time only "a QP was solved in this
+    step or not" is the same. Returns the number of rows (row 0: the reset)."""
+
+    def check(a: Any, b: Any) -> int:
+        n = int(a.n[0])
+        assert n == int(b.n[0])
+        for f in EXACT_LOG_FIELDS:
+            x, y = getattr(a, f)[:n], getattr(b, f)[:n]
+            assert np.array_equal(x, y, equal_nan=True), f"record field {f!r} differs"
+        assert np.array_equal(a.qp_time[:n] > 0.0, b.qp_time[:n] > 0.0)
+        assert a.qp_time[0] == b.qp_time[0] == 0.0 and math.isnan(a.reward[0])
+        return n
+
+    return check
+
+
+@pytest.fixture
+def tiny_training_weights(tmp_path: Path) -> Callable[[Path, list[str], int], list[np.ndarray]]:
+    """A factory: the policy's weights after a tiny PPO run of the hyperparameter file
+    ``yml`` with ``overrides`` (KEY=VALUE) and 128 agent steps, seeded ``seed``, one torch
+    thread (for the determinism tests of each training configuration)."""
+
+    def run(yml: Path, overrides: list[str], seed: int) -> list[np.ndarray]:
+        import torch
+
+        from train.cli import build_model, make_vec
+        from train.config import TrainConfig, apply_overrides, load_hyperparams
+
+        hp = apply_overrides(load_hyperparams(yml), overrides)
+        hp["n_timesteps"] = 128
+        cfg = TrainConfig.from_hyperparams(
+            hp, seed=seed, log_dir=str(tmp_path), eval_freq=0, checkpoint_freq=0,
+            progress_bar=False,
+        )  # fmt: skip
+        torch.set_num_threads(1)
+        env = make_vec(cfg, cfg.n_envs, cfg.seed)
+        model = build_model(cfg, env)
+        model.learn(cfg.n_timesteps)
+        env.close()
+        return [p.detach().numpy().copy() for p in model.policy.parameters()]
+
+    return run
 
 
 @pytest.fixture

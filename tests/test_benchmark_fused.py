@@ -29,14 +29,12 @@ from benchmarks.runner import RecordError, record_episode, run_episode
 from safety_filter.params import ShieldParams
 from safety_filter.repeat import FusedChain
 from safety_filter.shield import Shield
-from safety_filter.step_log import StepLog, log_step, new_step_log
+from safety_filter.step_log import log_step, new_step_log
 from train.wrappers import SafetyInfo
 
 DETOUR_AGENT = DEFAULT_AGENT.parent / "ppo_residual_detour_full_lag.zip"
 #: metrics of measured wall-clock time (not comparable between two runs)
 TIMING = {"qp_time_median", "qp_time_p99", "wall_time", "steps_per_s"}
-#: the record's fields compared bit for bit
-EXACT = ("t", "state", "eta_d", "dist", "cost", "reward")
 
 
 def _need(agent: Any = DEFAULT_AGENT) -> str:
@@ -44,17 +42,6 @@ def _need(agent: Any = DEFAULT_AGENT) -> str:
     if why is not None:
         pytest.skip(why)
     return str(agent)
-
-
-def _same_log(a: StepLog, b: StepLog) -> None:
-    n = int(a.n[0])
-    assert n == int(b.n[0])
-    for f in EXACT:
-        x, y = getattr(a, f)[:n], getattr(b, f)[:n]
-        assert np.array_equal(x, y, equal_nan=True), f"record field {f!r} differs"
-    # measured wall-clock time: only "a QP was solved in this step or not" is the same
-    assert np.array_equal(a.qp_time[:n] > 0.0, b.qp_time[:n] > 0.0)
-    assert a.qp_time[0] == b.qp_time[0] == 0.0 and math.isnan(a.reward[0])
 
 
 def _same_metrics(a: EpisodeMetrics, b: EpisodeMetrics) -> None:
@@ -98,6 +85,7 @@ def _handbacks(monkeypatch: pytest.MonkeyPatch) -> list[int]:
 @pytest.mark.slow
 @pytest.mark.parametrize("lose_fix", [None, 70])
 def test_fused_ppo_record_is_the_recorders(
+    same_step_log: Callable,
     obstacle_ahead: Callable[[float], Scenario],
     lose_fix: int | None,
     monkeypatch: pytest.MonkeyPatch,
@@ -117,7 +105,7 @@ def test_fused_ppo_record_is_the_recorders(
             rig.policy = _LoseFix(rig.policy, rig.env, lose_fix)
         eps.append(record_episode(rig, 0))
     step, fused = eps
-    _same_log(step.log, fused.log)
+    same_step_log(step.log, fused.log)
     assert step.counters == fused.counters and step.termination == fused.termination
     assert fused.counters["interventions"] > 0  # the shield acted inside the loop
     if lose_fix is None:
@@ -179,14 +167,16 @@ def _always_solve_rig(sc: Scenario, fused: bool) -> Rig:
 
 
 def test_substeps_handed_back_are_recorded_as_the_loops(
-    obstacle_ahead: Callable[[float], Scenario], monkeypatch: pytest.MonkeyPatch
+    same_step_log: Callable,
+    obstacle_ahead: Callable[[float], Scenario],
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     sc = obstacle_ahead(4.0)
     handed = _handbacks(monkeypatch)
     step = record_episode(_always_solve_rig(sc, False), 0)
     assert not handed
     fused = record_episode(_always_solve_rig(sc, True), 0)
-    _same_log(step.log, fused.log)
+    same_step_log(step.log, fused.log)
     assert step.counters == fused.counters
     n = int(fused.log.n[0])
     assert n == 401 and 0 < len(handed) < 400 and fused.counters["interventions"] > 0

@@ -34,26 +34,12 @@ from safety_filter.errors import ParameterError, StateError
 from safety_filter.params import ShieldParams
 from safety_filter.shield import Shield
 from safety_filter.solvers.daqp_backend import DaqpBackend
-from safety_filter.step_log import StepLog
 
 #: the benchmark's rows run in the compiled closed loop
 ROWS = [n for n, s in CONTROLLERS.items() if s.nominal in ("clf-cbf-qp", "clf-qp",
         "dp-allocation") and s.shield != "invariant"]  # fmt: skip
-#: the record's fields compared bit for bit
-EXACT = ("t", "state", "eta_d", "dist", "cost", "reward")
 #: metrics of measured wall-clock time (not comparable between two runs)
 TIMING = {"qp_time_median", "qp_time_p99", "wall_time", "steps_per_s"}
-
-
-def _same_log(a: StepLog, b: StepLog) -> int:
-    n = int(a.n[0])
-    assert n == int(b.n[0])
-    for f in EXACT:
-        x, y = getattr(a, f)[:n], getattr(b, f)[:n]
-        assert np.array_equal(x, y, equal_nan=True), f"record field {f!r} differs"
-    assert np.array_equal(a.qp_time[:n] > 0.0, b.qp_time[:n] > 0.0)
-    assert a.qp_time[0] == b.qp_time[0] == 0.0 and math.isnan(a.reward[0])
-    return n
 
 
 def _qp_record(rig: Rig) -> tuple:
@@ -83,7 +69,7 @@ def test_every_clf_row_of_the_benchmark_has_a_closed_loop(
 
 @pytest.mark.parametrize("name", ROWS)
 def test_closed_loop_record_is_the_recorders(
-    obstacle_ahead: Callable[[float], Scenario], name: str
+    same_step_log: Callable, obstacle_ahead: Callable[[float], Scenario], name: str
 ) -> None:
     """Each row at an obstacle 16 m ahead (d = 3 m at the start): the barrier rows (61d)
     and the shield act within the 4 s."""
@@ -95,7 +81,7 @@ def test_closed_loop_record_is_the_recorders(
         eps.append(record_episode(rig, 0))
         qps.append(_qp_record(rig))
     step, loop = eps
-    assert _same_log(step.log, loop.log) == 401
+    assert same_step_log(step.log, loop.log) == 401
     assert step.counters == loop.counters and step.termination == loop.termination
     assert qps[0] == qps[1]
     assert CONTROLLERS[name].nominal == "dp-allocation" or qps[1][0]["steps"] == 400
@@ -134,6 +120,7 @@ def _always_solve_rig(sc: Scenario, fused: bool) -> Rig:
 
 
 def test_steps_handed_back_to_python_are_recorded_as_the_loops(
+    same_step_log: Callable,
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """The obstacle 25 m ahead: the nominal is safe at some steps (handed back) and not at
@@ -156,7 +143,7 @@ def test_steps_handed_back_to_python_are_recorded_as_the_loops(
     monkeypatch.setattr(Shield, "finish_substep", counted)
     loop_rig = _always_solve_rig(sc, True)
     loop = record_episode(loop_rig, 0)
-    _same_log(step.log, loop.log)
+    same_step_log(step.log, loop.log)
     assert step.counters == loop.counters and _qp_record(step_rig) == _qp_record(loop_rig)
     n_int = loop.counters["interventions"]
     assert 0 < n_int < 800 and len(handed) == 800 - n_int
@@ -167,6 +154,7 @@ class _PythonDaqp(DaqpBackend):
 
 
 def test_a_controller_without_the_compiled_core_runs_every_step_in_python(
+    same_step_log: Callable,
     obstacle_ahead: Callable[[float], Scenario],
 ) -> None:
     sc = obstacle_ahead(2.0)
@@ -180,7 +168,7 @@ def test_a_controller_without_the_compiled_core_runs_every_step_in_python(
                   loop=loop)  # fmt: skip
         recs.append((record_episode(rig, 0), _qp_record(rig)))
     (step, q_step), (loop, q_loop) = recs
-    assert _same_log(step.log, loop.log) == 201 and q_step == q_loop
+    assert same_step_log(step.log, loop.log) == 201 and q_step == q_loop
 
 
 def test_a_non_finite_state_raises_the_controllers_error(

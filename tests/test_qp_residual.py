@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from asv_gym.detour import DetourParams
 from asv_gym.errors import ActionError
@@ -23,8 +22,7 @@ from benchmarks.agent import ppo_rig, qp_residual_rig
 from benchmarks.controllers import build_rig, select_controllers
 from benchmarks.runner import record_episode
 from train.agent import load_agent, make_agent_env
-from train.cli import build_model, main, make_vec
-from train.config import TrainConfig, apply_overrides, load_hyperparams
+from train.cli import main
 from train.envs import EnvSettings, make_env, parse_qp_residual
 from train.errors import ConfigError
 from train.qp_residual import QPResidual, QPResidualParams, offset_reference, stuck
@@ -70,15 +68,8 @@ def test_zero_offset_is_the_benchmark_qp_row(obstacle_ahead: Callable[[float], S
     for col in ("t", "state", "eta_d", "dist", "cost", "reward"):
         assert np.array_equal(getattr(row, col)[:n], getattr(ours, col)[:n], equal_nan=True), col
     assert row.dist[:n].min() < 5.0  # the QP's barrier held the ferry off the obstacle
-    env = make_env(QP, scenario=sc, training=False)
-    env.reset(seed=0)
-    states = []
-    while True:
-        _, _, term, trunc, _ = env.step(np.zeros(2, dtype=np.float32))
-        states.append(env.unwrapped.s.copy())
-        if term or trunc:
-            break
-    assert np.array_equal(np.array(states), row.state[10:n:10])
+    states, _ = _run(QP, sc)  # the training stack, a = 0 at every decision
+    assert np.array_equal(states, row.state[10:n:10])
 
 
 def test_offset_reference_is_in_the_path_frame() -> None:
@@ -211,20 +202,9 @@ def test_qp_run_trains_saves_loads_predicts(tmp_path: Path) -> None:
     env.step(action)
 
 
-def test_qp_run_is_deterministic_under_a_seed(tmp_path: Path) -> None:
+def test_qp_run_is_deterministic_under_a_seed(tiny_training_weights: Callable) -> None:
     def run(seed: int) -> list[np.ndarray]:
-        hp = apply_overrides(load_hyperparams(QP_YML), TINY)
-        hp["n_timesteps"] = 128
-        cfg = TrainConfig.from_hyperparams(
-            hp, seed=seed, log_dir=str(tmp_path), eval_freq=0, checkpoint_freq=0,
-            progress_bar=False,
-        )  # fmt: skip
-        torch.set_num_threads(1)
-        env = make_vec(cfg, cfg.n_envs, cfg.seed)
-        model = build_model(cfg, env)
-        model.learn(cfg.n_timesteps)
-        env.close()
-        return [p.detach().numpy().copy() for p in model.policy.parameters()]
+        return tiny_training_weights(QP_YML, TINY, seed)
 
     a, b, c = run(5), run(5), run(6)
     assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))

@@ -4,11 +4,11 @@ training runs train, save, load and predict, deterministic under a seed."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from asv_gym.allocation import ForceActions
 from asv_gym.detour import Detour, DetourParams
@@ -19,8 +19,7 @@ from asv_gym.residual import ResidualActions, ResidualPolicy, TrackingLaw
 from asv_gym.scenario import benchmark_scenario
 from asv_gym.wrappers import ActionRepeat
 from train.agent import load_agent, make_agent_env
-from train.cli import build_model, main, make_vec
-from train.config import TrainConfig, apply_overrides, load_hyperparams
+from train.cli import main
 from train.envs import EnvSettings, make_env
 from train.errors import ConfigError
 
@@ -199,20 +198,9 @@ def test_detour_run_trains_saves_loads_predicts(tmp_path: Path) -> None:
     env.step(action)
 
 
-def test_detour_run_is_deterministic_under_a_seed(tmp_path: Path) -> None:
+def test_detour_run_is_deterministic_under_a_seed(tiny_training_weights: Callable) -> None:
     def run(seed: int) -> list[np.ndarray]:
-        hp = apply_overrides(load_hyperparams(DETOUR_YML), TINY)
-        hp["n_timesteps"] = 128
-        cfg = TrainConfig.from_hyperparams(
-            hp, seed=seed, log_dir=str(tmp_path), eval_freq=0, checkpoint_freq=0,
-            progress_bar=False,
-        )  # fmt: skip
-        torch.set_num_threads(1)
-        env = make_vec(cfg, cfg.n_envs, cfg.seed)
-        model = build_model(cfg, env)
-        model.learn(cfg.n_timesteps)
-        env.close()
-        return [p.detach().numpy().copy() for p in model.policy.parameters()]
+        return tiny_training_weights(DETOUR_YML, TINY, seed)
 
     a, b, c = run(5), run(5), run(6)
     assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
