@@ -36,7 +36,6 @@ record is the same either way.
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -49,6 +48,7 @@ from asv_gym.residual import TrackingRecord
 from baselines.clf_cbf_qp import CLFCBFQP, IntegralLaw, advance_command
 from baselines.dp_allocation import DPAllocation, dp_command
 from baselines.plant_policy import PlantPolicy
+from safety_filter.checks import state_vector_ok
 from safety_filter.core import FilterCore
 from safety_filter.errors import ParameterError
 from safety_filter.qp_arrays import AUX_Y, buffer_views
@@ -113,15 +113,6 @@ class DpSample(NamedTuple):
     a: np.ndarray  # (4,) its normalised action (written)
 
 
-@njit(cache=True, inline="always")
-def _finite(s: np.ndarray) -> bool:
-    """Whether every entry of the state s is finite (the controller's check_state)."""
-    for i in range(s.shape[0]):
-        if not math.isfinite(s[i]):
-            return False
-    return True
-
-
 @njit(cache=True)
 def clf_sample(ctl: ClfSample, s: np.ndarray, eta_d: np.ndarray) -> bool:
     """One sample of the controller at plant state s (13,), reference eta_d (3, 3): the
@@ -129,7 +120,7 @@ def clf_sample(ctl: ClfSample, s: np.ndarray, eta_d: np.ndarray) -> bool:
     mapped (:meth:`CLFCBFQP.predict`'s arithmetic). False when Python must finish it: s is
     not finite (nothing done), or the QP left its fallback to Python (built and solved, the
     result in ``res``, not booked)."""
-    if not _finite(s):
+    if not state_vector_ok(s):
         ctl.res[R_CODE] = CODE_NON_FINITE_STATE
         return False
     core = ctl.core
@@ -177,7 +168,7 @@ def _dp_controller_sample(ctl, s, eta_d):
     if _is(ctl, DpSample):
 
         def impl(ctl, s, eta_d):
-            if not _finite(s):
+            if not state_vector_ok(s):
                 return False, 0.0
             dp_command(ctl.law, ctl.z, ctl.B_e_pinv, ctl.thr, s, eta_d, ctl.tau, ctl.cmd)
             command_to_action_into(ctl.cmd, ctl.thr, ctl.a)
