@@ -44,6 +44,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -60,6 +61,7 @@ __all__ = [
     "EpisodeMetrics",
     "SuiteSummary",
     "episode_metrics",
+    "is_stuck",
     "stuck_mask",
     "summarize",
 ]
@@ -128,14 +130,20 @@ def _percentile(x: np.ndarray, q: float) -> float:
     return float(np.percentile(x, q)) if x.size else math.nan
 
 
+def is_stuck(u: Any, v: Any, lead_n: Any, lead_e: Any, psi_d: Any) -> Any:
+    """The stuck rule (see the module docstring) on arrays or scalars: speed over ground
+    hypot(u, v) (m/s; nu is over ground, body frame) < :data:`STUCK_SPEED` and the lead of
+    the reference point (lead_n, lead_e) = p_d - p (m) along the path tangent at p_d
+    (heading psi_d, rad), e_s, > :data:`AHEAD_TOLERANCE`."""
+    e_s = lead_n * np.cos(psi_d) + lead_e * np.sin(psi_d)
+    return (np.hypot(u, v) < STUCK_SPEED) & (e_s > AHEAD_TOLERANCE)
+
+
 def stuck_mask(history: History) -> np.ndarray:
-    """Per sample: speed over ground < :data:`STUCK_SPEED` and the reference's along-path lead
-    e_s > :data:`AHEAD_TOLERANCE` (see the module docstring), (N,) bool."""
-    sog = np.hypot(history.nu[:, 0], history.nu[:, 1])  # nu is over ground, body frame
-    psi_d = history.eta_d[:, 0, 2]
+    """Per sample: :func:`is_stuck`, (N,) bool."""
     lead = history.eta_d[:, 0, 0:2] - history.eta[:, 0:2]
-    e_s = lead[:, 0] * np.cos(psi_d) + lead[:, 1] * np.sin(psi_d)
-    return (sog < STUCK_SPEED) & (e_s > AHEAD_TOLERANCE)
+    return is_stuck(history.nu[:, 0], history.nu[:, 1], lead[:, 0], lead[:, 1],
+                    history.eta_d[:, 0, 2])  # fmt: skip
 
 
 def _stuck_times(t: np.ndarray, stuck: np.ndarray) -> tuple[float, float]:

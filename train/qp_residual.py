@@ -45,7 +45,7 @@ from asv_gym.detour import Detour, DetourParams
 from asv_gym.errors import ActionError
 from asv_gym.state import SURGE, SWAY, X_N, Y_E
 from baselines.clf_cbf_qp import CLFCBFQP
-from benchmarks.metrics import AHEAD_TOLERANCE, STUCK_SPEED
+from benchmarks.metrics import is_stuck
 from safety_filter.errors import ParameterError
 from safety_filter.named import barrier_config
 from train.errors import ConfigError, show
@@ -106,9 +106,8 @@ def stuck(s: np.ndarray, eta_d: np.ndarray) -> bool:
     """The benchmark's stuck rule at one sample (:func:`benchmarks.metrics.stuck_mask`): speed
     over ground below STUCK_SPEED and the reference more than AHEAD_TOLERANCE ahead of the
     ferry along the path tangent at p_d."""
-    psi_d = eta_d[0, 2]
-    e_s = (eta_d[0, 0] - s[X_N]) * math.cos(psi_d) + (eta_d[0, 1] - s[Y_E]) * math.sin(psi_d)
-    return math.hypot(s[SURGE], s[SWAY]) < STUCK_SPEED and e_s > AHEAD_TOLERANCE
+    lead_n, lead_e = eta_d[0, 0] - s[X_N], eta_d[0, 1] - s[Y_E]
+    return bool(is_stuck(s[SURGE], s[SWAY], lead_n, lead_e, eta_d[0, 2]))
 
 
 class QPResidual(gym.Wrapper):
