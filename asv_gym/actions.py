@@ -55,13 +55,19 @@ def action_to_command_into(a: np.ndarray, thr: np.ndarray, cmd: np.ndarray) -> N
 
 
 @njit(cache=True)
+def _thruster_action(mu: float, alpha: float, thr: np.ndarray) -> tuple[float, float]:
+    """One thruster's (force, azimuth) action of the command (mu (N), alpha (rad)): mu
+    clipped to the force limits and scaled by the limit of its sign, alpha wrapped to
+    (-pi, pi] over pi (the one rule of :func:`command_to_action` and its ``_into`` twin)."""
+    m = min(max(mu, thr[MU_MIN]), thr[MU_MAX])
+    return (m / thr[MU_MAX] if m >= 0.0 else -m / thr[MU_MIN]), wrap_angle(alpha) / math.pi
+
+
+@njit(cache=True)
 def command_to_action_into(cmd: np.ndarray, thr: np.ndarray, a: np.ndarray) -> None:
     """:func:`command_to_action` of cmd (4,) = (mu1, mu2, alpha1, alpha2) written into a."""
     for i in range(2):
-        m = min(max(cmd[i], thr[MU_MIN]), thr[MU_MAX])
-        a[i] = m / thr[MU_MAX] if m >= 0.0 else -m / thr[MU_MIN]
-        al = cmd[2 + i]
-        a[2 + i] = wrap_angle(al) / math.pi
+        a[i], a[2 + i] = _thruster_action(cmd[i], cmd[2 + i], thr)
 
 
 @njit(cache=True)
@@ -80,7 +86,5 @@ def command_to_action(mu: np.ndarray, alpha: np.ndarray, thr: np.ndarray) -> np.
     """Inverse of :func:`action_to_command` (alpha wrapped to (-pi, pi], mu clipped)."""
     a = np.empty(4)
     for i in range(2):
-        m = min(max(mu[i], thr[MU_MIN]), thr[MU_MAX])
-        a[i] = m / thr[MU_MAX] if m >= 0.0 else -m / thr[MU_MIN]
-        a[2 + i] = wrap_angle(alpha[i]) / math.pi
+        a[i], a[2 + i] = _thruster_action(mu[i], alpha[i], thr)
     return a

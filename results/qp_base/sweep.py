@@ -10,6 +10,8 @@ one. Metrics are the benchmark's (:mod:`benchmarks.metrics`).
     python results/qp_base/sweep.py --suite-seed 20261218 --config qp --out X.json
     python results/qp_base/sweep.py --suite-seed 20261218 --config detour=level,margin=20,after=5
         --out Y.json
+    python results/qp_base/sweep.py --suite-seed 20261218 --agent runs/x/seed_0/final.zip
+        --out Z.json
 
 Each ``--config`` is a comma-separated list: ``qp`` (the QP on the path reference),
 ``detour=level`` or ``detour=carrot`` and :class:`asv_gym.detour.DetourParams` fields
@@ -31,6 +33,9 @@ import numpy as np
 
 from train.envs import EnvSettings
 from train.errors import ConfigError
+
+#: The ``--config`` prefix of a trained agent's zip (``--agent ZIP``).
+AGENT = "agent:"
 
 
 class Zero:
@@ -71,10 +76,13 @@ def settings_of(conf: str) -> EnvSettings:
 
 def _one(args):
     case, conf, shield = args
-    from benchmarks.agent import qp_residual_rig
+    from benchmarks.agent import ppo_rig, qp_residual_rig
     from benchmarks.runner import run_episode
 
-    rig = qp_residual_rig(settings_of(conf), case.scenario, shield, Zero())
+    if conf.startswith(AGENT):  # a trained agent on its own base (its recorded settings)
+        rig = ppo_rig(conf.removeprefix(AGENT), case.scenario, shield)
+    else:
+        rig = qp_residual_rig(settings_of(conf), case.scenario, shield, Zero())
     m, _, _ = run_episode(rig, "base", 0)
     d = m.as_dict()
     d["case"] = case.name
@@ -89,6 +97,8 @@ def main(argv=None) -> int:
     ap.add_argument("--suite-seed", type=int, required=True)
     ap.add_argument("--size", type=int, default=32)
     ap.add_argument("--config", action="append", default=None, help="repeatable")
+    ap.add_argument("--agent", action="append", default=[], metavar="ZIP",
+                    help="a trained agent (its base and settings) instead of a = 0")  # fmt: skip
     ap.add_argument("--shield", default="full+lag", help="barrier name, or 'none'")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", required=True)
@@ -100,8 +110,10 @@ def main(argv=None) -> int:
         return 2
     suite = HeldoutSuite(seed=a.suite_seed, size=a.size)
     cases = suite.cases()[: a.size]
-    configs = a.config or ["qp"]
+    configs = (a.config or ([] if a.agent else ["qp"])) + [AGENT + z for z in a.agent]
     for conf in configs:
+        if conf.startswith(AGENT):
+            continue
         try:
             settings_of(conf)
         except (ValueError, ConfigError) as exc:
