@@ -143,6 +143,30 @@ def test_detour_options() -> None:
     assert q1.params.detour == DetourParams(**LEVEL)
 
 
+def test_offset_lag_smooths_the_reference_and_keeps_a_zero_the_base() -> None:
+    """offset_tau: the offset the reference has follows the agent's a L through the lag
+    o += (T / tau) (a L - o) per physics step (after 1 s of a held action with tau = 1 s,
+    1 - (1 - 0.01)^100 = 63.4 % of the way); a = 0 stays the base bit for bit."""
+    base = benchmark_scenario()
+    c = base.path.point(40.0)
+    sc = base.replace(obstacles=(Circle(float(c[0]), float(c[1]), 13.0),), U_c=0.3,
+                      duration=10.0)  # fmt: skip
+    plain, _ = _run(QP, sc)
+    lagged, q = _run(QP.replace(qp_residual={"offset_tau": 1.0}), sc)
+    assert np.array_equal(plain, lagged) and q.offset == (0.0, 0.0)
+    env = make_env(QP.replace(qp_residual={"offset_tau": 1.0}), scenario=sc, training=False)
+    env.reset(seed=0)
+    q = _qp_of(env)
+    for _ in range(10):  # 10 decisions of 10 physics steps: 1 s
+        env.step(np.array([0.5, -0.25], dtype=np.float32))
+    frac = 1.0 - (1.0 - 0.01) ** 100
+    np.testing.assert_allclose(q.offset, (5.0 * frac, -5.0 * frac), rtol=1e-12)
+    env.reset(seed=0)
+    assert q.offset == (0.0, 0.0)
+    with pytest.raises(ConfigError, match="offset_tau must be a finite number > 0"):
+        QP.replace(qp_residual={"offset_tau": 0.0})
+
+
 def test_qp_settings_parse_and_bad_input_is_refused() -> None:
     assert parse_qp_residual(None) == QPResidualParams()
     p = parse_qp_residual(

@@ -25,6 +25,12 @@ than :data:`benchmarks.metrics.AHEAD_TOLERANCE` ahead along the path, the benchm
 until the detour lets go of the obstacle it went round. The agent's offset is then added to
 the detoured reference.
 
+With ``offset_tau`` (s) the offset the reference has, o, follows the agent's a L through a
+first-order lag, o += (T / offset_tau) (a L - o) every physics step (T = 0.01 s), so an
+action that changes at every decision moves the reference smoothly instead of in steps of
+up to 10-20 m every 0.1 s, to which the high-gain QP answers with thrust. o starts at 0 in
+every episode, so a = 0 is still the base exactly. o is not in the observation.
+
 The QP runs in Python every physics step, so a decision's substeps cannot run in the fused
 loop of :mod:`safety_filter.repeat` (which holds one action for the whole decision): they
 run through SafetyInfo and the shield substep by substep (the substep protocol of
@@ -67,6 +73,7 @@ class QPResidualParams:
     offset_max: tuple[float, float] = (10.0, 20.0)  # m, (along-track L_s, lateral L_n) at |a| = 1
     detour: DetourParams | None = None  # the QP tracks this detour's reference (None: p_d)
     detour_after_stuck: float | None = None  # s stuck before the detour is used (None: always)
+    offset_tau: float | None = None  # s, time constant of the offset's lag (None: no lag)
 
     def __post_init__(self) -> None:
         if not isinstance(self.barrier, str):
@@ -89,6 +96,8 @@ class QPResidualParams:
                 raise ConfigError(f"detour_after_stuck must be a number >= 0 s, got {show(ds)}")
             if ds < 0.0:
                 raise ConfigError(f"detour_after_stuck must be >= 0 s, got {show(ds)}")
+        if self.offset_tau is not None:
+            object.__setattr__(self, "offset_tau", _positive("offset_tau", self.offset_tau))
 
 
 def offset_reference(eta_d: np.ndarray, along: float, lateral: float) -> np.ndarray:
@@ -131,6 +140,9 @@ class QPResidual(gym.Wrapper):
         self._L = tuple(float(v) for v in params.offset_max)  # m
         self._detour = None if params.detour is None else Detour(params.detour)
         self._after = params.detour_after_stuck
+        # the offset's lag per physics step: o += (dt / tau) (a L - o); 1: no lag
+        tau = params.offset_tau
+        self._gain = 1.0 if tau is None else min(1.0, float(self._base.dt) / tau)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._clear()
 
@@ -138,6 +150,7 @@ class QPResidual(gym.Wrapper):
         self._stuck_time = 0.0  # s, the present unbroken stretch stuck
         self._on = self._detour is not None and self._after is None
         self.detour_steps = 0
+        self.offset = (0.0, 0.0)  # m, (along, lateral): the offset the QP's reference has
         if self._detour is not None:
             self._detour.reset()
 
@@ -175,6 +188,11 @@ class QPResidual(gym.Wrapper):
             raise ActionError(f"a reference offset action must be 2 finite numbers, got {action!r}")
         along = min(max(float(a[0]), -1.0), 1.0) * self._L[0]
         lateral = min(max(float(a[1]), -1.0), 1.0) * self._L[1]
+        k = self._gain
+        if k < 1.0:  # the first-order lag towards the agent's offset (offset_tau)
+            o_s, o_n = self.offset
+            along, lateral = o_s + k * (along - o_s), o_n + k * (lateral - o_n)
+        self.offset = (along, lateral)
         eta = self.reference()
         if along != 0.0 or lateral != 0.0:
             eta = offset_reference(eta, along, lateral)
