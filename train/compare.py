@@ -255,6 +255,8 @@ def plot(result: Comparison, path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from train.curves import save_png
+
     fig, ax = plt.subplots(figsize=(7, 4))
     mid = np.array([0.5 * (w.lo + w.hi) for w in result.windows])
     for side, name in zip(("a", "b"), result.names, strict=True):
@@ -268,12 +270,7 @@ def plot(result: Comparison, path: str | Path) -> Path:
     ax.set_title("mean over seeds; band: +- one sd")
     ax.grid(alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    return p
+    return save_png(fig, path)
 
 
 def _parser() -> Any:

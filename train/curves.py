@@ -11,12 +11,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from train.episode_log import read_episodes
 
-__all__ = ["CURVES", "binned", "method_curve", "plot_curves"]
+__all__ = ["CURVES", "binned", "method_curve", "plot_curves", "save_png"]
 
 #: Panels: (column of episodes.csv, y label).
 CURVES = (
@@ -110,9 +111,20 @@ def plot_curves(methods: Mapping[str, Sequence[str | Path]], path: str | Path,
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle("mean over seeds; band: min to max seed")
+    return save_png(fig, path)
+
+
+def save_png(fig: Any, path: str | Path) -> Path:
+    """Lay out ``fig`` (a pyplot figure), write it as PNG to ``path`` atomically (its
+    directory made if missing) and close it."""
+    import matplotlib.pyplot as plt
+
+    from asv_gym.atomic import atomic_path
+
     fig.tight_layout()
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=100)
+    with atomic_path(p) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
     plt.close(fig)
     return p
