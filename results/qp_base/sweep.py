@@ -39,11 +39,14 @@ AGENT = "agent:"
 
 
 class Zero:
-    """a = 0 through SB3's predict seam."""
+    """a = 0 (or the constant ``action``) through SB3's predict seam."""
+
+    def __init__(self, action=(0.0, 0.0)):
+        self.action = np.asarray(action, dtype=np.float32)
 
     def predict(self, obs, state=None, episode_start=None, deterministic=False):
-        """The zero reference offset, whatever the observation."""
-        return np.zeros(2, dtype=np.float32), state
+        """The constant reference offset, whatever the observation."""
+        return self.action.copy(), state
 
 
 def settings_of(conf: str) -> EnvSettings:
@@ -75,14 +78,14 @@ def settings_of(conf: str) -> EnvSettings:
 
 
 def _one(args):
-    case, conf, shield = args
+    case, conf, shield, action = args
     from benchmarks.agent import ppo_rig, qp_residual_rig
     from benchmarks.runner import run_episode
 
     if conf.startswith(AGENT):  # a trained agent on its own base (its recorded settings)
         rig = ppo_rig(conf.removeprefix(AGENT), case.scenario, shield)
     else:
-        rig = qp_residual_rig(settings_of(conf), case.scenario, shield, Zero())
+        rig = qp_residual_rig(settings_of(conf), case.scenario, shield, Zero(action))
     m, _, _ = run_episode(rig, "base", 0)
     d = m.as_dict()
     d["case"] = case.name
@@ -99,6 +102,8 @@ def main(argv=None) -> int:
     ap.add_argument("--config", action="append", default=None, help="repeatable")
     ap.add_argument("--agent", action="append", default=[], metavar="ZIP",
                     help="a trained agent (its base and settings) instead of a = 0")  # fmt: skip
+    ap.add_argument("--action", nargs=2, type=float, default=(0.0, 0.0), metavar=("A0", "A1"),
+                    help="the constant action of the base configs (default 0 0)")  # fmt: skip
     ap.add_argument("--shield", default="full+lag", help="barrier name, or 'none'")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", required=True)
@@ -120,7 +125,11 @@ def main(argv=None) -> int:
             print(f"--config {conf!r}: {exc}", file=sys.stderr)
             return 2
     shield = None if a.shield == "none" else a.shield
-    jobs = [(c, conf, shield) for conf in configs for c in cases]
+    action = tuple(a.action)
+    if not all(math.isfinite(v) and -1.0 <= v <= 1.0 for v in action):
+        print(f"--action must be 2 numbers in [-1, 1], got {action}", file=sys.stderr)
+        return 2
+    jobs = [(c, conf, shield, action) for conf in configs for c in cases]
     results = []
     with ProcessPoolExecutor(a.workers) as ex:
         it = ex.map(_one, jobs)
@@ -142,13 +151,14 @@ def _report(conf, rows, suite, cases, a):
         "suite_seed": suite.seed,
         "size": len(cases),
         "config": conf,
+        "action": list(a.action),
         "shield": a.shield,
         "summary": asdict(s),
         "episodes": rows,
     }
     unfinished = [(r["case"], round(r["U_c"], 2)) for r in rows if not math.isfinite(r["t_finish"])]
     print(
-        f"{conf} shield={a.shield} collisions={s.collisions}/{s.episodes} "
+        f"{conf} action={tuple(a.action)} shield={a.shield} collisions={s.collisions}/{s.episodes} "
         f"finished={100 * s.finished:.0f}% rmse_med={s.pos_rmse_median:.2f} "
         f"worst={s.pos_rmse_worst:.1f} impulse={s.thrust_impulse_median / 1e3:.1f}kNs "
         f"interv={100 * s.intervention_rate:.1f}% stuck_worst={s.t_stuck_worst:.1f} "
