@@ -128,6 +128,27 @@ def same_step_log() -> Callable[[Any, Any], int]:
     return check
 
 
+#: EpisodeMetrics fields that are measured times, not results of the closed loop.
+TIMING_METRICS = frozenset({"qp_time_median", "qp_time_p99", "wall_time", "steps_per_s"})
+
+
+@pytest.fixture
+def same_metrics() -> Callable[[Any, Any], None]:
+    """A check: two EpisodeMetrics of one closed loop are equal in every field but the
+    timings (:data:`TIMING_METRICS`), NaN equal to NaN."""
+    import dataclasses
+
+    def check(a: Any, b: Any) -> None:
+        x, y = dataclasses.asdict(a), dataclasses.asdict(b)
+        for k in x:
+            if k not in TIMING_METRICS:
+                same = x[k] == y[k] or (isinstance(x[k], float) and math.isnan(x[k])
+                                        and math.isnan(y[k]))  # fmt: skip
+                assert same, f"{k}: {x[k]!r} != {y[k]!r}"
+
+    return check
+
+
 @pytest.fixture
 def tiny_training_weights(tmp_path: Path) -> Callable[[Path, list[str], int], list[np.ndarray]]:
     """A factory: the policy's weights after a tiny PPO run of the hyperparameter file

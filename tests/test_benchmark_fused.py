@@ -11,7 +11,6 @@ must be the same steps) and so the same metrics.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
@@ -24,7 +23,6 @@ from asv_gym.scenario import Scenario
 from asv_gym.state import SURGE
 from benchmarks.agent import BENCHMARK_ENV_ID, DEFAULT_AGENT, agent_unavailable
 from benchmarks.controllers import CONTROLLERS, RandomPolicy, Rig, build_rig
-from benchmarks.metrics import EpisodeMetrics
 from benchmarks.runner import RecordError, record_episode, run_episode
 from safety_filter.params import ShieldParams
 from safety_filter.repeat import FusedChain
@@ -34,7 +32,6 @@ from train.wrappers import SafetyInfo
 
 DETOUR_AGENT = DEFAULT_AGENT.parent / "ppo_residual_detour_full_lag.zip"
 #: metrics of measured wall-clock time (not comparable between two runs)
-TIMING = {"qp_time_median", "qp_time_p99", "wall_time", "steps_per_s"}
 
 
 def _need(agent: Any = DEFAULT_AGENT) -> str:
@@ -42,15 +39,6 @@ def _need(agent: Any = DEFAULT_AGENT) -> str:
     if why is not None:
         pytest.skip(why)
     return str(agent)
-
-
-def _same_metrics(a: EpisodeMetrics, b: EpisodeMetrics) -> None:
-    x, y = dataclasses.asdict(a), dataclasses.asdict(b)
-    for k in x:
-        if k not in TIMING:
-            same = x[k] == y[k] or (isinstance(x[k], float) and math.isnan(x[k])
-                                    and math.isnan(y[k]))  # fmt: skip
-            assert same, f"{k}: {x[k]!r} (step by step) != {y[k]!r} (fused)"
 
 
 class _LoseFix:
@@ -123,14 +111,14 @@ def test_fused_ppo_record_is_the_recorders(
 @pytest.mark.parametrize("name", ["ppo", "shield(full)+ppo", "shield(full+lag)+ppo",
                                   "shield(paper)+ppo"])  # fmt: skip
 def test_ppo_rows_metrics_are_the_same_both_ways(
-    obstacle_ahead: Callable[[float], Scenario], name: str
+    obstacle_ahead: Callable[[float], Scenario], name: str, same_metrics: Callable
 ) -> None:
     agent = _need()
     sc = obstacle_ahead(15.0)
     ms = [run_episode(build_rig(CONTROLLERS[name], sc, 0, agent, fused=f), name, 0, True)
           for f in (False, True)]  # fmt: skip
     (m_step, st_step, h_step), (m_fused, st_fused, h_fused) = ms
-    _same_metrics(m_step, m_fused)
+    same_metrics(m_step, m_fused)
     assert len(st_step) == len(st_fused) == m_fused.qp_solves
     assert np.array_equal(h_step.state, h_fused.state) and np.array_equal(h_step.t, h_fused.t)
     if name != "ppo":
@@ -138,8 +126,8 @@ def test_ppo_rows_metrics_are_the_same_both_ways(
 
 
 @pytest.mark.slow
-def test_detour_agent_runs_fused_with_the_same_metrics(
-    obstacle_ahead: Callable[[float], Scenario],
+def test_detour_agent_runs_fused_with_thesame_metrics(
+    obstacle_ahead: Callable[[float], Scenario], same_metrics: Callable
 ) -> None:
     """The agent trained on the detour reference (``residual_base: detour``)."""
     agent = _need(DETOUR_AGENT)
@@ -148,7 +136,7 @@ def test_detour_agent_runs_fused_with_the_same_metrics(
     rigs = [build_rig(spec, sc, 0, agent, fused=f) for f in (False, True)]
     assert rigs[1].chain is not None
     m_step, m_fused = (run_episode(r, spec.name, 0)[0] for r in rigs)
-    _same_metrics(m_step, m_fused)
+    same_metrics(m_step, m_fused)
     assert m_fused.physics_steps == 1000
 
 
@@ -168,6 +156,7 @@ def _always_solve_rig(sc: Scenario, fused: bool) -> Rig:
 
 def test_substeps_handed_back_are_recorded_as_the_loops(
     same_step_log: Callable,
+    same_metrics: Callable,
     obstacle_ahead: Callable[[float], Scenario],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -182,7 +171,7 @@ def test_substeps_handed_back_are_recorded_as_the_loops(
     assert n == 401 and 0 < len(handed) < 400 and fused.counters["interventions"] > 0
     assert (fused.log.qp_time[1:n] > 0.0).sum() > 200  # QPs solved in and out of the loop
     ms = [run_episode(_always_solve_rig(sc, f), "always", 0)[0] for f in (False, True)]
-    _same_metrics(*ms)
+    same_metrics(*ms)
 
 
 def test_a_decision_outside_the_fused_loop_is_an_error(
@@ -252,6 +241,7 @@ def test_mean_action_layers_are_sb3s_deterministic_action(activation: str) -> No
 
 def test_a_filter_without_the_compiled_core_runs_step_by_step(
     obstacle_ahead: Callable[[float], Scenario],
+    same_metrics: Callable,
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """Without the compiled filter (no native DAQP) the loop cannot run the decisions: the
@@ -265,4 +255,4 @@ def test_a_filter_without_the_compiled_core_runs_step_by_step(
     monkeypatch.setattr(RobustCBFFilter, "core", property(lambda self: None))
     rig = build_rig(spec, sc, 0, agent)
     assert rig.chain is None and isinstance(rig.env, Shield)
-    _same_metrics(run_episode(rig, spec.name, 0)[0], m_fused)
+    same_metrics(run_episode(rig, spec.name, 0)[0], m_fused)

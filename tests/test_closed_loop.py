@@ -13,7 +13,6 @@ metrics.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
@@ -39,7 +38,6 @@ from safety_filter.solvers.daqp_backend import DaqpBackend
 ROWS = [n for n, s in CONTROLLERS.items() if s.nominal in ("clf-cbf-qp", "clf-qp",
         "dp-allocation") and s.shield != "invariant"]  # fmt: skip
 #: metrics of measured wall-clock time (not comparable between two runs)
-TIMING = {"qp_time_median", "qp_time_p99", "wall_time", "steps_per_s"}
 
 
 def _qp_record(rig: Rig) -> tuple:
@@ -92,18 +90,13 @@ def test_closed_loop_record_is_the_recorders(
 @pytest.mark.parametrize("name", ["clf-cbf-qp/full+aw", "shield(full+lag)+clf-qp",
                                   "shield(full+lag)+dp-allocation"])  # fmt: skip
 def test_closed_loop_metrics_are_the_stepwise_ones(
-    obstacle_ahead: Callable[[float], Scenario], name: str
+    obstacle_ahead: Callable[[float], Scenario], name: str, same_metrics: Callable
 ) -> None:
     sc = obstacle_ahead(5.0)
     ms = [run_episode(build_rig(CONTROLLERS[name], sc, 0, fused=f), name, 0)
           for f in (False, True)]  # fmt: skip
     (m_step, st_step, _), (m_loop, st_loop, _) = ms
-    x, y = dataclasses.asdict(m_step), dataclasses.asdict(m_loop)
-    for k in x:
-        if k not in TIMING:
-            same = x[k] == y[k] or (isinstance(x[k], float) and math.isnan(x[k])
-                                    and math.isnan(y[k]))  # fmt: skip
-            assert same, f"{k}: {x[k]!r} (step by step) != {y[k]!r} (closed loop)"
+    same_metrics(m_step, m_loop)
     assert len(st_step) == len(st_loop) == m_loop.qp_solves > 0  # the steps with a solve
 
 
