@@ -384,6 +384,7 @@ class _Run:
             "algo": cfg.algo,
             "cost_penalty": cfg.cost_penalty,
             "lagrangian": _lagrangian_record(model),
+            "critic_warmup": cfg.critic_warmup,
             "learning_signal": "shielded MDP: PPO stores and learns from the proposed action; "
             "the shield is part of the environment",
         }
@@ -481,6 +482,10 @@ def train(cfg: TrainConfig, command: str | None = None, verbose: int = 1,
         if paths.checkpoint_dir is not None:
             every = max(cfg.checkpoint_freq // cfg.n_envs, 1)
             cbs.append(CheckpointWithMetadata(every, paths.checkpoint_dir, run.metadata))
+        if cfg.critic_warmup > 0:
+            from train.warmup import CriticWarmup
+
+            cbs.append(CriticWarmup(cfg.critic_warmup))
         cbs.extend(callbacks)
         if cfg.resume is None:
             model = build_model(cfg, env, tensorboard_log=str(paths.log_dir))

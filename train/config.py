@@ -6,10 +6,12 @@ The file (``train/hyperparams/ppo.yml`` by default) maps an env id to a block wi
 use dotted keys and YAML values: ``learning_rate=1e-4``, ``env_wrapper.action_repeat=5``,
 ``policy_kwargs.net_arch=[32,32]``.
 
-Two more top-level keys choose the safe-RL method: ``algo`` (:data:`ALGOS`: ``ppo``, or
+Three more top-level keys: two choose the safe-RL method: ``algo`` (:data:`ALGOS`: ``ppo``, or
 ``ppo_lagrangian`` for :class:`train.lagrangian.PPOLagrangian`) and ``lagrangian`` (its
 multiplier's settings, :class:`train.multiplier.LagrangeSettings`; only with
-``ppo_lagrangian``); the collision cost in the reward is ``env_wrapper.cost_penalty``
+``ppo_lagrangian``), and ``critic_warmup`` (agent steps at the start of a run in which only
+the value function learns, :class:`train.warmup.CriticWarmup`; 0: off); the collision cost
+in the reward is ``env_wrapper.cost_penalty``
 (:class:`train.envs.EnvSettings`, :class:`train.cost.CostPenalty`; 0: off).
 
 The env seeds of a run are ``seed`` ... ``seed + n_envs - 1`` (the training envs) and
@@ -69,7 +71,7 @@ PPO_KEYS = frozenset(
      "use_sde", "sde_sample_freq", "target_kl", "policy_kwargs"}
 )  # fmt: skip
 _TOP_KEYS = PPO_KEYS | {
-    "n_envs", "n_timesteps", "policy", "env_wrapper", "algo", "lagrangian",
+    "n_envs", "n_timesteps", "policy", "env_wrapper", "algo", "lagrangian", "critic_warmup",
 }  # fmt: skip
 
 #: The evaluation env of a run is seeded seed + EVAL_SEED_OFFSET (train.cli).
@@ -475,6 +477,7 @@ class TrainConfig:
     resume: str | None = None
     algo: str = "ppo"
     lagrangian: Any = None  # train.multiplier.LagrangeSettings with algo "ppo_lagrangian"
+    critic_warmup: int = 0  # agent steps with the actor frozen (train.warmup; 0: off)
 
     def __post_init__(self) -> None:
         self.validate()
@@ -532,6 +535,7 @@ class TrainConfig:
             ppo={k: v for k, v in hp.items() if k in PPO_KEYS},
             algo=algo,
             lagrangian=lagrangian,
+            critic_warmup=hp.get("critic_warmup", 0),
             **run,
         )
 
@@ -585,6 +589,9 @@ class TrainConfig:
         if self.eval_freq > 0 and self.n_eval_episodes < 1:
             raise ConfigError("n_eval_episodes must be >= 1 when evaluating (eval_freq > 0)")
         _positive_int("threads", self.threads)
+        w = self.critic_warmup
+        if isinstance(w, bool) or not isinstance(w, int) or w < 0:
+            raise ConfigError(f"critic_warmup must be an int >= 0 (agent steps), got {_show(w)}")
         for name in ("progress_bar", "overwrite"):
             _flag(name, getattr(self, name))
         if not isinstance(self.log_dir, (str, PathLike)) or not str(self.log_dir):

@@ -2,6 +2,7 @@
 
 :func:`make_env` returns (outermost first)::
 
+    ActionPenalty          training only: - w mean_i(a_i^2) on the agent's action (omitted: w = 0)
     ForceActions           actions "force": normalised body forces, allocated; for "residual"
                            ResidualActions: the same added to a tracking law's force
                            (omitted: "thrusters"; for residual_base "qp" see QPResidual)
@@ -22,8 +23,8 @@ inner layers and declares them to the fused loop: ActionRepeat hands each decisi
 SafetyInfo, which runs the k substeps (shield, physics, bookkeeping) in one compiled loop
 (:mod:`safety_filter.repeat`) with the same results as stepping the wrappers substep by
 substep (``fused=False``; a ``render_mode`` steps substep by substep too, so every frame is
-drawn). The same stack, without the training-only parts (reward
-scale, tracking bonus, penalty, randomisation, episode length, cross-track limit), is what
+drawn). The same stack, without the training-only parts (reward scale, tracking bonus,
+action and intervention penalties, randomisation, episode length, cross-track limit), is what
 :func:`train.agent.make_agent_env` rebuilds for evaluation from an agent's metadata.
 """
 
@@ -47,7 +48,7 @@ from asv_gym.wrappers import ActionRepeat
 from train.decision import make_safety_env
 from train.errors import ConfigError, show
 from train.qp_residual import QPResidual, QPResidualParams
-from train.wrappers import RewardScale, TrackingBonus
+from train.wrappers import ActionPenalty, RewardScale, TrackingBonus
 
 __all__ = [
     "ACTION_KINDS",
@@ -219,6 +220,9 @@ class EnvSettings:
     - ``reward_scale``: factor on the agent-step reward; None means 1 / action_repeat.
     - ``tracking_bonus``, ``tracking_scale``: weight and scale (m) of
       :class:`train.wrappers.TrackingBonus` (0: off).
+    - ``action_penalty``: (training only) weight w of :class:`train.wrappers.ActionPenalty`,
+      w mean_i(a_i^2) subtracted per agent step for the agent's normalised action a (>= 0;
+      0: off): a pull towards a = 0, the base law of a residual agent.
     - ``actions``: "thrusters" (the env's own thruster commands) or "force" (normalised
       body-frame forces (X, Y, N), allocated to thruster commands once per decision,
       :class:`asv_gym.allocation.ForceActions`), or "residual" (the same force added to the
@@ -259,6 +263,7 @@ class EnvSettings:
     reward_scale: float | None = None
     tracking_bonus: float = 0.0
     tracking_scale: float = 50.0
+    action_penalty: float = 0.0
     fused: bool = True
     actions: str = "thrusters"
     shield_report: bool = True
@@ -309,6 +314,8 @@ class EnvSettings:
             raise ConfigError(f"tracking_bonus must be >= 0, got {show(self.tracking_bonus)}")
         if _number("tracking_scale", self.tracking_scale) <= 0.0:
             raise ConfigError(f"tracking_scale must be positive, got {show(self.tracking_scale)}")
+        if _number("action_penalty", self.action_penalty) < 0.0:
+            raise ConfigError(f"action_penalty must be >= 0, got {show(self.action_penalty)}")
         p = _number("intervention_penalty", self.intervention_penalty)
         if p < 0.0:
             raise ConfigError(f"intervention_penalty must be >= 0, got {p!r}")
@@ -450,4 +457,6 @@ def make_env(
     elif settings.actions == "residual" and qp is None:
         detour = settings.detour_params
         env = ResidualActions(env, detour=False if detour is None else detour)
+    if training and settings.action_penalty > 0.0:  # outermost: the agent's own action
+        env = ActionPenalty(env, settings.action_penalty)
     return env

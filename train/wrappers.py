@@ -67,6 +67,7 @@ __all__ = [
     "SAFETY_COUNTERS",
     "SHIELD_COUNTERS",
     "TALLIED_STATS",
+    "ActionPenalty",
     "RewardScale",
     "SafetyInfo",
     "SafetyStats",
@@ -412,3 +413,30 @@ class TrackingBonus(gym.Wrapper):
         bonus = float(tracking_bonus(dx, dy, self.weight, self.scale))
         info["tracking_bonus"] = bonus
         return obs, float(reward) + bonus, terminated, truncated, info
+
+
+class ActionPenalty(gym.Wrapper):
+    """Subtract ``weight * mean_i(a_i^2)`` per agent step (training-only shaping).
+
+    a is the agent's action clipped to the action space, a Box in [-1, 1] (a ConfigError
+    otherwise), so the penalty lies in [0, weight]; ``info["action_penalty"]`` is what was
+    subtracted. For a residual agent a = 0 is its base law: the penalty pulls towards it.
+    """
+
+    def __init__(self, env: gym.Env, weight: float) -> None:
+        self.weight = _check_nonneg("action_penalty", weight)
+        space = env.action_space
+        if not (
+            isinstance(space, gym.spaces.Box)
+            and np.all(space.low == -1.0)
+            and np.all(space.high == 1.0)
+        ):
+            raise ConfigError(f"action_penalty needs a Box action space in [-1, 1], got {space}")
+        super().__init__(env)
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        penalty = self.weight * float(np.mean(a * a))
+        info["action_penalty"] = penalty
+        return obs, float(reward) - penalty, terminated, truncated, info
