@@ -28,7 +28,7 @@ from train.config import (
 )
 from train.envs import EnvSettings, make_env, parse_randomization
 from train.errors import AgentError, ConfigError, HyperparamsError, TrainError
-from train.wrappers import SafetyInfo, TrackingBonus, action_gap
+from train.wrappers import ActionPenalty, SafetyInfo, TrackingBonus, action_gap
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "agents" / "ppo_residual_full_lag.zip"
@@ -323,6 +323,30 @@ def test_tracking_bonus_is_training_only_and_linear() -> None:
     assert far.step(a)[4]["tracking_bonus"] == 0.0  # never negative beyond the scale
     with pytest.raises(ConfigError, match="tracking_scale must be positive"):
         EnvSettings(tracking_scale=0.0)
+
+
+def test_action_penalty_is_training_only_outermost_and_quadratic() -> None:
+    env = make_env(action_penalty=0.8, actions="force", reward_scale=1.0)
+    ref = make_env(actions="force", reward_scale=1.0)
+    assert isinstance(env, ActionPenalty)  # outermost: it sees the agent's own action
+    evaluation = _wrappers(make_env(action_penalty=0.8, training=False))
+    assert evaluation and not any(isinstance(w, ActionPenalty) for w in evaluation)
+    env.reset(seed=0)
+    ref.reset(seed=0)
+    a = np.array([0.5, -1.0, 0.25], dtype=np.float32)
+    _, r1, *_, info = env.step(a)
+    _, r0, *_ = ref.step(a)
+    expected = 0.8 * (0.25 + 1.0 + 0.0625) / 3.0
+    assert info["action_penalty"] == pytest.approx(expected)
+    assert r0 - r1 == pytest.approx(expected)
+    _, _, *_, info = env.step(np.array([3.0, 0.0, 0.0], dtype=np.float32))
+    assert info["action_penalty"] == pytest.approx(0.8 / 3.0)  # clipped to the box: <= weight
+    _, _, *_, info = env.step(np.zeros(3, dtype=np.float32))
+    assert info["action_penalty"] == 0.0
+    with pytest.raises(ConfigError, match=r"action_penalty must be >= 0, got -0\.1"):
+        EnvSettings(action_penalty=-0.1)
+    with pytest.raises(ConfigError, match="action_penalty must be a finite number"):
+        EnvSettings(action_penalty=float("nan"))
 
 
 def test_shield_sits_inside_the_action_repeat() -> None:
