@@ -55,11 +55,11 @@ def main() -> None:
     if args.noise < 0.0 or (args.noise > 0.0 and not args.zero):
         ap.error(f"--noise must be >= 0 and goes with --zero, got {args.noise}")
     model, meta = load_agent(record)
-    policy = Constant(2, args.noise, 0) if args.zero else model
     env = make_agent_env(meta, training=True)
     period = meta["decision_period_s"]
     rets, rmses = [], []
     for seed in range(args.seeds[0], args.seeds[1] + 1):
+        policy = Constant(2, args.noise, seed) if args.zero else model  # noise seeded per episode
         r = run_episode(policy, env, seed=seed, deterministic=True)
         rets.append(r["return"] / round(r["t"] / period))
         rmses.append(r["pos_err_rms"])
