@@ -181,8 +181,9 @@ def parse_qp_residual(spec: Mapping[str, Any] | None) -> QPResidualParams:
     """The :class:`~train.qp_residual.QPResidualParams` of the ``qp_residual`` mapping (the
     YAML form): ``barrier`` (the QP's barrier name), ``offset_max`` ([along, lateral] m),
     ``detour`` (a ``detour`` mapping of :func:`parse_detour`, or null: the QP tracks p_d) and
-    ``detour_after_stuck`` (s, or null: the detour always) and ``offset_tau`` (s, the lag of
-    the offset, or null: none). None or an empty mapping is
+    ``detour_after_stuck`` (s, or null: the detour always), ``offset_tau`` (s, the lag of
+    the offset, or null: none) and ``deadband`` (the dead zone of the action, a fraction of
+    the authority in [0, 1); 0: none). None or an empty mapping is
     ``QPResidualParams()``: the QP on the path reference, offsets up to 10 m / 20 m."""
     if spec is None:
         return QPResidualParams()

@@ -35,6 +35,13 @@ The QP runs in Python every physics step, so a decision's substeps cannot run in
 loop of :mod:`safety_filter.repeat` (which holds one action for the whole decision): they
 run through SafetyInfo and the shield substep by substep (the substep protocol of
 ActionRepeat), with the same results as the fused loop would give.
+
+With ``deadband`` w each component of a passes a dead zone first (:func:`dead_zone`): |a_i|
+<= w gives no offset, beyond it the offset grows from 0 to the full L at |a_i| = 1. Small
+outputs of a network, which vary with the observation, are then exactly the base, not a
+reference that moves by a few millimetres every decision: the QP answers even those with
+thrust (3 mm of white noise on the offset of a = 0, every 0.1 s, raises the thrust impulse of
+validation case ``heldout-001`` from 154 to 242 kN s; ``train/README.md``).
 """
 
 from __future__ import annotations
@@ -56,7 +63,7 @@ from safety_filter.errors import ParameterError
 from safety_filter.named import barrier_config
 from train.errors import ConfigError, show
 
-__all__ = ["QPResidual", "QPResidualParams", "offset_reference", "stuck"]
+__all__ = ["QPResidual", "QPResidualParams", "dead_zone", "offset_reference", "stuck"]
 
 
 def _positive(name: str, v: object) -> float:
@@ -74,6 +81,7 @@ class QPResidualParams:
     detour: DetourParams | None = None  # the QP tracks this detour's reference (None: p_d)
     detour_after_stuck: float | None = None  # s stuck before the detour is used (None: always)
     offset_tau: float | None = None  # s, time constant of the offset's lag (None: no lag)
+    deadband: float = 0.0  # (1) |a_i| up to this fraction of the authority gives no offset
 
     def __post_init__(self) -> None:
         if not isinstance(self.barrier, str):
@@ -98,6 +106,19 @@ class QPResidualParams:
                 raise ConfigError(f"detour_after_stuck must be >= 0 s, got {show(ds)}")
         if self.offset_tau is not None:
             object.__setattr__(self, "offset_tau", _positive("offset_tau", self.offset_tau))
+        db = self.deadband
+        if isinstance(db, bool) or not isinstance(db, (int, float)) or not 0.0 <= db < 1.0:
+            raise ConfigError(f"deadband must be a number in [0, 1), got {show(db)}")
+        object.__setattr__(self, "deadband", float(db))
+
+
+def dead_zone(a: float, width: float) -> float:
+    """a in [-1, 1] through a dead zone of half-width ``width`` in [0, 1), rescaled so that
+    +-1 stays +-1: sign(a) max(|a| - width, 0) / (1 - width); the identity for width 0."""
+    if width == 0.0:
+        return a
+    m = abs(a) - width
+    return 0.0 if m <= 0.0 else math.copysign(m / (1.0 - width), a)
 
 
 def offset_reference(eta_d: np.ndarray, along: float, lateral: float) -> np.ndarray:
@@ -186,8 +207,9 @@ class QPResidual(gym.Wrapper):
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (2,) or not (math.isfinite(a[0]) and math.isfinite(a[1])):
             raise ActionError(f"a reference offset action must be 2 finite numbers, got {action!r}")
-        along = min(max(float(a[0]), -1.0), 1.0) * self._L[0]
-        lateral = min(max(float(a[1]), -1.0), 1.0) * self._L[1]
+        db = self.params.deadband
+        along = dead_zone(min(max(float(a[0]), -1.0), 1.0), db) * self._L[0]
+        lateral = dead_zone(min(max(float(a[1]), -1.0), 1.0), db) * self._L[1]
         k = self._gain
         if k < 1.0:  # the first-order lag towards the agent's offset (offset_tau)
             o_s, o_n = self.offset
