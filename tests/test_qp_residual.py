@@ -25,7 +25,13 @@ from train.agent import load_agent, make_agent_env
 from train.cli import main
 from train.envs import EnvSettings, make_env, parse_qp_residual
 from train.errors import ConfigError
-from train.qp_residual import QPResidual, QPResidualParams, offset_reference, stuck
+from train.qp_residual import (
+    QPResidual,
+    QPResidualParams,
+    dead_zone,
+    offset_reference,
+    stuck,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 QP_YML = ROOT / "train" / "hyperparams" / "ppo_qp_residual.yml"
@@ -113,12 +119,14 @@ def test_stuck_is_the_benchmark_rule() -> None:
     assert not stuck(s, eta)
 
 
-def _run(settings: EnvSettings, sc: Scenario) -> tuple[np.ndarray, QPResidual]:
+def _run(
+    settings: EnvSettings, sc: Scenario, action: tuple[float, float] = (0.0, 0.0)
+) -> tuple[np.ndarray, QPResidual]:
     env = make_env(settings, scenario=sc, training=False)
     env.reset(seed=0)
     states = []
     while True:
-        _, _, term, trunc, _ = env.step(np.zeros(2, dtype=np.float32))
+        _, _, term, trunc, _ = env.step(np.array(action, dtype=np.float32))
         states.append(env.unwrapped.s.copy())
         if term or trunc:
             break
@@ -165,6 +173,31 @@ def test_offset_lag_smooths_the_reference_and_keeps_a_zero_the_base() -> None:
     assert q.offset == (0.0, 0.0)
     with pytest.raises(ConfigError, match="offset_tau must be a finite number > 0"):
         QP.replace(qp_residual={"offset_tau": 0.0})
+
+
+def test_deadband_gives_the_base_inside_and_the_whole_authority_at_one() -> None:
+    """deadband w: |a_i| <= w is a = 0 exactly (the base's trajectory bit for bit), beyond it
+    the offset is sign(a) (|a| - w) / (1 - w) L, so |a| = 1 is still the full L."""
+    base = benchmark_scenario()
+    c = base.path.point(40.0)
+    sc = base.replace(obstacles=(Circle(float(c[0]), float(c[1]), 13.0),), U_c=0.3,
+                      duration=5.0)  # fmt: skip
+    banded = QP.replace(qp_residual={"deadband": 0.1})
+    plain, _ = _run(QP, sc)
+    inside, q = _run(banded, sc, (0.095, -0.07))
+    assert np.array_equal(plain, inside) and q.offset == (0.0, 0.0)
+    moved, _ = _run(QP, sc, (0.05, 0.0))
+    assert not np.array_equal(plain, moved)  # without the band the same action moves it
+    env = make_env(banded, scenario=sc, training=False)
+    env.reset(seed=0)
+    q = _qp_of(env)
+    env.step(np.array([0.55, -1.0], dtype=np.float32))
+    np.testing.assert_allclose(q.offset, (5.0, -20.0), rtol=1e-6)  # (0.55 - 0.1) / 0.9 L_s
+    assert dead_zone(1.0, 0.3) == 1.0 and dead_zone(-0.3, 0.3) == 0.0
+    assert dead_zone(0.65, 0.3) == pytest.approx(0.5) and dead_zone(0.2, 0.0) == 0.2
+    for bad in (1.0, -0.1, "0.1", True, float("nan")):
+        with pytest.raises(ConfigError, match="deadband must be a number in"):
+            QP.replace(qp_residual={"deadband": bad})
 
 
 def test_qp_settings_parse_and_bad_input_is_refused() -> None:
