@@ -6,8 +6,10 @@ generator with a validation seed (default 20261218, case ``heldout-001``). The p
 agent (deterministic), or the agent's base with a synthetic offset: a slow sinusoid of
 amplitude ``--sine`` m (period 30 s, along-track and lateral in quadrature) plus white noise
 of standard deviation ``--noise`` m on each decision, or a constant ``--const`` (normalised).
-It prints the pos RMSE, the thrust impulse and the offset's statistics (m): mean, standard
-deviation, standard deviation of its change per decision, 95th percentile of its size.
+It prints the pos RMSE, the thrust impulse and the statistics (m) of the action times the
+authority and of the offset after the agent's dead zone (``qp_residual.deadband``): mean,
+standard deviation, standard deviation of the change per decision, 95th percentile of the
+size, and the share of decisions with a nonzero value.
 
     python results/qp_base/offsets.py --agent runs/x/seed_0/final.zip
     python results/qp_base/offsets.py --agent runs/x/seed_0/final.zip --noise 0.003
@@ -24,6 +26,7 @@ from benchmarks.agent import ppo_rig
 from benchmarks.runner import run_episode
 from benchmarks.suite import HELDOUT_SEED, HeldoutSuite
 from train.agent import load_metadata
+from train.qp_residual import dead_zone
 
 PERIOD = 300  # decisions (30 s at 0.1 s) of the sinusoid
 
@@ -66,16 +69,21 @@ def main() -> None:
     if args.suite_seed == HELDOUT_SEED:
         ap.error("the held-out seed is the final test; give a validation seed")
     case = HeldoutSuite(seed=args.suite_seed).cases()[args.case]
-    L = load_metadata(args.agent)["env_settings"]["qp_residual"].get("offset_max", (10.0, 20.0))
+    qp = load_metadata(args.agent)["env_settings"]["qp_residual"]
+    L, band = qp.get("offset_max", (10.0, 20.0)), qp.get("deadband", 0.0)
     rig = ppo_rig(args.agent, case.scenario, "full+lag")
     rec = Recorder(rig.policy, L, args.sine, args.noise, args.const)
     rig.policy = rec
     m, _, _ = run_episode(rig, "base", 0)
-    A = np.array(rec.actions) * np.asarray(L, dtype=float)
-    print(f"{case.name}: pos RMSE {m.pos_rmse:.2f} m, impulse {m.thrust_impulse / 1e3:.1f} kN s; "
-          f"offset (along, lateral) m: mean {A.mean(0).round(2)}, sd {A.std(0).round(2)}, "
-          f"sd of the change per decision {np.diff(A, axis=0).std(0).round(3)}, "
-          f"|offset| p95 {np.percentile(np.abs(A), 95, axis=0).round(2)}")  # fmt: skip
+    raw = np.clip(np.array(rec.actions), -1.0, 1.0)
+    eff = np.vectorize(lambda a: dead_zone(float(a), band))(raw)
+    print(f"{case.name}: pos RMSE {m.pos_rmse:.2f} m, impulse {m.thrust_impulse / 1e3:.1f} kN s")
+    for name, a in (("action x L", raw), ("offset (after the dead zone)", eff)):
+        A = a * np.asarray(L, dtype=float)
+        print(f"  {name}, (along, lateral) m: mean {A.mean(0).round(2)}, sd {A.std(0).round(2)}, "
+              f"sd of the change per decision {np.diff(A, axis=0).std(0).round(3)}, "
+              f"|.| p95 {np.percentile(np.abs(A), 95, axis=0).round(2)}, "
+              f"nonzero in {100 * np.mean(np.any(a != 0, axis=1)):.1f} % of decisions")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@ The closed loop is the benchmark's for an agent on the QP base
 action repeat of 10, the "full+lag" shield below it) with the policy replaced by a = 0 and
 the base's ``qp_residual`` settings given here. The suite is the held-out generator
 (:class:`benchmarks.suite.HeldoutSuite`) with a chosen seed, which must not be the held-out
-one. Metrics are the benchmark's (:mod:`benchmarks.metrics`).
+one; ``--final-test`` runs the held-out suite itself, the final measurement of a base chosen
+on a validation suite. Metrics are the benchmark's (:mod:`benchmarks.metrics`).
 
     python results/qp_base/sweep.py --suite-seed 20261218 --config qp --out X.json
     python results/qp_base/sweep.py --suite-seed 20261218 --config detour=level,margin=20,after=5
@@ -97,7 +98,10 @@ def _one(args):
 def main(argv=None) -> int:
     """Run every ``--config`` on the suite; one summary line each, all in ``--out``."""
     ap = argparse.ArgumentParser()
-    ap.add_argument("--suite-seed", type=int, required=True)
+    ap.add_argument("--suite-seed", type=int)
+    ap.add_argument("--final-test", action="store_true",
+                    help="the held-out suite itself: the final test of a chosen base, never a "
+                    "choice")  # fmt: skip
     ap.add_argument("--size", type=int, default=32)
     ap.add_argument("--config", action="append", default=None, help="repeatable")
     ap.add_argument("--agent", action="append", default=[], metavar="ZIP",
@@ -110,9 +114,14 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from benchmarks.suite import HELDOUT_SEED, HeldoutSuite
 
-    if a.suite_seed == HELDOUT_SEED:
-        print("validation seed must not be the held-out seed", file=sys.stderr)
+    if a.final_test == (a.suite_seed is not None):
+        print("give --suite-seed S (a validation suite) or --final-test", file=sys.stderr)
         return 2
+    if a.suite_seed == HELDOUT_SEED:
+        print("the held-out seed is the final test: use --final-test", file=sys.stderr)
+        return 2
+    if a.final_test:
+        a.suite_seed = HELDOUT_SEED
     suite = HeldoutSuite(seed=a.suite_seed, size=a.size)
     cases = suite.cases()[: a.size]
     configs = (a.config or ([] if a.agent else ["qp"])) + [AGENT + z for z in a.agent]
