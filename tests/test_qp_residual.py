@@ -259,6 +259,41 @@ def test_qp_run_trains_saves_loads_predicts(tmp_path: Path) -> None:
     env.step(action)
 
 
+def test_band_config_trains_saves_loads_predicts(tmp_path: Path) -> None:
+    """ppo_qp_band.yml (warm-up, action penalty, dead zone) trains through the CLI; its record
+    keeps all three and rebuilds the dead zone; the same seed, the same weights."""
+    band = ROOT / "train" / "hyperparams" / "ppo_qp_band.yml"
+
+    def run(name: str, seed: str) -> tuple[object, dict]:
+        save = tmp_path / f"{name}.zip"
+        argv = [
+            "--hyperparams-file", str(band), "--hyperparams", *TINY, "critic_warmup=64",
+            "--n-timesteps", "128", "--log-dir", str(tmp_path / name), "--save-path",
+            str(save), "--eval-freq", "0", "--checkpoint-freq", "0", "--no-progress-bar",
+            "--seed", seed,
+        ]  # fmt: skip
+        assert main(argv) == 0
+        return load_agent(save)
+
+    model, meta = run("a", "3")
+    assert meta["critic_warmup"] == 64
+    assert meta["env_settings"]["action_penalty"] == 5.0
+    assert meta["env_settings"]["qp_residual"]["deadband"] == 0.1
+    env = make_agent_env(meta)
+    assert _qp_of(env).params.deadband == 0.1
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
+    env.step(action)
+    same, _ = run("b", "3")
+    other, _ = run("c", "4")
+    w = [p.detach().numpy() for p in model.policy.parameters()]
+    w_same = [p.detach().numpy() for p in same.policy.parameters()]
+    w_other = [p.detach().numpy() for p in other.policy.parameters()]
+    assert all(np.array_equal(x, y) for x, y in zip(w, w_same, strict=True))
+    assert not all(np.array_equal(x, y) for x, y in zip(w, w_other, strict=True))
+
+
 def test_qp_run_is_deterministic_under_a_seed(tiny_training_weights: Callable) -> None:
     def run(seed: int) -> list[np.ndarray]:
         return tiny_training_weights(QP_YML, TINY, seed)
