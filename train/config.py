@@ -6,12 +6,12 @@ The file (``train/hyperparams/ppo.yml`` by default) maps an env id to a block wi
 use dotted keys and YAML values: ``learning_rate=1e-4``, ``env_wrapper.action_repeat=5``,
 ``policy_kwargs.net_arch=[32,32]``.
 
-Three more top-level keys: two choose the safe-RL method: ``algo`` (:data:`ALGOS`: ``ppo``, or
-``ppo_lagrangian`` for :class:`train.lagrangian.PPOLagrangian`) and ``lagrangian`` (its
-multiplier's settings, :class:`train.multiplier.LagrangeSettings`; only with
-``ppo_lagrangian``), and ``critic_warmup`` (agent steps at the start of a run in which only
-the value function learns, :class:`train.warmup.CriticWarmup`; 0: off); the collision cost
-in the reward is ``env_wrapper.cost_penalty``
+Three more top-level keys: ``algo`` (:data:`ALGOS`: ``ppo``, or ``ppo_lagrangian`` for
+:class:`train.lagrangian.PPOLagrangian`) and ``lagrangian`` (its multiplier's settings,
+:class:`train.multiplier.LagrangeSettings`; only with ``ppo_lagrangian``) choose the
+safe-RL method, and ``critic_warmup`` (agent steps at the start of a run in which only the
+value function learns, :class:`train.warmup.CriticWarmup`; 0: off). The collision cost in
+the reward is ``env_wrapper.cost_penalty``
 (:class:`train.envs.EnvSettings`, :class:`train.cost.CostPenalty`; 0: off).
 
 The env seeds of a run are ``seed`` ... ``seed + n_envs - 1`` (the training envs) and
@@ -589,9 +589,7 @@ class TrainConfig:
         if self.eval_freq > 0 and self.n_eval_episodes < 1:
             raise ConfigError("n_eval_episodes must be >= 1 when evaluating (eval_freq > 0)")
         _positive_int("threads", self.threads)
-        w = self.critic_warmup
-        if isinstance(w, bool) or not isinstance(w, int) or w < 0:
-            raise ConfigError(f"critic_warmup must be an int >= 0 (agent steps), got {_show(w)}")
+        _int_at_least("critic_warmup", self.critic_warmup, 0)
         for name in ("progress_bar", "overwrite"):
             _flag(name, getattr(self, name))
         if not isinstance(self.log_dir, (str, PathLike)) or not str(self.log_dir):

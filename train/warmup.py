@@ -42,7 +42,7 @@ def actor_parameters(policy: Any) -> list[Any]:
         *policy.mlp_extractor.policy_net.parameters(),
         *policy.action_net.parameters(),
     ]
-    if not getattr(policy, "share_features_extractor", True):
+    if not shared:
         params.extend(policy.pi_features_extractor.parameters())
     log_std = getattr(policy, "log_std", None)
     if log_std is not None:
